@@ -1,0 +1,174 @@
+"""L-ALLIANCE: learning the ALLIANCE parameters from observed performance (ALLIANCE.md §5).
+
+Robot r_i keeps, for every task one of its behavior sets serves, a monitor of the
+trials of any robot r_k (r_i included) that performs it: the time from the start of
+r_k's work on the task to the task's observed completion. From the last N trials:
+
+    task_time_i(k, j) = mean + one (population) standard deviation
+    φ_ij(k)      = task_time_i(k, j)
+    δ_slow_ij(k) = θ / φ_ij(k)
+    ψ_ij         = task_time_i(i, j)
+    δ_fast_ij    = θ / (min_delay + (task_time_i(i, j) − low)·scale)   category 2
+                 = θ / (max_delay − (task_time_i(i, j) − low)·scale)   category 1
+    scale        = (max_delay − min_delay) / (high − low)
+
+with high and low the largest and smallest task_time_i(k, j) over every robot and task
+r_i knows of (scale is 0 when they are equal). Category 1 is a task r_i expects to do
+better than every teammate it has seen do it, while nobody is heard on it; the core
+decides the "nobody is heard" part each tick (:class:`~alliance_net.core.motivation.LearnedRates`).
+With no knowledge every value keeps its configured setting and every task is category 2.
+
+Trials that end without completion (the robot acquiesced, died or was interrupted) are
+not recorded: an interrupted trial says nothing about how long the task takes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+from typing import Annotated
+
+import msgspec
+
+from alliance_net.core.motivation import LearnedRates
+from alliance_net.core.params import RobotParams
+
+KNOWLEDGE_SCHEMA = 1
+
+
+class LearningParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Settings of L-ALLIANCE for one robot."""
+
+    trials: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 5
+    """N: how many recent trials per (robot, task) make a task time."""
+    min_delay: Annotated[float, msgspec.Meta(gt=0.0)] = 1.0
+    """Shortest time to reach θ at the fast rate (s)."""
+    max_delay: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
+    """Longest time to reach θ at the fast rate (s)."""
+
+
+class Knowledge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """What one robot has learned, as saved between missions."""
+
+    schema: int
+    robot: str
+    trials: dict[str, dict[str, list[float]]]
+    """robot → task → completion times of its most recent trials, oldest first."""
+
+
+def task_time(durations: Iterable[float]) -> float:
+    """Mean of the trials plus one population standard deviation."""
+    values = list(durations)
+    if not values:
+        raise ValueError("task_time needs at least one trial")
+    mean = sum(values) / len(values)
+    var = sum((v - mean) ** 2 for v in values) / len(values)
+    return mean + math.sqrt(var)
+
+
+class Learner:
+    """The monitors of one robot and the parameter updates they imply."""
+
+    def __init__(
+        self,
+        params: RobotParams,
+        settings: LearningParams | None = None,
+        knowledge: Knowledge | None = None,
+    ) -> None:
+        self._params = params
+        self._settings = settings or LearningParams()
+        if self._settings.max_delay <= self._settings.min_delay:
+            raise ValueError("max_delay must be greater than min_delay")
+        self._tasks = {bs.task for bs in params.behavior_sets}
+        self._trials: dict[tuple[str, str], deque[float]] = {}
+        self._running: dict[tuple[str, str], float] = {}
+        if knowledge is not None:
+            for robot, per_task in knowledge.trials.items():
+                for task, durations in per_task.items():
+                    for d in durations:
+                        self.record(robot, task, d)
+
+    @property
+    def robot(self) -> str:
+        return self._params.robot
+
+    # -- monitors -----------------------------------------------------------------
+
+    def record(self, robot: str, task: str, duration: float) -> None:
+        """One completed trial of ``task`` by ``robot`` that took ``duration`` seconds."""
+        if task not in self._tasks:
+            return
+        if not (duration > 0.0 and math.isfinite(duration)):
+            return
+        q = self._trials.get((robot, task))
+        if q is None:
+            q = self._trials[(robot, task)] = deque(maxlen=self._settings.trials)
+        q.append(duration)
+
+    def started(self, robot: str, task: str, at: float) -> None:
+        """``robot`` began work on ``task`` (its first claim, or r_i's own activation)."""
+        self._running.setdefault((robot, task), at)
+
+    def stopped(self, robot: str, task: str) -> None:
+        """``robot`` stopped working on ``task`` without the task being completed."""
+        self._running.pop((robot, task), None)
+
+    def completed(self, task: str, at: float) -> list[tuple[str, float]]:
+        """The task was observed done at ``at``; each robot working on it ends a trial."""
+        done = [(r, at - t0) for (r, t), t0 in self._running.items() if t == task]
+        for robot, duration in done:
+            del self._running[(robot, task)]
+            self.record(robot, task, duration)
+        return done
+
+    def task_time(self, robot: str, task: str) -> float | None:
+        q = self._trials.get((robot, task))
+        return task_time(q) if q else None
+
+    # -- the parameter updates ------------------------------------------------------
+
+    def rates(self) -> dict[str, LearnedRates]:
+        """L-ALLIANCE parameters of every behavior set, from what is known now."""
+        theta = self._params.theta
+        me = self._params.robot
+        times = {key: task_time(q) for key, q in self._trials.items() if q}
+        s = self._settings
+        if times:
+            high = max(times.values())
+            low = min(times.values())
+            scale = (s.max_delay - s.min_delay) / (high - low) if high > low else 0.0
+        else:
+            low = scale = 0.0
+        out: dict[str, LearnedRates] = {}
+        for bs in self._params.behavior_sets:
+            task = bs.task
+            mine = times.get((me, task))
+            others = {r: t for (r, tk), t in times.items() if tk == task and r != me}
+            phi = dict(others)
+            slow = {r: theta / t for r, t in others.items()}
+            if mine is None:
+                out[bs.name] = LearnedRates(phi=phi, delta_slow=slow)
+                continue
+            best = bool(others) and all(mine < t for t in others.values())
+            cat2_delay = s.min_delay + (mine - low) * scale
+            cat1_delay = s.max_delay - (mine - low) * scale
+            out[bs.name] = LearnedRates(
+                best=best,
+                delta_fast_cat1=theta / cat1_delay,
+                delta_fast_cat2=theta / cat2_delay,
+                psi=mine,
+                phi=phi,
+                delta_slow=slow,
+            )
+        return out
+
+    # -- persistence ------------------------------------------------------------------
+
+    def knowledge(self) -> Knowledge:
+        trials: dict[str, dict[str, list[float]]] = {}
+        for (robot, task), q in sorted(self._trials.items()):
+            if q:
+                trials.setdefault(robot, {})[task] = list(q)
+        return Knowledge(schema=KNOWLEDGE_SCHEMA, robot=self._params.robot, trials=trials)
+

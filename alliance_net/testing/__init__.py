@@ -1,0 +1,1 @@
+"""Test doubles and in-process harnesses shipped with the library."""

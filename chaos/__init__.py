@@ -1,0 +1,1 @@
+"""The chaos controller: fault-injection scenarios, their expectations and verdicts."""

@@ -1,0 +1,1 @@
+"""The world server process: pymunk physics, sensor frames and effectors of the arena."""
