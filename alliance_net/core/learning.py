@@ -18,8 +18,9 @@ better than every teammate it has seen do it, while nobody is heard on it; the c
 decides the "nobody is heard" part each tick (:class:`~alliance_net.core.motivation.LearnedRates`).
 With no knowledge every value keeps its configured setting and every task is category 2.
 
-Trials that end without completion (the robot acquiesced, died or was interrupted) are
-not recorded: an interrupted trial says nothing about how long the task takes.
+A trial is recorded only when one robot alone worked on the task from its start to its
+observed completion; efforts shared with, or handed over to, teammates are dropped, since
+what changed cannot be attributed to one robot.
 """
 
 from __future__ import annotations
@@ -46,6 +47,12 @@ class LearningParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Shortest time to reach θ at the fast rate (s)."""
     max_delay: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
     """Longest time to reach θ at the fast rate (s)."""
+    strict_categories: bool = False
+    """Extension: give category-1 tasks the delays [min_delay, mid] (longest first) and
+    category-2 tasks [mid, max_delay] (shortest first), mid halfway, so that a robot
+    takes every task it is best at before any other, as the selection algorithm of
+    section 5 says; tasks of unknown own time get max_delay. Off: the paper's formulas,
+    in which both categories share [min_delay, max_delay]."""
 
 
 class Knowledge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -82,7 +89,7 @@ class Learner:
             raise ValueError("max_delay must be greater than min_delay")
         self._tasks = {bs.task for bs in params.behavior_sets}
         self._trials: dict[tuple[str, str], deque[float]] = {}
-        self._running: dict[tuple[str, str], float] = {}
+        self._running: dict[str, dict[str, float]] = {}  # task → robot → start
         if knowledge is not None:
             for robot, per_task in knowledge.trials.items():
                 for task, durations in per_task.items():
@@ -108,19 +115,23 @@ class Learner:
 
     def started(self, robot: str, task: str, at: float) -> None:
         """``robot`` began work on ``task`` (its first claim, or r_i's own activation)."""
-        self._running.setdefault((robot, task), at)
+        if task in self._tasks:
+            self._running.setdefault(task, {}).setdefault(robot, at)
 
-    def stopped(self, robot: str, task: str) -> None:
-        """``robot`` stopped working on ``task`` without the task being completed."""
-        self._running.pop((robot, task), None)
+    def completed(self, task: str, at: float) -> tuple[str, float] | None:
+        """The task was observed done at ``at``.
 
-    def completed(self, task: str, at: float) -> list[tuple[str, float]]:
-        """The task was observed done at ``at``; each robot working on it ends a trial."""
-        done = [(r, at - t0) for (r, t), t0 in self._running.items() if t == task]
-        for robot, duration in done:
-            del self._running[(robot, task)]
-            self.record(robot, task, duration)
-        return done
+        A trial is recorded only when exactly one robot worked on the task since it was
+        last completed: the completion is then attributable to that robot alone (the
+        second assumption of L-ALLIANCE in seed 000). Shared or interrupted efforts say
+        nothing about any one robot's ability and are dropped.
+        """
+        workers = self._running.pop(task, {})
+        if len(workers) != 1:
+            return None
+        ((robot, t0),) = workers.items()
+        self.record(robot, task, at - t0)
+        return robot, at - t0
 
     def task_time(self, robot: str, task: str) -> float | None:
         q = self._trials.get((robot, task))
@@ -140,6 +151,8 @@ class Learner:
             scale = (s.max_delay - s.min_delay) / (high - low) if high > low else 0.0
         else:
             low = scale = 0.0
+        # "No learned knowledge about team member capabilities": all tasks category 2.
+        knows_team = any(robot != me for robot, _ in times)
         out: dict[str, LearnedRates] = {}
         for bs in self._params.behavior_sets:
             task = bs.task
@@ -148,11 +161,19 @@ class Learner:
             phi = dict(others)
             slow = {r: theta / t for r, t in others.items()}
             if mine is None:
-                out[bs.name] = LearnedRates(phi=phi, delta_slow=slow)
+                unknown = None
+                out[bs.name] = LearnedRates(
+                    delta_fast_cat2=unknown, phi=phi, delta_slow=slow
+                )
                 continue
-            best = bool(others) and all(mine < t for t in others.values())
-            cat2_delay = s.min_delay + (mine - low) * scale
-            cat1_delay = s.max_delay - (mine - low) * scale
+            best = knows_team and all(mine < t * (1.0 - 1e-9) for t in others.values())
+            if s.strict_categories:
+                mid = (s.min_delay + s.max_delay) / 2.0
+                cat2_delay = mid + (mine - low) * scale / 2.0
+                cat1_delay = mid - (mine - low) * scale / 2.0
+            else:
+                cat2_delay = s.min_delay + (mine - low) * scale
+                cat1_delay = s.max_delay - (mine - low) * scale
             out[bs.name] = LearnedRates(
                 best=best,
                 delta_fast_cat1=theta / cat1_delay,

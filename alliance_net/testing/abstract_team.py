@@ -1,7 +1,8 @@
 """An abstract ALLIANCE team in one process, for property tests and learning experiments.
 
 Tasks are units of work; a robot with an active behavior set for a task does its
-work at the robot's rate for that task. Robots talk only through broadcasts of their
+work at the robot's rate for that task (two robots on one task do not add up: the task
+advances at the faster one's rate, so duplicated effort is pure waste). Robots talk only through broadcasts of their
 activity, delivered to every live teammate (optionally lost at random), exactly as the
 decision core expects. A robot may fail at a set time: ``crash`` (silent, no more
 ticks) or ``stuck`` (keeps deciding and broadcasting but makes no progress).
@@ -53,6 +54,9 @@ class Settings:
     extensions: Extensions = field(default_factory=Extensions)
     jitter: float = 0.0
     """Relative random spread of each robot's δ_fast, so identical robots differ."""
+    start_spread: float = 0.0
+    """Each robot starts deciding at a random time in [0, start_spread] s (processes
+    never start at the same instant)."""
 
 
 @dataclass
@@ -103,7 +107,11 @@ class AbstractTeam:
         loss: float = 0.0,
         learning: LearningParams | None = None,
         knowledge: dict[str, Knowledge] | None = None,
+        explore: bool = False,
     ) -> None:
+        """With ``learning``, every robot observes its team and learns; with ``explore``
+        it only observes (its parameters stay the configured, jittered ones), as in an
+        exploration trial whose purpose is to gather knowledge."""
         self.tasks = {t.name: t for t in tasks}
         self.robots = {r.name: r for r in robots}
         self.settings = settings or Settings()
@@ -115,22 +123,25 @@ class AbstractTeam:
         self.cores: dict[str, MotivationCore] = {}
         self.schedules: dict[str, BroadcastSchedule] = {}
         self.learners: dict[str, Learner] = {}
+        self.explore = explore
         self.stints: list[Stint] = []
         self._open: dict[str, Stint] = {}
-        self._last_heard: dict[str, dict[tuple[str, str], float]] = {}
         self._feedback: dict[str, dict[str, bool]] = {}
         names = [r.name for r in robots]
+        self.start_at = {
+            r.name: self.rng.uniform(0.0, self.settings.start_spread) for r in robots
+        }
         for r in robots:
             params = self._params(r, [n for n in names if n != r.name])
             self.cores[r.name] = MotivationCore(params)
             self.schedules[r.name] = BroadcastSchedule(params.rho)
-            self._last_heard[r.name] = {}
             self._feedback[r.name] = {}
             if learning is not None:
                 prior = (knowledge or {}).get(r.name)
                 learner = Learner(params, learning, prior)
                 self.learners[r.name] = learner
-                self.cores[r.name].apply_learned(learner.rates())
+                if not explore:
+                    self.cores[r.name].apply_learned(learner.rates())
 
     def _params(self, r: Robot, mates: list[str]) -> RobotParams:
         s = self.settings
@@ -182,6 +193,11 @@ class AbstractTeam:
             self._step(now)
             if not self.remaining or (stop_when_idle and self._settled(now)):
                 break
+        for name in self.learners:  # the robots observe the last completions too
+            if not self._failed(self.robots[name], now):
+                core = self.cores[name]
+                fb = {bs.name: self._applicable(bs.task) for bs in core.params.behavior_sets}
+                self._observe_feedback(name, fb, now)
         for stint in self._open.values():
             stint.end = now
         self._open.clear()
@@ -206,7 +222,10 @@ class AbstractTeam:
 
     def _step(self, now: float) -> None:
         outbox: list[tuple[str, str]] = []
+        progress: dict[str, float] = {}
         for name, robot in self.robots.items():
+            if now < self.start_at[name]:
+                continue
             if self._failed(robot, now) and robot.failure == "crash":
                 self._close(name, now, None)
                 continue
@@ -216,8 +235,6 @@ class AbstractTeam:
             trace = core.tick(now, feedback)
             if trace.deactivated is not None:
                 self._close(name, now, trace.end_reason)
-                if name in self.learners and trace.end_reason is not EndReason.FEEDBACK:
-                    self.learners[name].stopped(name, core.params.behavior_set(trace.deactivated).task)
             if trace.activated is not None and trace.active_task is not None:
                 stint = Stint(name, trace.active_task, now)
                 self.stints.append(stint)
@@ -228,7 +245,10 @@ class AbstractTeam:
             if self.schedules[name].due(now, task) and task is not None:
                 outbox.append((name, task))
             if task is not None and not self._failed(robot, now) and task in self.remaining:
-                self.remaining[task] -= robot.rates[task] * self.dt
+                # Redundant effort is wasted: a task advances at its fastest worker's rate.
+                progress[task] = max(progress.get(task, 0.0), robot.rates[task])
+        for task, rate in progress.items():
+            self.remaining[task] -= rate * self.dt
         for task in [t for t, w in self.remaining.items() if w <= 1e-9]:
             del self.remaining[task]
             self.done_at[task] = now
@@ -242,13 +262,8 @@ class AbstractTeam:
                 if previous.get(bs) and not fb:
                     # The task's feedback fell: r_i observes it done.
                     task = self.cores[name].params.behavior_set(bs).task
-                    if learner.completed(task, now):
+                    if learner.completed(task, now) and not self.explore:
                         self.cores[name].apply_learned(learner.rates())
-            tau = self.cores[name].params.tau
-            heard = self._last_heard[name]
-            for key in [k for k, t in heard.items() if now - t > tau]:
-                del heard[key]
-                learner.stopped(*key)
         self._feedback[name] = feedback
 
     def _deliver(self, outbox: list[tuple[str, str]], now: float) -> None:
@@ -262,7 +277,6 @@ class AbstractTeam:
                 self.cores[name].hear(sender, task, now, since)
                 if name in self.learners:
                     self.learners[name].started(sender, task, now)
-                    self._last_heard[name][(sender, task)] = now
 
     def _close(self, name: str, now: float, reason: EndReason | None) -> None:
         stint = self._open.pop(name, None)
