@@ -36,7 +36,12 @@ def learner(strict: bool = False) -> Learner:
     lp = LearningParams(trials=3, min_delay=2.0, max_delay=12.0, strict_categories=strict)
     lr = Learner(params(), lp)  # type: ignore[arg-type]
     # own times: x 10, y 20; teammate k: x 30, y 15; nobody knows z
-    for robot_name, task, d in [("me", "x", 10.0), ("me", "y", 20.0), ("k", "x", 30.0), ("k", "y", 15.0)]:
+    for robot_name, task, d in [
+        ("me", "x", 10.0),
+        ("me", "y", 20.0),
+        ("k", "x", 30.0),
+        ("k", "y", 15.0),
+    ]:
         lr.record(robot_name, task, d)
     return lr
 
@@ -44,7 +49,13 @@ def learner(strict: bool = False) -> Learner:
 def test_no_knowledge_keeps_every_configured_value() -> None:
     rates = Learner(params()).rates()  # type: ignore[arg-type]
     for r in rates.values():
-        assert (r.best, r.delta_fast_cat1, r.delta_fast_cat2, r.psi, r.phi) == (False, None, None, None, {})
+        assert (r.best, r.delta_fast_cat1, r.delta_fast_cat2, r.psi, r.phi) == (
+            False,
+            None,
+            None,
+            None,
+            {},
+        )
 
 
 def test_parameter_updates_follow_section_5() -> None:

@@ -93,9 +93,9 @@ class CoreMachine(RuleBasedStateMachine):
 
     @rule()
     @precondition(
-        lambda self: self.core is not None
-        and self.core.active is None
-        and any(self.feedback.values())
+        lambda self: (
+            self.core is not None and self.core.active is None and any(self.feedback.values())
+        )
     )
     def idle_robot_with_an_applicable_task_activates(self) -> None:
         """With nothing more heard, some set activates within τ + θ/δ_fast (+ one step)."""

@@ -55,7 +55,9 @@ def test_fast_growth_reaches_theta_after_theta_over_delta_fast() -> None:
 
 
 def test_a_teammates_claim_slows_growth_to_its_delta_slow() -> None:
-    bs = behavior_set(delta_fast=2.0, delta_slow=1.0, teammates={"r3": TeammateParams(delta_slow=0.5)})
+    bs = behavior_set(
+        delta_fast=2.0, delta_slow=1.0, teammates={"r3": TeammateParams(delta_slow=0.5)}
+    )
     core = MotivationCore(robot(bs))
     traces = play(
         core,
@@ -217,7 +219,9 @@ def test_never_two_active_sets() -> None:
 
 
 def test_the_higher_motivation_wins_a_simultaneous_crossing() -> None:
-    core = MotivationCore(robot(behavior_set("a", delta_fast=2.0), behavior_set("b", delta_fast=4.0)))
+    core = MotivationCore(
+        robot(behavior_set("a", delta_fast=2.0), behavior_set("b", delta_fast=4.0))
+    )
     trace = core.tick(0.0, {"a": True, "b": True})
     trace = core.tick(3.0, {"a": True, "b": True})
     assert trace.active == "b"

@@ -68,7 +68,7 @@ def test_unknown_teammate_override_is_rejected() -> None:
 
 def test_teammate_delta_slow_must_stay_below_delta_fast() -> None:
     bs = behavior_set("a", teammates={"r2": TeammateParams(delta_slow=5.0)})
-    with pytest.raises(ConfigError, match="teammates.r2.delta_slow"):
+    with pytest.raises(ConfigError, match=r"teammates\.r2\.delta_slow"):
         MotivationCore(robot(bs))
 
 

@@ -162,9 +162,7 @@ class Learner:
             slow = {r: theta / t for r, t in others.items()}
             if mine is None:
                 unknown = None
-                out[bs.name] = LearnedRates(
-                    delta_fast_cat2=unknown, phi=phi, delta_slow=slow
-                )
+                out[bs.name] = LearnedRates(delta_fast_cat2=unknown, phi=phi, delta_slow=slow)
                 continue
             best = knows_team and all(mine < t * (1.0 - 1e-9) for t in others.values())
             if s.strict_categories:
@@ -192,4 +190,3 @@ class Learner:
             if q:
                 trials.setdefault(robot, {})[task] = list(q)
         return Knowledge(schema=KNOWLEDGE_SCHEMA, robot=self._params.robot, trials=trials)
-

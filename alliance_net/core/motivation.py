@@ -293,7 +293,10 @@ class MotivationCore:
                 for s in self._sets:  # cross-inhibition takes effect at once
                     if s is not best:
                         s.m = 0.0
-                traces = [self._after_activation(t, s, best) for t, s in zip(traces, self._sets)]
+                traces = [
+                    self._after_activation(t, s, best)
+                    for t, s in zip(traces, self._sets, strict=False)
+                ]
 
         active = self._active
         return TickTrace(

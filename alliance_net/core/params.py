@@ -178,6 +178,10 @@ def _check_semantics(p: RobotParams, source: str) -> None:
                     f"{where}.delta_slow",
                     f"less than delta_fast ({bs.delta_fast}); got {tp.delta_slow}",
                 )
-            for fname, value in (("phi", tp.phi), ("delta_slow", tp.delta_slow)):
-                if value is not None and not math.isfinite(value):
+            overrides: tuple[tuple[str, float | None], ...] = (
+                ("phi", tp.phi),
+                ("delta_slow", tp.delta_slow),
+            )
+            for fname, maybe in overrides:
+                if maybe is not None and not math.isfinite(maybe):
                     fail(f"{where}.{fname}", "a finite positive number")

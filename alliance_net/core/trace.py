@@ -5,12 +5,12 @@ The Structs are plain msgspec values, so a trace can be published and recorded a
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 import msgspec
 
 
-class RateKind(str, Enum):
+class RateKind(StrEnum):
     """Which impatience rate a behavior set used in a tick."""
 
     FAST = "fast"
@@ -21,7 +21,7 @@ class RateKind(str, Enum):
     """No growth: sensory feedback 0 or the set was suppressed."""
 
 
-class EndReason(str, Enum):
+class EndReason(StrEnum):
     """Why an active behavior set stopped being active."""
 
     FEEDBACK = "feedback"

@@ -2,10 +2,11 @@
 
 Tasks are units of work; a robot with an active behavior set for a task does its
 work at the robot's rate for that task (two robots on one task do not add up: the task
-advances at the faster one's rate, so duplicated effort is pure waste). Robots talk only through broadcasts of their
-activity, delivered to every live teammate (optionally lost at random), exactly as the
-decision core expects. A robot may fail at a set time: ``crash`` (silent, no more
-ticks) or ``stuck`` (keeps deciding and broadcasting but makes no progress).
+advances at the faster one's rate, so duplicated effort is pure waste). Robots talk
+only through broadcasts of their activity, delivered to every live teammate (optionally
+lost at random), exactly as the decision core expects. A robot may fail at a set time:
+``crash`` (silent, no more ticks) or ``stuck`` (keeps deciding and broadcasting but
+makes no progress).
 
 Nothing here is used by the distributed runtime; it exists to check the decision core
 against the guarantees of ALLIANCE.md sections 5 and 6 without processes or physics.
@@ -128,9 +129,7 @@ class AbstractTeam:
         self._open: dict[str, Stint] = {}
         self._feedback: dict[str, dict[str, bool]] = {}
         names = [r.name for r in robots]
-        self.start_at = {
-            r.name: self.rng.uniform(0.0, self.settings.start_spread) for r in robots
-        }
+        self.start_at = {r.name: self.rng.uniform(0.0, self.settings.start_spread) for r in robots}
         for r in robots:
             params = self._params(r, [n for n in names if n != r.name])
             self.cores[r.name] = MotivationCore(params)
@@ -212,7 +211,7 @@ class AbstractTeam:
 
     def _settled(self, now: float) -> bool:
         """No live robot can still make progress on any applicable task."""
-        for name, r in self.robots.items():
+        for _name, r in self.robots.items():
             if self._failed(r, now):
                 continue
             for task in self.remaining:

@@ -146,7 +146,10 @@ class BoxPushDecisions:
         self._spawn(name)
 
     def run(
-        self, until: float, kill: dict[str, float] | None = None, revive: dict[str, float] | None = None
+        self,
+        until: float,
+        kill: dict[str, float] | None = None,
+        revive: dict[str, float] | None = None,
     ) -> None:
         timeline = sorted(
             [(t, "start", n) for n, t in self._pending.items()]
@@ -225,7 +228,9 @@ class BoxPushDecisions:
         return max(times) if times else None
 
     def first_broadcast(self, robot: str, task: str, after: float, before: float) -> float | None:
-        times = [t for t, r, k in self.broadcasts if r == robot and k == task and after < t <= before]
+        times = [
+            t for t, r, k in self.broadcasts if r == robot and k == task and after < t <= before
+        ]
         return min(times) if times else None
 
 

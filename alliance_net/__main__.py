@@ -1,0 +1,3 @@
+from alliance_net.cli import app
+
+app(prog_name="alliance")

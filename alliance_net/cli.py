@@ -1,0 +1,62 @@
+"""The ``alliance`` command line."""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    help="ALLIANCE / L-ALLIANCE fault-tolerant multi-robot teams over Eclipse Zenoh.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+bench_app = typer.Typer(help="Benchmarks that print figures.", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+
+
+@app.command()
+def demo(
+    kill_at: float = typer.Option(45.0, help="sim time (s) at which robot B is seized"),
+    revive_at: float = typer.Option(120.0, help="sim time (s) at which B is added back"),
+    until: float = typer.Option(200.0, help="length of the run (sim s)"),
+) -> None:
+    """Box pushing decisions of two R-2s in one process, with B seized and added back."""
+    from alliance_net import demo as demo_mod
+
+    if not 0.0 < kill_at < revive_at < until:
+        raise typer.BadParameter("need 0 < --kill-at < --revive-at < --until")
+    ok = demo_mod.run(kill_at=kill_at, revive_at=revive_at, until=until, echo=typer.echo)
+    raise typer.Exit(0 if ok else 1)
+
+
+@bench_app.command("decision")
+def bench_decision() -> None:
+    """Cost of one decision tick per robot, for several fleet sizes."""
+    from alliance_net.bench import decision
+
+    decision.run(echo=typer.echo)
+
+
+@bench_app.command("learning")
+def bench_learning(
+    seeds: int = typer.Option(20, min=1, help="independent teams"),
+    explore: int = typer.Option(10, min=0, help="exploration trials before learning is applied"),
+    exploit: int = typer.Option(5, min=1, help="trials with the learned parameters"),
+) -> None:
+    """L-ALLIANCE over successive trials: team completion time and specialization."""
+    from alliance_net.testing.learning_trials import format_trials, run_trials
+
+    for strict, label in (
+        (False, "paper's δ_fast formulas"),
+        (True, "strict categories (extension)"),
+    ):
+        stats = run_trials(seeds=seeds, explore=explore, exploit=exploit, strict_categories=strict)
+        typer.echo(f"L-ALLIANCE, {label}:")
+        typer.echo(format_trials(stats))
+        typer.echo(
+            f"learning {'strict' if strict else 'paper'}: first trial {stats[0].mean:.1f} s, "
+            f"last trial {stats[-1].mean:.1f} s"
+        )
+
+
+def main() -> None:  # pragma: no cover
+    app()
