@@ -1,0 +1,307 @@
+"""What every bus does, whatever carries its bytes.
+
+A bus belongs to one member of one fleet (a role and an id, such as ``agent``/``r1``). It
+publishes typed messages under the fleet prefix, stamping each with the sender's id, and
+delivers received ones to handlers **in the owner's thread**: the transport's callbacks
+only put raw samples on a queue, and :meth:`Bus.dispatch` decodes them, passes them
+through the fault injector and calls the handlers. Membership (liveliness) changes are
+delivered the same way.
+
+Subclasses provide the transport: :class:`~alliance_net.bus.memory.MemoryBus` (in one
+process, for unit tests) and :class:`~alliance_net.bus.zenoh_bus.ZenohBus`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import queue
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from alliance_net.codec import Decoder, encode
+from alliance_net.faults import FaultInjector
+from alliance_net.keys import Keys, check_chunk
+from alliance_net.messages import FaultDirective, HealDirective, Message
+
+M = TypeVar("M", bound=Message)
+Handler = Callable[[str, M, str], None]
+"""handler(key, message, sender id)"""
+MemberHandler = Callable[[str, str], None]
+"""on_join / on_leave(role, id)"""
+
+
+class BusClosed(RuntimeError):
+    """The bus was closed by its owner; nothing more can be sent or received."""
+
+
+@dataclass(frozen=True)
+class Member:
+    role: str
+    id: str
+
+    def __post_init__(self) -> None:
+        check_chunk(self.role, "role")
+        check_chunk(self.id, "member id")
+
+
+@dataclass
+class _Subscription:
+    id: int
+    key_expr: str
+    decoder: Decoder[Any]
+    handler: Handler[Any]
+    handle: object = None
+    """The transport's own subscriber object."""
+
+
+class Subscription:
+    """A handle to stop one subscription."""
+
+    def __init__(self, bus: Bus, sub_id: int) -> None:
+        self._bus = bus
+        self._id = sub_id
+
+    def close(self) -> None:
+        self._bus._unsubscribe(self._id)
+
+
+# items of the inbox: ("msg", sub_id, key, payload, sender) or ("member", joined, key)
+_Item = tuple[Any, ...]
+
+
+class Bus(ABC):
+    """Typed publish/subscribe and membership for one member of one fleet."""
+
+    def __init__(self, keys: Keys, member: Member, *, faults: bool = True) -> None:
+        self.keys = keys
+        self.member = member
+        self.counters: Counter[str] = Counter()
+        self.injector = FaultInjector(member.id) if faults else None
+        self._inbox: queue.SimpleQueue[_Item] = queue.SimpleQueue()
+        self._delayed: list[tuple[float, int, _Item]] = []
+        self._seq = itertools.count()
+        self._subs: dict[int, _Subscription] = {}
+        self._sub_ids = itertools.count(1)
+        self._members: set[tuple[str, str]] = set()
+        self._on_join: list[MemberHandler] = []
+        self._on_leave: list[MemberHandler] = []
+        self._watching = False
+        self._closed = False
+        self._lock = threading.Lock()
+        self._sender = member.id.encode()
+        if self.injector is not None:
+            self.subscribe(keys.chaos, FaultDirective, self._on_fault)
+            self.subscribe(keys.chaos, HealDirective, self._on_heal)
+
+    # -- transport hooks ------------------------------------------------------------
+
+    @abstractmethod
+    def _put(self, key: str, payload: bytes, sender: bytes) -> None: ...
+
+    @abstractmethod
+    def _declare_subscriber(self, key_expr: str, sub_id: int) -> object: ...
+
+    @abstractmethod
+    def _undeclare(self, handle: object) -> None: ...
+
+    @abstractmethod
+    def _declare_token(self, key: str) -> object: ...
+
+    @abstractmethod
+    def _watch_liveliness(self, key_expr: str) -> object: ...
+
+    @abstractmethod
+    def _close_transport(self) -> None: ...
+
+    # the transport's callbacks call only these two: they never touch the transport
+    def _deliver_raw(self, sub_id: int, key: str, payload: bytes, sender: bytes | None) -> None:
+        who = sender.decode("utf-8", "replace") if sender else ""
+        self._inbox.put(("msg", sub_id, key, payload, who))
+
+    def _deliver_member(self, key: str, joined: bool) -> None:
+        self._inbox.put(("member", joined, key))
+
+    # -- publishing -----------------------------------------------------------------
+
+    def publish(self, key: str, message: Message) -> None:
+        self.publish_raw(key, encode(message))
+
+    def publish_raw(self, key: str, payload: bytes) -> None:
+        """Send bytes as they are (tests use it to send garbage)."""
+        if self._closed:
+            raise BusClosed(f"bus of {self.member.id} is closed")
+        self._put(key, payload, self._sender)
+        self.counters["sent"] += 1
+
+    # -- subscribing ----------------------------------------------------------------
+
+    def subscribe(self, key_expr: str, type_: type[M], handler: Handler[M]) -> Subscription:
+        """Call ``handler(key, message, sender)`` from :meth:`dispatch` for every message of
+        ``type_`` received on ``key_expr``. Payloads that do not decode are counted
+        (``counters['dropped_malformed']`` and the decoder's own counts) and dropped."""
+        if self._closed:
+            raise BusClosed(f"bus of {self.member.id} is closed")
+        sub_id = next(self._sub_ids)
+        sub = _Subscription(sub_id, key_expr, Decoder(type_), handler)
+        self._subs[sub_id] = sub
+        sub.handle = self._declare_subscriber(key_expr, sub_id)
+        return Subscription(self, sub_id)
+
+    def _unsubscribe(self, sub_id: int) -> None:
+        sub = self._subs.pop(sub_id, None)
+        if sub is not None and not self._closed:
+            self._undeclare(sub.handle)
+
+    def decode_errors(self) -> Counter[str]:
+        """Malformed payloads dropped, per subscribed key expression."""
+        out: Counter[str] = Counter()
+        for s in self._subs.values():
+            out[s.key_expr] += s.decoder.dropped_total
+        return out
+
+    # -- membership -----------------------------------------------------------------
+
+    def declare_alive(self) -> None:
+        """Declare this member's liveliness token: others see it join now and leave when
+        this process closes, dies, or stops answering for a lease."""
+        self._token = self._declare_token(self.keys.alive(self.member.role, self.member.id))
+
+    def watch_members(
+        self, on_join: MemberHandler | None = None, on_leave: MemberHandler | None = None
+    ) -> None:
+        """Follow who is alive; callbacks run from :meth:`dispatch`. Members already
+        alive are reported as joins."""
+        if on_join is not None:
+            self._on_join.append(on_join)
+        if on_leave is not None:
+            self._on_leave.append(on_leave)
+        if not self._watching:
+            self._watching = True
+            self._liveliness = self._watch_liveliness(self.keys.all_alive)
+
+    def members(self) -> set[tuple[str, str]]:
+        """(role, id) of every member seen alive, as of the last :meth:`dispatch`."""
+        return set(self._members)
+
+    # -- the owner's loop ------------------------------------------------------------
+
+    def dispatch(self, timeout: float | None = 0.0) -> int:
+        """Handle everything received so far, waiting up to ``timeout`` seconds for the
+        first item (None: wait until something comes). Returns the number handled."""
+        if self._closed:
+            raise BusClosed(f"bus of {self.member.id} is closed")
+        handled = self._release_delayed()
+        wait = timeout
+        if self._delayed:
+            due = self._delayed[0][0] - time.monotonic()
+            wait = max(0.0, due) if wait is None else min(wait, max(0.0, due))
+        if handled:
+            wait = 0.0
+        try:
+            item = self._inbox.get(timeout=wait) if wait != 0.0 else self._inbox.get_nowait()
+        except queue.Empty:
+            return handled + self._release_delayed()
+        while True:
+            handled += self._handle(item)
+            try:
+                item = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+        return handled + self._release_delayed()
+
+    def _release_delayed(self) -> int:
+        handled = 0
+        now = time.monotonic()
+        while self._delayed and self._delayed[0][0] <= now:
+            _, _, item = heapq.heappop(self._delayed)
+            handled += self._deliver(item)
+        return handled
+
+    def _handle(self, item: _Item) -> int:
+        if item[0] == "member":
+            return self._member_event(item[2], item[1])
+        key, sender = item[2], item[4]
+        injector = self.injector
+        if injector is None:
+            return self._deliver(item)
+        try:
+            rel = self.keys.relative(key)
+        except ValueError:
+            rel = key
+        delays = injector.route(rel, sender, time.monotonic())
+        if not delays:
+            self.counters["lost_to_faults"] += 1
+            return 0
+        handled = 0
+        now = time.monotonic()
+        for d in delays:
+            if d <= 0.0:
+                handled += self._deliver(item)
+            else:
+                heapq.heappush(self._delayed, (now + d, next(self._seq), item))
+        return handled
+
+    def _deliver(self, item: _Item) -> int:
+        _, sub_id, key, payload, sender = item
+        sub = self._subs.get(sub_id)
+        if sub is None:
+            return 0
+        message = sub.decoder.decode(payload)
+        if message is None:
+            self.counters["dropped_malformed"] += 1
+            return 0
+        self.counters["received"] += 1
+        sub.handler(key, message, sender)
+        return 1
+
+    def _member_event(self, key: str, joined: bool) -> int:
+        try:
+            member = self.keys.member_of(key)
+        except ValueError:
+            self.counters["dropped_malformed"] += 1
+            return 0
+        if joined and member not in self._members:
+            self._members.add(member)
+            for cb in self._on_join:
+                cb(*member)
+        elif not joined and member in self._members:
+            self._members.discard(member)
+            for cb in self._on_leave:
+                cb(*member)
+        return 1
+
+    # -- faults -------------------------------------------------------------------------
+
+    def _on_fault(self, key: str, directive: FaultDirective, sender: str) -> None:
+        assert self.injector is not None
+        self.injector.apply(directive, time.monotonic())
+
+    def _on_heal(self, key: str, directive: HealDirective, sender: str) -> None:
+        assert self.injector is not None
+        self.injector.heal(directive.ids)
+
+    # -- closing ------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self) -> None:
+        """Release the transport. Idempotent; never hangs."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._close_transport()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

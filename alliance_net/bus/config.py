@@ -1,0 +1,49 @@
+"""How a process opens its Zenoh session: explicit, validated, overridable per fleet."""
+
+from __future__ import annotations
+
+import json
+import socket
+from typing import Annotated, Literal
+
+import msgspec
+
+
+class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """The Zenoh session of one process.
+
+    Defaults suit a fleet on one machine: peer mode, listening on a free loopback port,
+    multicast scouting off (peers find each other by connecting to ``connect`` and by
+    gossip), and a 1 s lease so a frozen process is noticed in about a second.
+    """
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    gossip: bool = True
+    lease_ms: Annotated[int, msgspec.Meta(ge=100, le=600_000)] = 1000
+    keep_alive: Annotated[int, msgspec.Meta(ge=1, le=100)] = 4
+    """Keep-alive messages per lease."""
+    faults: bool = True
+    """Apply the fleet's transport fault directives (off only to measure the layer's cost)."""
+
+    def zenoh_settings(self) -> dict[str, str]:
+        """The Zenoh configuration keys this sets, as JSON5 values."""
+        return {
+            "mode": json.dumps(self.mode),
+            "listen/endpoints": json.dumps(list(self.listen)),
+            "connect/endpoints": json.dumps(list(self.connect)),
+            "scouting/multicast/enabled": json.dumps(self.multicast_scouting),
+            "scouting/gossip/enabled": json.dumps(self.gossip),
+            "transport/link/tx/lease": str(self.lease_ms),
+            "transport/link/tx/keep_alive": str(self.keep_alive),
+        }
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A ``tcp/<host>:<port>`` endpoint on a port that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port = s.getsockname()[1]
+    return f"tcp/{host}:{port}"

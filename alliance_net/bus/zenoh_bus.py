@@ -1,0 +1,108 @@
+"""The bus over a real Zenoh session.
+
+Zenoh's callbacks run on Zenoh's threads; here they only copy the sample's key, payload
+and attachment (the sender id) onto the owner's queue, and never call Zenoh. A session
+belongs to the process that opened it: used after a fork it refuses, since Zenoh
+sessions do not survive one (start children with spawn or as fresh interpreters).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from typing import Any
+
+import zenoh
+
+from alliance_net.bus.base import Bus, BusClosed, Member
+from alliance_net.bus.config import BusConfig
+from alliance_net.keys import Keys
+
+
+def open_session(config: BusConfig) -> zenoh.Session:
+    zc = zenoh.Config()
+    for key, value in config.zenoh_settings().items():
+        zc.insert_json5(key, value)
+    return zenoh.open(zc)
+
+
+class ZenohBus(Bus):
+    def __init__(self, keys: Keys, member: Member, config: BusConfig | None = None) -> None:
+        self.config = config or BusConfig()
+        self._pid = os.getpid()
+        self._session = open_session(self.config)
+        self._publishers: dict[str, Any] = {}
+        self._handles: list[Any] = []
+        super().__init__(keys, member, faults=self.config.faults)
+
+    @property
+    def session(self) -> zenoh.Session:
+        self._check_process()
+        return self._session
+
+    def _check_process(self) -> None:
+        if os.getpid() != self._pid:
+            raise BusClosed(
+                "this Zenoh session was opened in another process (sessions do not survive"
+                " a fork; open a new bus in the child)"
+            )
+
+    def _put(self, key: str, payload: bytes, sender: bytes) -> None:
+        self._check_process()
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publishers[key] = self._session.declare_publisher(key)
+        pub.put(payload, attachment=sender)
+
+    def _declare_subscriber(self, key_expr: str, sub_id: int) -> object:
+        self._check_process()
+        deliver = self._deliver_raw
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            attachment = sample.attachment
+            deliver(
+                sub_id,
+                str(sample.key_expr),
+                sample.payload.to_bytes(),
+                None if attachment is None else attachment.to_bytes(),
+            )
+
+        handle = self._session.declare_subscriber(key_expr, on_sample)
+        self._handles.append(handle)
+        return handle
+
+    def _undeclare(self, handle: object) -> None:
+        self._check_process()
+        handle.undeclare()  # type: ignore[attr-defined]
+        if handle in self._handles:
+            self._handles.remove(handle)
+
+    def _declare_token(self, key: str) -> object:
+        self._check_process()
+        token = self._session.liveliness().declare_token(key)
+        self._handles.append(token)
+        return token
+
+    def _watch_liveliness(self, key_expr: str) -> object:
+        self._check_process()
+        member = self._deliver_member
+
+        def on_change(sample: zenoh.Sample) -> None:
+            member(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        handle = self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
+        self._handles.append(handle)
+        return handle
+
+    def _close_transport(self) -> None:
+        if os.getpid() != self._pid:
+            return  # a forked child must not touch its parent's session
+        for h in reversed(self._handles):
+            with contextlib.suppress(zenoh.ZError):
+                h.undeclare()
+        for p in self._publishers.values():
+            with contextlib.suppress(zenoh.ZError):
+                p.undeclare()
+        self._handles.clear()
+        self._publishers.clear()
+        self._session.close()  # type: ignore[no-untyped-call]

@@ -1,0 +1,152 @@
+"""Transport faults as each receiving process applies them (pure logic, no I/O).
+
+Every process of a fleet subscribes to the fleet's chaos key and feeds the directives it
+receives to its :class:`FaultInjector`; for every message it then receives, the injector
+says how many copies to deliver and after what delay (none: the message is lost).
+
+- ``drop``: lose a message with probability p, independently or in bursts (a Gilbert
+  chain whose long-run loss rate is still p, with ``burst`` the chance that a loss is
+  followed by another).
+- ``delay``: add ``delay`` ± ``jitter`` seconds.
+- ``duplicate``: with probability p deliver a second copy.
+- ``reorder``: with probability p hold a message back up to ``delay`` seconds, so later
+  ones overtake it.
+- ``partition``: members in different ``groups`` cannot hear each other.
+
+A directive lives ``lifetime`` seconds from its last receipt (the controller renews it by
+sending it again), so a fault whose controller died heals by itself. Applying the same
+directive twice changes nothing but its expiry; healing is idempotent; everything is
+counted. Randomness comes from a generator seeded by the directive's seed, the receiving
+member and the directive id, so a run with the same seed and arrival order replays.
+"""
+
+from __future__ import annotations
+
+import random
+import zlib
+from collections import Counter
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from alliance_net.keys import key_matches
+from alliance_net.messages import FaultDirective
+
+EXEMPT = "chaos/**"
+"""Keys no fault ever touches: the directives themselves, so a heal always gets through."""
+
+
+@dataclass
+class _Active:
+    directive: FaultDirective
+    expires: float
+    rng: random.Random
+    losing: bool = False  # burst state of a drop directive
+    groups: dict[str, int] = field(default_factory=dict)
+
+
+class FaultInjector:
+    """The faults in force at one receiving member, and their effect on each message."""
+
+    def __init__(self, me: str) -> None:
+        self.me = me
+        self._active: dict[str, _Active] = {}
+        self.counters: Counter[str] = Counter()
+
+    @property
+    def active(self) -> dict[str, FaultDirective]:
+        return {k: a.directive for k, a in self._active.items()}
+
+    def apply(self, directive: FaultDirective, now: float) -> bool:
+        """Put a directive in force (or renew it). True when it was not in force before."""
+        expires = now + directive.lifetime
+        current = self._active.get(directive.id)
+        if current is not None and current.directive == directive:
+            current.expires = expires
+            self.counters["renewed"] += 1
+            return False
+        seed = zlib.crc32(f"{directive.seed}/{self.me}/{directive.id}".encode())
+        groups = {m: i for i, g in enumerate(directive.groups) for m in g}
+        self._active[directive.id] = _Active(directive, expires, random.Random(seed), groups=groups)
+        self.counters["applied"] += 1
+        return current is None
+
+    def heal(self, ids: Iterable[str] = ()) -> list[str]:
+        """Undo the named faults (all when ``ids`` is empty); returns those undone."""
+        names = list(ids) or list(self._active)
+        healed = [n for n in names if self._active.pop(n, None) is not None]
+        self.counters["healed"] += len(healed)
+        return healed
+
+    def expire(self, now: float) -> list[str]:
+        """Heal every fault whose lifetime ran out."""
+        gone = [n for n, a in self._active.items() if now >= a.expires]
+        for n in gone:
+            del self._active[n]
+        self.counters["expired"] += len(gone)
+        return gone
+
+    def route(self, key: str, sender: str, now: float) -> tuple[float, ...]:
+        """Delays (s) of the copies of one received message; empty means it is lost.
+
+        ``key`` is relative to the fleet prefix; ``sender`` the member id that sent it.
+        """
+        if not self._active:
+            return (0.0,)
+        if self._active and any(now >= a.expires for a in self._active.values()):
+            self.expire(now)
+        if key_matches(EXEMPT, key):
+            return (0.0,)
+        copies = [0.0]
+        for a in self._active.values():
+            d = a.directive
+            scope = d.scope
+            if scope.senders and sender not in scope.senders:
+                continue
+            if scope.receivers and self.me not in scope.receivers:
+                continue
+            if not key_matches(scope.keys, key):
+                continue
+            copies = self._one(a, sender, copies)
+            if not copies:
+                return ()
+        if copies == [0.0]:
+            self.counters["passed"] += 1
+        return tuple(copies)
+
+    def _one(self, a: _Active, sender: str, copies: list[float]) -> list[float]:
+        d = a.directive
+        rng = a.rng
+        kind = d.kind
+        if kind == "partition":
+            mine, theirs = a.groups.get(self.me), a.groups.get(sender)
+            if mine is not None and theirs is not None and mine != theirs:
+                self.counters["partitioned"] += 1
+                return []
+            return copies
+        if kind == "drop":
+            p, burst = d.probability, d.burst
+            if burst > 0.0:
+                # Gilbert chain: P(loss | last lost) = burst; P(loss | last passed) = q,
+                # with q chosen so that the long-run loss rate is p.
+                q = min(1.0, p * (1.0 - burst) / (1.0 - p)) if p < 1.0 else 1.0
+                a.losing = rng.random() < (burst if a.losing else q)
+                lost = a.losing
+            else:
+                lost = rng.random() < p
+            if lost:
+                self.counters["dropped"] += 1
+                return []
+            return copies
+        if kind == "delay":
+            self.counters["delayed"] += 1
+            return [max(0.0, c + d.delay + rng.uniform(-d.jitter, d.jitter)) for c in copies]
+        if kind == "reorder":
+            if rng.random() < d.probability:
+                self.counters["reordered"] += 1
+                return [c + rng.uniform(0.0, d.delay) for c in copies]
+            return copies
+        # duplicate
+        if rng.random() < d.probability:
+            self.counters["duplicated"] += 1
+            return [*copies, *copies]
+        return copies

@@ -1,0 +1,198 @@
+"""The wire protocol: every message any process sends, as frozen, tagged msgspec Structs.
+
+Each message carries ``v``, the schema version. Rules for evolving the schema: new fields
+get defaults, existing fields never change type, and a message with another version is
+rejected by the decoder (counted and dropped, see :mod:`alliance_net.codec`).
+
+The ALLIANCE broadcast itself is :class:`Activity`: "robot r works on task t".
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+
+from alliance_net.core.trace import TickTrace
+
+SCHEMA_VERSION = 1
+
+Version = Annotated[int, msgspec.Meta(ge=SCHEMA_VERSION, le=SCHEMA_VERSION)]
+Id = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+Time = Annotated[float, msgspec.Meta(ge=0.0)]
+Scalar = str | int | float | bool
+
+
+class Message(msgspec.Struct, frozen=True, kw_only=True, tag_field="type"):
+    """Base of every wire message (``type`` names the kind on the wire)."""
+
+    v: Version = SCHEMA_VERSION
+
+
+class Activity(Message, tag="activity", frozen=True, kw_only=True):
+    """The ALLIANCE broadcast, sent at rate ρ while a behavior set is active."""
+
+    robot: Id
+    task: Id
+    behavior_set: Id
+    seq: int = 0
+    sim_time: Time = 0.0
+    since: Time = 0.0
+    """When the behavior set became active (for extension R4)."""
+
+
+class MissionEvent(Message, tag="event", frozen=True, kw_only=True):
+    """A mission-level message from a robot: "pushed at left", "baton ready at dock 2"."""
+
+    robot: Id
+    kind: Id
+    seq: int = 0
+    sim_time: Time = 0.0
+    data: dict[str, Scalar] = msgspec.field(default_factory=dict)
+
+
+class Pose(msgspec.Struct, frozen=True, array_like=True):
+    x: float
+    y: float
+    heading: float
+
+
+class SensorFrame(Message, tag="sense", frozen=True, kw_only=True):
+    """What one robot's sensors read at one world step."""
+
+    robot: Id
+    seq: int = 0
+    sim_time: Time = 0.0
+    pose: Pose | None = None
+    """Position from the positioning system (with its noise); None if it has none."""
+    ir: tuple[float, ...] = ()
+    """IR ranges in metres, one per ray, in the body type's order; inf means nothing seen."""
+    bump: tuple[bool, ...] = ()
+    beam: bool = False
+    """Gripper break-beam."""
+    gripper: Literal["open", "closed"] = "open"
+    zones: tuple[str, ...] = ()
+    """Zones the robot is inside (virtual sensors)."""
+    extra: dict[str, Scalar] = msgspec.field(default_factory=dict)
+
+
+class ActuatorCommand(Message, tag="cmd", frozen=True, kw_only=True):
+    """Wheel speeds (m/s) and gripper; the world stops a robot whose commands stop."""
+
+    robot: Id
+    seq: int = 0
+    sim_time: Time = 0.0
+    left: float = 0.0
+    right: float = 0.0
+    gripper: Literal["open", "close", "hold"] = "hold"
+    lift: float = 0.0
+
+
+class MotivationTrace(Message, tag="trace", frozen=True, kw_only=True):
+    """One decision tick of one robot, for the record and the plots."""
+
+    robot: Id
+    seq: int = 0
+    trace: TickTrace
+
+
+class Clock(Message, tag="clock", frozen=True, kw_only=True):
+    """Simulated time, published by the world server."""
+
+    sim_time: Time = 0.0
+    step: int = 0
+    time_scale: float = 1.0
+    """Sim seconds per wall second (0 when the world runs as fast as it can)."""
+
+
+class BodyState(msgspec.Struct, frozen=True, array_like=True):
+    id: str
+    kind: str
+    x: float
+    y: float
+    heading: float
+
+
+class WorldState(Message, tag="state", frozen=True, kw_only=True):
+    """A low-rate snapshot of every body and object, for viewers."""
+
+    sim_time: Time = 0.0
+    bodies: tuple[BodyState, ...] = ()
+
+
+class WorldTruth(Message, tag="truth", frozen=True, kw_only=True):
+    """Ground truth of task progress: for the record and the checks, never for robots."""
+
+    sim_time: Time = 0.0
+    progress: dict[str, float] = msgspec.field(default_factory=dict)
+    complete: bool = False
+
+
+FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition"]
+
+
+class Scope(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Which messages a fault touches: key pattern (relative to the fleet prefix, with
+    ``*`` for one chunk and ``**`` for any number), senders and receivers (member ids;
+    empty means all)."""
+
+    keys: str = "**"
+    senders: tuple[str, ...] = ()
+    receivers: tuple[str, ...] = ()
+
+
+class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
+    """A transport fault that every process applies to what it receives.
+
+    ``lifetime`` seconds (wall clock) after ``issued``, the fault heals by itself unless
+    the controller renews it by publishing the same ``id`` again.
+    """
+
+    id: Id
+    kind: FaultKind
+    scope: Scope = msgspec.field(default_factory=Scope)
+    probability: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    """drop / duplicate / reorder: chance per message."""
+    burst: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)] = 0.0
+    """drop: chance that a drop is followed by another (Gilbert model); 0 = independent."""
+    delay: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 0.0
+    """delay: mean added latency (s); reorder: how long a held message waits at most."""
+    jitter: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 0.0
+    groups: tuple[tuple[str, ...], ...] = ()
+    """partition: members in different groups cannot hear each other."""
+    seed: int = 0
+    issued: float = 0.0
+    lifetime: Annotated[float, msgspec.Meta(gt=0.0, le=86400.0)] = 10.0
+
+
+class HealDirective(Message, tag="heal", frozen=True, kw_only=True):
+    """Undo the named faults at once (all of them when ``ids`` is empty)."""
+
+    ids: tuple[str, ...] = ()
+
+
+class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
+    """A request to a host daemon: start, stop or signal a process of the fleet."""
+
+    request: Literal["start", "stop", "signal"] = "signal"
+    role: Id = "agent"
+    id: Id
+    signal: str = "SIGTERM"
+    args: tuple[str, ...] = ()
+
+
+ChaosMessage = FaultDirective | HealDirective
+
+ALL_TYPES: tuple[type[Message], ...] = (
+    Activity,
+    MissionEvent,
+    SensorFrame,
+    ActuatorCommand,
+    MotivationTrace,
+    Clock,
+    WorldState,
+    WorldTruth,
+    FaultDirective,
+    HealDirective,
+    ProcessControl,
+)
