@@ -36,6 +36,16 @@ def bench_decision() -> None:
     decision.run(echo=typer.echo)
 
 
+@bench_app.command("bus")
+def bench_bus(
+    repeats: int = typer.Option(3, min=1, help="alternating runs per mode (median reported)"),
+) -> None:
+    """Latency and throughput of the Zenoh bus between two processes, fault layer on and off."""
+    from alliance_net.bench import bus
+
+    bus.run(echo=typer.echo, repeats=repeats)
+
+
 @bench_app.command("learning")
 def bench_learning(
     seeds: int = typer.Option(20, min=1, help="independent teams"),

@@ -53,6 +53,11 @@ class FaultInjector:
         self.counters: Counter[str] = Counter()
 
     @property
+    def in_force(self) -> bool:
+        """Whether any fault is in force (a message can skip :meth:`route` when not)."""
+        return bool(self._active)
+
+    @property
     def active(self) -> dict[str, FaultDirective]:
         return {k: a.directive for k, a in self._active.items()}
 
@@ -92,7 +97,7 @@ class FaultInjector:
         """
         if not self._active:
             return (0.0,)
-        if self._active and any(now >= a.expires for a in self._active.values()):
+        if any(now >= a.expires for a in self._active.values()):
             self.expire(now)
         if key_matches(EXEMPT, key):
             return (0.0,)

@@ -226,10 +226,10 @@ class Bus(ABC):
     def _handle(self, item: _Item) -> int:
         if item[0] == "member":
             return self._member_event(item[2], item[1])
-        key, sender = item[2], item[4]
         injector = self.injector
-        if injector is None:
+        if injector is None or not injector.in_force:
             return self._deliver(item)
+        key, sender = item[2], item[4]
         try:
             rel = self.keys.relative(key)
         except ValueError:

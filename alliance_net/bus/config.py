@@ -25,6 +25,8 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     lease_ms: Annotated[int, msgspec.Meta(ge=100, le=600_000)] = 1000
     keep_alive: Annotated[int, msgspec.Meta(ge=1, le=100)] = 4
     """Keep-alive messages per lease."""
+    congestion: Literal["block", "drop"] = "block"
+    """When the transmit queue is full, wait (nothing is lost) or drop the message."""
     faults: bool = True
     """Apply the fleet's transport fault directives (off only to measure the layer's cost)."""
 

@@ -51,7 +51,13 @@ class ZenohBus(Bus):
         self._check_process()
         pub = self._publishers.get(key)
         if pub is None:
-            pub = self._publishers[key] = self._session.declare_publisher(key)
+            congestion = (
+                zenoh.CongestionControl.BLOCK
+                if self.config.congestion == "block"
+                else zenoh.CongestionControl.DROP
+            )
+            pub = self._session.declare_publisher(key, congestion_control=congestion)
+            self._publishers[key] = pub
         pub.put(payload, attachment=sender)
 
     def _declare_subscriber(self, key_expr: str, sub_id: int) -> object:

@@ -1,0 +1,186 @@
+"""Latency and throughput of the Zenoh bus between two processes on loopback.
+
+The sender (this process) publishes :class:`Activity` messages of about 100 bytes whose
+``sim_time`` carries the send instant on the machine's monotonic clock (shared by all
+processes), so the receiver measures one-way latency directly. Latency is measured at
+a paced 1,000 messages/s; throughput with the sender publishing as fast as it can, from
+the first message the receiver sees to the last. Each is done with the fault layer on
+(no fault active: every message passes through the injector) and off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.codec import encode
+from alliance_net.keys import Keys
+from alliance_net.messages import Activity
+
+LATENCY_MESSAGES = 3000
+THROUGHPUT_MESSAGES = 100_000
+
+
+def _message(seq: int, sent: float) -> Activity:
+    return Activity(
+        robot="r1", task="push-left", behavior_set="push-left", seq=seq, sim_time=sent, since=1.0
+    )
+
+
+def receiver(fleet: str, listen: str, faults: bool, expect: int) -> dict[str, Any]:
+    keys = Keys(fleet)
+    bus = ZenohBus(keys, Member("bench", "rx"), BusConfig(listen=(listen,), faults=faults))
+    latencies: list[float] = []
+    first = last = 0.0
+    count = 0
+
+    def on_activity(_key: str, m: Activity, _sender: str) -> None:
+        nonlocal first, last, count
+        now = time.monotonic()
+        if m.seq < 0:  # a probe while the sender waits for the route
+            return
+        if count == 0:
+            first = now
+        last = now
+        count += 1
+        latencies.append(now - m.sim_time)
+
+    bus.subscribe(keys.activity("r1"), Activity, on_activity)
+    bus.declare_alive()
+    print(json.dumps({"ready": True}), flush=True)
+    deadline = time.monotonic() + 120.0
+    while count < expect and time.monotonic() < deadline:
+        bus.dispatch(0.05)
+        if count and time.monotonic() - last > 5.0:
+            break  # the sender is done; some were lost
+    bus.close()
+    return {"count": count, "latencies": latencies, "span": last - first}
+
+
+def _sender(fleet: str, connect: str, faults: bool) -> ZenohBus:
+    keys = Keys(fleet)
+    bus = ZenohBus(keys, Member("bench", "tx"), BusConfig(connect=(connect,), faults=faults))
+    bus.watch_members()
+    deadline = time.monotonic() + 30.0
+    while ("bench", "rx") not in bus.members():
+        if time.monotonic() > deadline:
+            raise RuntimeError("the receiver never appeared")
+        bus.dispatch(0.05)
+    # one probe route warm-up: the receiver ignores negative sequence numbers
+    for _ in range(50):
+        bus.publish(keys.activity("r1"), _message(-1, time.monotonic()))
+    time.sleep(0.2)
+    return bus
+
+
+def _spawn_receiver(fleet: str, listen: str, faults: bool, expect: int) -> subprocess.Popen[str]:
+    args = [sys.executable, "-m", "alliance_net.bench.bus", "--receiver", "--fleet", fleet]
+    args += ["--listen", listen, "--expect", str(expect)]
+    args += [] if faults else ["--no-faults"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line or not json.loads(line).get("ready"):
+        proc.kill()
+        raise RuntimeError("the receiver did not start")
+    return proc
+
+
+def _finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
+    out, _ = proc.communicate(timeout=180)
+    result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    return result
+
+
+def measure(faults: bool) -> dict[str, float]:
+    # latency, paced
+    fleet = f"bench-{uuid.uuid4().hex[:8]}"
+    endpoint = free_tcp_endpoint()
+    proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES)
+    bus = _sender(fleet, endpoint, faults)
+    key = bus.keys.activity("r1")
+    period = 0.001
+    next_at = time.monotonic()
+    for seq in range(LATENCY_MESSAGES):
+        while time.monotonic() < next_at:
+            pass
+        bus.publish(key, _message(seq, time.monotonic()))
+        next_at += period
+    lat = _finish(proc)
+    bus.close()
+    # throughput, flat out
+    fleet = f"bench-{uuid.uuid4().hex[:8]}"
+    endpoint = free_tcp_endpoint()
+    proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES)
+    bus = _sender(fleet, endpoint, faults)
+    key = bus.keys.activity("r1")
+    for seq in range(THROUGHPUT_MESSAGES):
+        bus.publish(key, _message(seq, time.monotonic()))
+    thr = _finish(proc)
+    bus.close()
+    ls = sorted(lat["latencies"])
+    return {
+        "median_us": 1e6 * statistics.median(ls),
+        "p99_us": 1e6 * ls[int(0.99 * (len(ls) - 1))],
+        "lat_count": lat["count"],
+        "rate": thr["count"] / thr["span"] if thr["span"] > 0 else 0.0,
+        "thr_count": thr["count"],
+    }
+
+
+def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
+    size = len(encode(_message(LATENCY_MESSAGES, time.monotonic())))
+    echo(f"bus: two processes on loopback, Zenoh peer to peer, {size}-byte activity messages")
+    echo(f"  (median of {repeats} alternating runs per mode; the two processes share the cores)")
+    runs: dict[bool, list[dict[str, float]]] = {False: [], True: []}
+    for _ in range(repeats):
+        for faults in (False, True):
+            runs[faults].append(measure(faults))
+    results = {}
+    for faults in (False, True):
+        r = {k: statistics.median(x[k] for x in runs[faults]) for k in runs[faults][0]}
+        results[faults] = r
+        label = "fault layer on " if faults else "fault layer off"
+        echo(
+            f"  {label}: latency median {r['median_us']:7.1f} us  p99 {r['p99_us']:7.1f} us"
+            f"  ({int(r['lat_count'])}/{LATENCY_MESSAGES} at 1 kHz);"
+            f"  throughput {r['rate']:9.0f} msg/s ({int(r['thr_count'])}/{THROUGHPUT_MESSAGES})"
+        )
+    on, off = results[True], results[False]
+    echo(
+        f"  fault layer overhead: latency {100 * (on['median_us'] / off['median_us'] - 1):+.1f} %,"
+        f" throughput {100 * (1 - on['rate'] / off['rate']):+.1f} % lower"
+    )
+    echo(f"bus latency median: {on['median_us']:.1f} us")
+    return float(on["median_us"])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--receiver", action="store_true")
+    p.add_argument("--fleet")
+    p.add_argument("--listen")
+    p.add_argument("--expect", type=int, default=0)
+    p.add_argument("--no-faults", action="store_true")
+    ns = p.parse_args()
+    if ns.receiver:
+        result = receiver(ns.fleet, ns.listen, not ns.no_faults, ns.expect)
+        sys.stdout.write(msgspec.json.encode(result).decode() + "\n")
+    else:
+        run()
+
+
+if __name__ == "__main__":
+    main()

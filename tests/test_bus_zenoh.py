@@ -1,0 +1,102 @@
+"""Zenoh-specific guarantees: fleet isolation, closing, fork safety, configuration."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import time
+
+import pytest
+
+from alliance_net.bus.base import BusClosed, Member
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.keys import Keys
+from alliance_net.messages import Activity
+from alliance_net.testing.peer import wait_for
+from tests.bus_fabric import ZenohFabric
+
+
+def test_two_concurrent_fleets_never_hear_each_other() -> None:
+    fleets = [ZenohFabric(), ZenohFabric()]
+    try:
+        peers = [(f, f.peer("r1"), f.peer("r2")) for f in fleets]
+        for _f, _a, b in peers:
+            b.call(op="subscribe", expr="alliance/**", type="Activity")  # everything it can hear
+        msg = {"robot": "r1", "task": "t", "behavior_set": "t", "seq": 0, "sim_time": 0.0}
+        for f, a, b in peers:
+
+            def heard(f: ZenohFabric = f, a: object = a, b: object = b) -> bool:
+                a.call(op="publish", key=f.keys.activity("r1"), type="Activity", msg=msg)  # type: ignore[attr-defined]
+                return bool(b.call(op="received"))  # type: ignore[attr-defined]
+
+            assert wait_for(heard, 20.0, interval=0.05)
+        # both fleets flow; now each sends a burst and checks it hears only its own prefix
+        for f, a, _b in peers:
+            a.call(op="publish", key=f.keys.activity("r1"), type="Activity", msg=msg, count=50)
+        for _f, _a, b in peers:
+            assert wait_for(lambda b=b: len(b.call(op="received")) >= 50, 20.0)
+        for f, _a, b in peers:
+            keys = {m["key"] for m in b.call(op="received")}
+            assert keys == {f.keys.activity("r1")}
+        assert fleets[0].keys.prefix != fleets[1].keys.prefix
+        assert fleets[0].seed != fleets[1].seed
+    finally:
+        for f in fleets:
+            f.close()
+
+
+def test_config_defaults_keep_multicast_off_and_a_short_lease() -> None:
+    settings = BusConfig().zenoh_settings()
+    assert settings["scouting/multicast/enabled"] == "false"
+    assert settings["transport/link/tx/lease"] == "1000"
+    assert json.loads(settings["listen/endpoints"]) == ["tcp/127.0.0.1:0"]
+
+
+def test_close_is_idempotent_and_publishing_after_it_fails_clearly() -> None:
+    bus = ZenohBus(Keys("solo"), Member("agent", "r1"), BusConfig(listen=(free_tcp_endpoint(),)))
+    bus.declare_alive()
+    bus.subscribe(bus.keys.activity("r1"), Activity, lambda *_: None)
+    t0 = time.monotonic()
+    bus.close()
+    bus.close()
+    assert time.monotonic() - t0 < 10.0
+    with pytest.raises(BusClosed):
+        bus.publish(bus.keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t"))
+    with pytest.raises(BusClosed):
+        bus.dispatch(0.0)
+
+
+def _use_inherited_bus(bus: ZenohBus, out: multiprocessing.queues.SimpleQueue[str]) -> None:
+    try:
+        bus.publish(bus.keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t"))
+        out.put("published")
+    except BusClosed as exc:
+        out.put(f"refused: {exc}")
+    bus.close()  # must not touch the parent's session
+    out.put("closed")
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_session_is_not_used_across_a_fork() -> None:
+    bus = ZenohBus(Keys("forked"), Member("agent", "r1"), BusConfig(listen=(free_tcp_endpoint(),)))
+    try:
+        ctx = multiprocessing.get_context("fork")
+        out: multiprocessing.queues.SimpleQueue[str] = ctx.SimpleQueue()
+        child = ctx.Process(target=_use_inherited_bus, args=(bus, out))
+        child.start()
+        child.join(30)
+        assert child.exitcode == 0
+        first, second = out.get(), out.get()
+        assert first.startswith("refused: this Zenoh session was opened in another process")
+        assert second == "closed"
+        # the parent's session still works
+        got: list[int] = []
+        bus.subscribe(bus.keys.activity("r1"), Activity, lambda _k, m, _s: got.append(m.seq))
+        bus.publish(
+            bus.keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t", seq=5)
+        )
+        assert wait_for(lambda: (bus.dispatch(0.01), got == [5])[1], 10.0)
+    finally:
+        bus.close()

@@ -1,0 +1,167 @@
+"""Wire messages: round trips, versioning, and a fuzzed decoder that never raises."""
+
+from __future__ import annotations
+
+import random
+import zlib
+
+import msgspec
+import pytest
+
+from alliance_net.codec import MAX_PAYLOAD, Decoder, encode
+from alliance_net.core.trace import EndReason, RateKind, SetTrace, TickTrace
+from alliance_net.messages import (
+    ALL_TYPES,
+    Activity,
+    ActuatorCommand,
+    BodyState,
+    Clock,
+    FaultDirective,
+    HealDirective,
+    Message,
+    MissionEvent,
+    MotivationTrace,
+    Pose,
+    ProcessControl,
+    Scope,
+    SensorFrame,
+    WorldState,
+    WorldTruth,
+)
+
+TRACE = TickTrace(
+    robot="r1",
+    now=3.0,
+    dt=0.1,
+    theta=10.0,
+    active="push-left",
+    active_task="push-left",
+    activated=None,
+    deactivated="push-right",
+    end_reason=EndReason.ACQUIESCE_PSI,
+    sets=(
+        SetTrace(
+            name="push-left",
+            task="push-left",
+            motivation=10.5,
+            feedback=True,
+            suppressed=False,
+            rate=1.5,
+            rate_kind=RateKind.SLOW,
+            rate_from="r2",
+            qualifying=("r2",),
+            reset_by=(),
+            acquiescence=None,
+            active=True,
+            active_for=1.2,
+            need_cycle=4,
+            category=2,
+        ),
+    ),
+)
+
+SAMPLES: list[Message] = [
+    Activity(
+        robot="r1", task="push-left", behavior_set="push-left", seq=7, sim_time=12.5, since=11.0
+    ),
+    MissionEvent(robot="r1", kind="pushed", seq=2, sim_time=3.0, data={"end": "left", "n": 3}),
+    SensorFrame(
+        robot="r1",
+        seq=9,
+        sim_time=4.0,
+        pose=Pose(1.0, 2.0, 0.5),
+        ir=(0.3, float("inf")),
+        bump=(False, True),
+        beam=True,
+        gripper="closed",
+        zones=("goal",),
+    ),
+    ActuatorCommand(robot="r1", seq=1, sim_time=4.0, left=0.2, right=-0.1, gripper="close"),
+    MotivationTrace(robot="r1", seq=3, trace=TRACE),
+    Clock(sim_time=5.0, step=50, time_scale=2.0),
+    WorldState(sim_time=1.0, bodies=(BodyState("box", "box", 0.0, 1.0, 0.1),)),
+    WorldTruth(sim_time=1.0, progress={"box_x": 0.4}, complete=False),
+    FaultDirective(id="loss", kind="drop", scope=Scope(keys="robot/*/activity"), probability=0.3),
+    HealDirective(ids=("loss",)),
+    ProcessControl(request="signal", role="agent", id="r1", signal="SIGSTOP"),
+]
+
+
+def test_every_message_type_has_a_sample() -> None:
+    assert {type(m) for m in SAMPLES} == set(ALL_TYPES)
+
+
+@pytest.mark.parametrize("message", SAMPLES, ids=lambda m: type(m).__name__)
+def test_round_trip(message: Message) -> None:
+    decoder = Decoder(type(message))
+    assert decoder.decode(encode(message)) == message
+    assert decoder.dropped_total == 0
+
+
+def test_a_message_of_another_kind_is_rejected_and_counted() -> None:
+    decoder = Decoder(Activity)
+    assert decoder.decode(encode(Clock(sim_time=1.0))) is None
+    assert decoder.dropped["invalid"] == 1
+
+
+def test_another_schema_version_is_rejected() -> None:
+    raw = msgspec.msgpack.decode(encode(SAMPLES[0]))
+    raw["v"] = 2
+    decoder = Decoder(Activity)
+    assert decoder.decode(msgspec.msgpack.encode(raw)) is None
+    assert decoder.dropped["invalid"] == 1
+
+
+def test_new_fields_from_a_newer_sender_are_ignored() -> None:
+    raw = msgspec.msgpack.decode(encode(SAMPLES[0]))
+    raw["battery"] = 0.7
+    assert Decoder(Activity).decode(msgspec.msgpack.encode(raw)) == SAMPLES[0]
+
+
+def test_oversize_payloads_are_dropped_unread() -> None:
+    decoder = Decoder(Activity, max_size=64)
+    assert decoder.decode(b"\x00" * 65) is None
+    assert decoder.dropped["oversize"] == 1
+    assert Decoder(Activity).max_size == MAX_PAYLOAD
+
+
+def mutations(rng: random.Random, good: bytes) -> bytes:
+    choice = rng.randrange(6)
+    data = bytearray(good)
+    if choice == 0:  # random bytes
+        return rng.randbytes(rng.randrange(0, 200))
+    if choice == 1:  # truncated
+        return bytes(data[: rng.randrange(0, len(data))])
+    if choice == 2:  # flipped bytes
+        for _ in range(rng.randrange(1, 6)):
+            i = rng.randrange(len(data))
+            data[i] = rng.randrange(256)
+        return bytes(data)
+    if choice == 3:  # inserted bytes
+        i = rng.randrange(len(data) + 1)
+        return bytes(data[:i]) + rng.randbytes(rng.randrange(1, 9)) + bytes(data[i:])
+    if choice == 4:  # a valid msgpack value of the wrong shape
+        value = rng.choice([None, 1, -5, 3.5, "x", [1, 2], {"type": "activity"}, {"v": "1"}])
+        return msgspec.msgpack.encode(value)
+    # right keys, wrong value types
+    raw = msgspec.msgpack.decode(good)
+    key = rng.choice(sorted(raw))
+    raw[key] = rng.choice(
+        [None, "text", -1, [1], {"a": 1}, 2**64 - 1 if rng.random() < 0.5 else 1e308]
+    )
+    return msgspec.msgpack.encode(raw)
+
+
+@pytest.mark.parametrize("message", SAMPLES, ids=lambda m: type(m).__name__)
+def test_fuzzed_payloads_never_raise(message: Message) -> None:
+    rng = random.Random(zlib.crc32(type(message).__name__.encode()))
+    decoder = Decoder(type(message))
+    good = encode(message)
+    accepted = 0
+    for _ in range(10_000):
+        out = decoder.decode(mutations(rng, good))
+        if out is not None:
+            assert isinstance(out, type(message))
+            accepted += 1
+    assert decoder.dropped_total + accepted == 10_000
+    assert decoder.dropped_total > 5_000  # most mutations are caught, none raised
