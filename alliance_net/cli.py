@@ -28,6 +28,53 @@ def demo(
     raise typer.Exit(0 if ok else 1)
 
 
+def _bus_config(listen: list[str], connect: list[str], lease_ms: int) -> object:
+    from alliance_net.bus.config import BusConfig
+
+    return BusConfig(
+        listen=tuple(listen) or ("tcp/127.0.0.1:0",), connect=tuple(connect), lease_ms=lease_ms
+    )
+
+
+@app.command()
+def world(
+    world_file: str = typer.Argument("box_pushing", help="a world file, or a shipped world's name"),
+    fleet: str = typer.Option("default", help="fleet name (the key prefix is alliance/<fleet>)"),
+    listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
+    connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    lease_ms: int = typer.Option(1000, help="Zenoh lease: how soon a frozen peer is noticed"),
+    time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
+    seed: int | None = typer.Option(None, help="noise seed (default: the world file's)"),
+    duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
+) -> None:
+    """Run the world server process of a fleet."""
+    import logging
+
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.config import BusConfig
+    from alliance_net.bus.zenoh_bus import ZenohBus
+    from alliance_net.errors import ConfigError
+    from alliance_net.keys import Keys
+    from world_server.server import WorldServer
+    from world_server.spec import find_world
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s world %(message)s")
+    try:
+        spec = find_world(world_file)
+    except ConfigError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    config = _bus_config(listen, connect, lease_ms)
+    assert isinstance(config, BusConfig)
+    bus = ZenohBus(Keys(fleet), Member("world", "world"), config)
+    try:
+        server = WorldServer(spec, bus, time_scale=time_scale, seed=seed)
+        server.install_signal_handlers()
+        server.run(duration)
+    finally:
+        bus.close()
+
+
 @bench_app.command("decision")
 def bench_decision() -> None:
     """Cost of one decision tick per robot, for several fleet sizes."""
@@ -44,6 +91,19 @@ def bench_bus(
     from alliance_net.bench import bus
 
     bus.run(echo=typer.echo, repeats=repeats)
+
+
+@bench_app.command("world")
+def bench_world(
+    robots: int = typer.Option(100, min=1, help="robots in the world"),
+    sim_seconds: float | None = typer.Option(
+        None, help="sim seconds to run (default 20, 5 over 100 robots)"
+    ),
+) -> None:
+    """Physics steps per second and real-time factor of the world with N robots."""
+    from alliance_net.bench import world
+
+    world.run(robots, sim_seconds, echo=typer.echo)
 
 
 @bench_app.command("learning")

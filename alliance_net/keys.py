@@ -81,6 +81,14 @@ class Keys:
     def chaos(self) -> str:
         return self.key("chaos/transport")
 
+    @property
+    def chaos_world(self) -> str:
+        return self.key("chaos/world")
+
+    @property
+    def world_events(self) -> str:
+        return self.key("world/events")
+
     def host_ctl(self, host: str) -> str:
         return self.key(f"host/{check_chunk(host, 'host name')}/ctl")
 

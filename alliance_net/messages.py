@@ -181,6 +181,49 @@ class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
     args: tuple[str, ...] = ()
 
 
+WorldFaultKind = Literal["sensor_off", "sensor_noise", "weaken", "hold", "remove_body", "add_body"]
+
+
+class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
+    """A fault the world server applies to the physical world.
+
+    - ``sensor_off``: ``robot``'s ``sensor`` reads nothing (``ir:side`` names all side IRs,
+      ``ir:front:left`` one ray, or ``bump``, ``beam``, ``pose``);
+    - ``sensor_noise``: adds ``amount`` (relative for IRs, metres for ``pose``) of noise;
+    - ``weaken``: the robot's drive keeps ``amount`` (0..1) of its speed and force;
+    - ``hold``: the robot cannot move (interference);
+    - ``remove_body``: the body ``robot`` leaves the world;
+    - ``add_body``: a body ``robot`` of ``body_type`` appears at ``position``/``heading``
+      (a spare robot of the world file when ``body_type`` is empty).
+    """
+
+    id: Id
+    kind: WorldFaultKind
+    robot: Id
+    sensor: str = ""
+    amount: float = 0.0
+    body_type: str = ""
+    position: tuple[float, float] | None = None
+    heading: float = 0.0
+
+
+class WorldHeal(Message, tag="world_heal", frozen=True, kw_only=True):
+    """Undo the named world faults (all when ``ids`` is empty)."""
+
+    ids: tuple[str, ...] = ()
+
+
+class WorldEvent(Message, tag="world_event", frozen=True, kw_only=True):
+    """The world server's record of a fault applied, healed or rejected."""
+
+    sim_time: Time = 0.0
+    event: Literal["applied", "healed", "rejected"]
+    fault: Id
+    kind: str
+    robot: str = ""
+    detail: str = ""
+
+
 ChaosMessage = FaultDirective | HealDirective
 
 ALL_TYPES: tuple[type[Message], ...] = (
@@ -195,4 +238,7 @@ ALL_TYPES: tuple[type[Message], ...] = (
     FaultDirective,
     HealDirective,
     ProcessControl,
+    WorldFault,
+    WorldHeal,
+    WorldEvent,
 )

@@ -25,6 +25,9 @@ from alliance_net.messages import (
     ProcessControl,
     Scope,
     SensorFrame,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
     WorldState,
     WorldTruth,
 )
@@ -84,6 +87,9 @@ SAMPLES: list[Message] = [
     FaultDirective(id="loss", kind="drop", scope=Scope(keys="robot/*/activity"), probability=0.3),
     HealDirective(ids=("loss",)),
     ProcessControl(request="signal", role="agent", id="r1", signal="SIGSTOP"),
+    WorldFault(id="blue-ir", kind="sensor_off", robot="BLUE", sensor="ir:side"),
+    WorldHeal(ids=("blue-ir",)),
+    WorldEvent(sim_time=3.0, event="applied", fault="blue-ir", kind="sensor_off", robot="BLUE"),
 ]
 
 

@@ -1,0 +1,159 @@
+"""The world server as a real process, driven by a client over Zenoh."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+
+import pytest
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.keys import Keys
+from alliance_net.messages import (
+    ActuatorCommand,
+    Clock,
+    SensorFrame,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
+    WorldTruth,
+)
+from alliance_net.testing.peer import wait_for
+
+
+@pytest.fixture
+def server() -> Iterator[tuple[subprocess.Popen[str], Keys, str]]:
+    keys = Keys(f"world-{uuid.uuid4().hex[:8]}")
+    endpoint = free_tcp_endpoint()
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "alliance_net",
+            "world",
+            "box_pushing",
+            "--fleet",
+            keys.fleet,
+            "--listen",
+            endpoint,
+            "--time-scale",
+            "2",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        yield proc, keys, endpoint
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=30)
+        assert proc.stderr is not None
+        proc.stderr.close()
+
+
+def test_a_client_gets_its_frames_commands_its_body_and_sees_it_move(
+    server: tuple[subprocess.Popen[str], Keys, str],
+) -> None:
+    proc, keys, endpoint = server
+    bus = ZenohBus(keys, Member("agent", "r2-left"), BusConfig(connect=(endpoint,)))
+    try:
+        frames: list[SensorFrame] = []
+        others: list[str] = []
+        clocks: list[float] = []
+        truths: list[WorldTruth] = []
+        bus.subscribe(keys.sense("r2-left"), SensorFrame, lambda _k, f, _s: frames.append(f))
+        bus.subscribe(
+            keys.key("world/*/sense"), SensorFrame, lambda _k, f, _s: others.append(f.robot)
+        )
+        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: clocks.append(c.sim_time))
+        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: truths.append(t))
+        assert wait_for(lambda: (bus.dispatch(0.05), len(frames) >= 3)[1], 30.0)
+        assert all(f.robot == "r2-left" for f in frames)
+        assert {"r2-left", "r2-right"} <= set(others)
+        start = frames[-1].pose
+        assert start is not None
+        # drive away from the box (backwards) for 2 sim seconds, answering each frame
+        t_end = frames[-1].sim_time + 2.0
+
+        def drive() -> bool:
+            bus.dispatch(0.05)
+            f = frames[-1]
+            bus.publish(
+                keys.cmd("r2-left"),
+                ActuatorCommand(robot="r2-left", seq=f.seq, left=-0.2, right=-0.2),
+            )
+            return f.sim_time >= t_end
+
+        assert wait_for(drive, 30.0, interval=0.0)
+        end = frames[-1].pose
+        assert end is not None
+        assert start.x - end.x == pytest.approx(0.4, abs=0.12)  # 0.2 m/s for 2 s, noisy pose
+        assert clocks == sorted(clocks) and clocks[-1] > 1.0
+        assert truths and "box.displacement" in truths[-1].progress
+    finally:
+        bus.close()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 0
+
+
+def test_world_faults_over_the_bus_are_applied_healed_and_recorded(
+    server: tuple[subprocess.Popen[str], Keys, str],
+) -> None:
+    _proc, keys, endpoint = server
+    bus = ZenohBus(keys, Member("chaos", "chaos"), BusConfig(connect=(endpoint,)))
+    try:
+        events: list[WorldEvent] = []
+        frames: list[SensorFrame] = []
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: events.append(e))
+        bus.subscribe(keys.sense("r2-left"), SensorFrame, lambda _k, f, _s: frames.append(f))
+        assert wait_for(lambda: (bus.dispatch(0.05), bool(frames))[1], 30.0)
+        bus.publish(
+            keys.chaos_world,
+            WorldFault(id="dead-ir", kind="sensor_off", robot="r2-left", sensor="ir"),
+        )
+        assert wait_for(lambda: (bus.dispatch(0.05), bool(events))[1], 30.0)
+        assert (events[0].event, events[0].fault) == ("applied", "dead-ir")
+        n = len(frames)
+        assert wait_for(lambda: (bus.dispatch(0.05), len(frames) > n + 2)[1], 30.0)
+        assert all(x == float("inf") for x in frames[-1].ir)
+        bus.publish(keys.chaos_world, WorldHeal(ids=("dead-ir",)))
+        assert wait_for(lambda: (bus.dispatch(0.05), len(events) >= 2)[1], 30.0)
+        assert (events[1].event, events[1].fault) == ("healed", "dead-ir")
+        bus.publish(keys.chaos_world, WorldFault(id="x", kind="hold", robot="nobody"))
+        assert wait_for(lambda: (bus.dispatch(0.05), len(events) >= 3)[1], 30.0)
+        assert events[2].event == "rejected"
+    finally:
+        bus.close()
+
+
+def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
+    from pathlib import Path
+
+    path = Path(str(tmp_path)) / "w.toml"
+    path.write_text('name = "w"\nrobots = []\n[arena]\nwidth = 0\nheight = 1\n')
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "alliance_net",
+            "world",
+            str(path),
+            "--fleet",
+            "bad",
+            "--duration",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert out.returncode == 2
+    assert f"{path}: arena.width: Expected `float` > 0.0" in out.stderr

@@ -1,0 +1,150 @@
+"""The world server process: steps the world and moves its data over the bus.
+
+Each physics step it takes the robots' latest commands, steps, publishes the sensor
+frames that are due (each robot only on its own key), and at lower rates the clock,
+a world-state snapshot and the ground truth. World faults arrive on the fleet's
+``chaos/world`` key; each one applied, healed or rejected is published as a
+:class:`~alliance_net.messages.WorldEvent`.
+
+Time: with ``time_scale`` k > 0 the world runs at k times real time; with k = 0 it runs
+as fast as the robots keep up (lockstep: after sending frames it waits, up to
+``lockstep_timeout`` wall seconds, until every robot that has commanded it has answered
+its latest frame, so a dead or frozen robot slows the world only by that timeout).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from types import FrameType
+
+from alliance_net.bus.base import Bus
+from alliance_net.messages import (
+    ActuatorCommand,
+    Clock,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
+)
+from world_server.spec import WorldSpec
+from world_server.world import World
+
+log = logging.getLogger(__name__)
+
+
+class WorldServer:
+    def __init__(
+        self,
+        spec: WorldSpec,
+        bus: Bus,
+        *,
+        time_scale: float = 1.0,
+        seed: int | None = None,
+        lockstep_timeout: float = 0.25,
+    ) -> None:
+        if time_scale < 0:
+            raise ValueError("time_scale must be >= 0 (0: as fast as the robots keep up)")
+        self.world = World(spec, seed)
+        self.bus = bus
+        self.time_scale = time_scale
+        self.lockstep_timeout = lockstep_timeout
+        self.stop_event = threading.Event()
+        self.events: list[WorldEvent] = []
+        self._last_frame: dict[str, int] = {}
+        self._commanders: dict[str, float] = {}  # robot → wall time of its last command
+        keys = bus.keys
+        bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
+        bus.subscribe(keys.chaos_world, WorldFault, self._on_fault)
+        bus.subscribe(keys.chaos_world, WorldHeal, self._on_heal)
+        bus.declare_alive()
+        self.completed_at: float | None = None
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _on_cmd(self, key: str, cmd: ActuatorCommand, sender: str) -> None:
+        if key != self.bus.keys.cmd(cmd.robot):
+            self.bus.counters["cmd_key_mismatch"] += 1
+            return
+        if self.world.command(cmd):
+            self._commanders[cmd.robot] = time.monotonic()
+
+    def _on_fault(self, _key: str, fault: WorldFault, _sender: str) -> None:
+        self._publish_event(self.world.apply_fault(fault))
+
+    def _on_heal(self, _key: str, heal: WorldHeal, _sender: str) -> None:
+        for ev in self.world.heal(heal.ids):
+            self._publish_event(ev)
+
+    def _publish_event(self, ev: WorldEvent) -> None:
+        self.events.append(ev)
+        log.info("world fault %s %s %s %s", ev.event, ev.fault, ev.kind, ev.detail)
+        self.bus.publish(self.bus.keys.world_events, ev)
+
+    # -- the loop -----------------------------------------------------------------------------
+
+    def run(self, duration: float | None = None, stop_when_complete: bool = False) -> None:
+        w = self.world
+        keys = self.bus.keys
+        p = w.spec.physics
+        next_clock = next_state = next_truth = 0.0
+        wall0 = time.monotonic()
+        sim0 = w.sim_time
+        while not self.stop_event.is_set():
+            if duration is not None and w.sim_time >= duration - 1e-9:
+                break
+            self.bus.dispatch(0.0)
+            w.step()
+            for frame in w.frames_due():
+                self.bus.publish(keys.sense(frame.robot), frame)
+                self._last_frame[frame.robot] = frame.seq
+            if w.sim_time + 1e-9 >= next_clock:
+                self.bus.publish(
+                    keys.clock, Clock(sim_time=w.sim_time, step=w.steps, time_scale=self.time_scale)
+                )
+                next_clock = w.sim_time + 1.0 / p.clock_rate
+            if w.sim_time + 1e-9 >= next_state:
+                self.bus.publish(keys.world_state, w.state())
+                next_state = w.sim_time + 1.0 / p.state_rate
+            if w.sim_time + 1e-9 >= next_truth:
+                truth = w.truth()
+                self.bus.publish(keys.world_truth, truth)
+                next_truth = w.sim_time + 1.0 / p.truth_rate
+                if truth.complete and self.completed_at is None:
+                    self.completed_at = w.sim_time
+                    log.info("mission complete at sim time %.2f", w.sim_time)
+                    if stop_when_complete:
+                        break
+            if self.time_scale > 0:
+                target = wall0 + (w.sim_time - sim0) / self.time_scale
+                while not self.stop_event.is_set():
+                    left = target - time.monotonic()
+                    if left <= 0:
+                        break
+                    self.bus.dispatch(min(left, 0.05))
+            else:
+                self._wait_for_robots()
+
+    def _wait_for_robots(self) -> None:
+        deadline = time.monotonic() + self.lockstep_timeout
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            waiting = [
+                r
+                for r, seq in self._last_frame.items()
+                if r in self.world.robots
+                and now - self._commanders.get(r, -1e9) < 2.0  # a robot that is commanding it
+                and self.world.robots[r].last_cmd_seq < seq
+            ]
+            if not waiting or now >= deadline:
+                return
+            self.bus.dispatch(min(0.01, deadline - now))
+
+    def install_signal_handlers(self) -> None:
+        def stop(signum: int, _frame: FrameType | None) -> None:
+            log.info("world server stopping on signal %d", signum)
+            self.stop_event.set()
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)

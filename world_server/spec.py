@@ -1,0 +1,271 @@
+"""The description of a mission's world, as a TOML file, decoded and validated.
+
+Lengths are metres, angles degrees, masses kilograms, forces newtons, rates hertz. A
+world names its arena, barriers (walls inside the arena, with openings), zones,
+objects, robots with their body types, and the objectives whose progress is the
+mission's ground truth. :func:`load_world` reports every problem as a
+:class:`~alliance_net.errors.ConfigError` naming the file, the field and what was
+expected.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import msgspec
+
+from alliance_net.errors import ConfigError
+from world_server.bodies import BUILTIN_BODY_TYPES, BodyType
+
+Positive = Annotated[float, msgspec.Meta(gt=0.0)]
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
+Name = Annotated[str, msgspec.Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.\-]+$")]
+Vec = tuple[float, float]
+
+
+class Strict(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    pass
+
+
+class Arena(Strict, frozen=True, forbid_unknown_fields=True):
+    width: Positive
+    height: Positive
+    wall: Positive = 0.05
+    """Thickness of the outer walls."""
+
+
+class Opening(Strict, frozen=True, forbid_unknown_fields=True):
+    at: NonNegative
+    """Distance of the opening's centre from the barrier's start."""
+    width: Positive
+
+
+class Barrier(Strict, frozen=True, forbid_unknown_fields=True):
+    start: Vec
+    end: Vec
+    thickness: Positive = 0.05
+    openings: list[Opening] = msgspec.field(default_factory=list)
+    name: str = ""
+
+
+class Zone(Strict, frozen=True, forbid_unknown_fields=True):
+    name: Name
+    kind: Literal["start", "goal", "entrance", "report", "bay", "dock", "area"]
+    center: Vec
+    size: Vec
+    """Width and height of the rectangle (axis-aligned)."""
+
+
+class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
+    name: Name
+    kind: Literal["box", "spill", "baton", "bin"]
+    position: Vec
+    size: Vec
+    """Length (along its heading) and width."""
+    heading: float = 0.0
+    mass: Positive = 1.0
+    friction: NonNegative = 0.5
+    """Floor friction coefficient μ."""
+    friction_points: Annotated[int, msgspec.Meta(ge=1, le=9)] = 1
+    """Where the floor holds it: 1 at the centre; 3 at both ends and the centre (a long
+    box then pivots about its far end when pushed at one end)."""
+    graspable: bool = False
+    static: bool = False
+
+
+class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
+    id: Name
+    body: Name
+    """A body type: built in (``R-2``, ``Genghis-II``, ``Nomad``) or in ``body_types``."""
+    position: Vec
+    heading: float = 0.0
+    disabled_sensors: list[str] = msgspec.field(default_factory=list)
+    """Sensors dead from the start, such as ``ir:side`` (all side IRs)."""
+    spare: bool = False
+    """Not placed at the start: a body the chaos controller can add later."""
+
+
+class Objective(Strict, frozen=True, forbid_unknown_fields=True):
+    kind: Literal["push_box", "deliver", "coverage"]
+    name: Name = "objective"
+    object: str = ""
+    """push_box: the box."""
+    direction: Vec = (1.0, 0.0)
+    distance: NonNegative = 0.0
+    """push_box: how far along ``direction`` the box must go."""
+    max_heading_error: NonNegative = 180.0
+    objects: str = ""
+    """deliver: the object kind (``spill``, ``baton``) or a name prefix."""
+    zone: str = ""
+    """deliver: where to; coverage: which zone (empty: the whole arena)."""
+    cell: Positive = 0.5
+    fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 1.0
+
+
+class Physics(Strict, frozen=True, forbid_unknown_fields=True):
+    step: Annotated[float, msgspec.Meta(gt=0.0, le=0.1)] = 0.02
+    gravity: Positive = 9.81
+    command_timeout: Positive = 0.5
+    """Sim seconds without a command after which a robot stops in place."""
+    clock_rate: Positive = 10.0
+    state_rate: Positive = 5.0
+    truth_rate: Positive = 2.0
+
+
+class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
+    name: Name
+    arena: Arena
+    robots: list[RobotSpec]
+    barriers: list[Barrier] = msgspec.field(default_factory=list)
+    zones: list[Zone] = msgspec.field(default_factory=list)
+    objects: list[WorldObject] = msgspec.field(default_factory=list)
+    objectives: list[Objective] = msgspec.field(default_factory=list)
+    body_types: dict[str, BodyType] = msgspec.field(default_factory=dict)
+    physics: Physics = msgspec.field(default_factory=Physics)
+    seed: int = 0
+
+    def body_type(self, name: str) -> BodyType:
+        return self.body_types.get(name) or BUILTIN_BODY_TYPES[name]
+
+    def robot(self, robot_id: str) -> RobotSpec:
+        for r in self.robots:
+            if r.id == robot_id:
+                return r
+        raise KeyError(robot_id)
+
+
+def world_from_data(data: dict[str, Any], source: str) -> WorldSpec:
+    try:
+        spec = msgspec.convert(data, WorldSpec)
+    except msgspec.ValidationError as exc:
+        field, expected = _split(str(exc))
+        raise ConfigError(source, field, expected) from None
+    _check(spec, source)
+    return spec
+
+
+def load_world(path: str | Path) -> WorldSpec:
+    """Read a world file; errors name the file, the field and what was expected."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(str(p), "$", "an existing world file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(p), "$", f"valid TOML ({exc})") from None
+    return world_from_data(data, str(p))
+
+
+def builtin_world(name: str) -> WorldSpec:
+    """A world shipped with the package, by name (``box_pushing``)."""
+    ref = resources.files("world_server").joinpath("worlds", f"{name}.toml")
+    if not ref.is_file():
+        shipped = sorted(
+            p.name.removesuffix(".toml")
+            for p in resources.files("world_server").joinpath("worlds").iterdir()
+            if p.name.endswith(".toml")
+        )
+        raise ConfigError(f"world {name!r}", "$", f"one of the shipped worlds {shipped}")
+    data = tomllib.loads(ref.read_text(encoding="utf-8"))
+    return world_from_data(data, f"world_server/worlds/{name}.toml")
+
+
+def find_world(name_or_path: str) -> WorldSpec:
+    """A path to a world file, or the name of a shipped world."""
+    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
+        return load_world(name_or_path)
+    return builtin_world(name_or_path)
+
+
+def _split(message: str) -> tuple[str, str]:
+    where = "$"
+    if " - at `" in message:
+        message, _, path = message.rpartition(" - at `")
+        where = path.rstrip("`")
+    for marker, expected in (
+        ("unknown field `", "no such field (check the spelling)"),
+        ("missing required field `", "a value (the field is required)"),
+    ):
+        if marker in message:
+            name = message.split(marker, 1)[1].split("`", 1)[0]
+            where = f"{where}.{name}"
+            message = expected
+    return (where[2:] if where.startswith("$.") else where), message
+
+
+def _check(w: WorldSpec, source: str) -> None:
+    def fail(field: str, expected: str) -> None:
+        raise ConfigError(source, field, expected)
+
+    def inside(p: Vec) -> bool:
+        return 0.0 <= p[0] <= w.arena.width and 0.0 <= p[1] <= w.arena.height
+
+    seen: set[str] = set()
+    for i, z in enumerate(w.zones):
+        if z.name in seen:
+            fail(f"zones[{i}].name", f"a unique name (duplicate {z.name!r})")
+        seen.add(z.name)
+        if z.size[0] <= 0 or z.size[1] <= 0:
+            fail(f"zones[{i}].size", "a positive width and height")
+    names: set[str] = set()
+    for i, o in enumerate(w.objects):
+        if o.name in names:
+            fail(f"objects[{i}].name", f"a unique name (duplicate {o.name!r})")
+        names.add(o.name)
+        if not inside(o.position):
+            fail(
+                f"objects[{i}].position",
+                f"a point inside the {w.arena.width} x {w.arena.height} arena",
+            )
+        if o.size[0] <= 0 or o.size[1] <= 0:
+            fail(f"objects[{i}].size", "a positive length and width")
+    for i, b in enumerate(w.barriers):
+        length = math.dist(b.start, b.end)
+        if length <= 0:
+            fail(f"barriers[{i}].end", "a point different from start")
+        for j, op in enumerate(b.openings):
+            if op.at + op.width / 2 > length or op.at - op.width / 2 < 0:
+                fail(
+                    f"barriers[{i}].openings[{j}]",
+                    f"an opening within the barrier's {length:.2f} m",
+                )
+    ids: set[str] = set()
+    for name, bt in w.body_types.items():
+        if name != bt.name:
+            fail(f"body_types.{name}.name", f"the table's own key {name!r}")
+    for i, r in enumerate(w.robots):
+        if r.id in ids:
+            fail(f"robots[{i}].id", f"a unique id (duplicate {r.id!r})")
+        ids.add(r.id)
+        if r.body not in w.body_types and r.body not in BUILTIN_BODY_TYPES:
+            known = sorted(set(BUILTIN_BODY_TYPES) | set(w.body_types))
+            fail(f"robots[{i}].body", f"one of the body types {known}, not {r.body!r}")
+        if not inside(r.position):
+            fail(
+                f"robots[{i}].position",
+                f"a point inside the {w.arena.width} x {w.arena.height} arena",
+            )
+        sensors = w.body_type(r.body).sensor_names()
+        for j, s in enumerate(r.disabled_sensors):
+            if not any(n == s or n.startswith(s + ":") for n in sensors):
+                fail(
+                    f"robots[{i}].disabled_sensors[{j}]", f"a sensor of {r.body} {sorted(sensors)}"
+                )
+    for i, ob in enumerate(w.objectives):
+        at = f"objectives[{i}]"
+        if ob.kind == "push_box":
+            if ob.object not in names:
+                fail(f"{at}.object", f"the name of one of the objects {sorted(names)}")
+            if math.hypot(*ob.direction) == 0:
+                fail(f"{at}.direction", "a non-zero vector")
+        if ob.kind == "deliver":
+            if ob.zone not in seen:
+                fail(f"{at}.zone", f"one of the zones {sorted(seen)}")
+            if not any(o.kind == ob.objects or o.name.startswith(ob.objects) for o in w.objects):
+                fail(f"{at}.objects", "an object kind or name prefix that matches some object")
+        if ob.kind == "coverage" and ob.zone and ob.zone not in seen:
+            fail(f"{at}.zone", f"one of the zones {sorted(seen)} (or empty for the arena)")
