@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import typer
+
+if TYPE_CHECKING:
+    from alliance_net.bus.config import BusConfig
 
 app = typer.Typer(
     help="ALLIANCE / L-ALLIANCE fault-tolerant multi-robot teams over Eclipse Zenoh.",
@@ -28,11 +34,16 @@ def demo(
     raise typer.Exit(0 if ok else 1)
 
 
-def _bus_config(listen: list[str], connect: list[str], lease_ms: int) -> object:
+def _bus_config(
+    listen: list[str], connect: list[str], lease_ms: int, faults: bool = True
+) -> BusConfig:
     from alliance_net.bus.config import BusConfig
 
     return BusConfig(
-        listen=tuple(listen) or ("tcp/127.0.0.1:0",), connect=tuple(connect), lease_ms=lease_ms
+        listen=tuple(listen) or ("tcp/127.0.0.1:0",),
+        connect=tuple(connect),
+        lease_ms=lease_ms,
+        faults=faults,
     )
 
 
@@ -51,12 +62,11 @@ def world(
     import logging
 
     from alliance_net.bus.base import Member
-    from alliance_net.bus.config import BusConfig
     from alliance_net.bus.zenoh_bus import ZenohBus
     from alliance_net.errors import ConfigError
     from alliance_net.keys import Keys
+    from alliance_net.worlds.spec import find_world
     from world_server.server import WorldServer
-    from world_server.spec import find_world
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s world %(message)s")
     try:
@@ -65,7 +75,6 @@ def world(
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     config = _bus_config(listen, connect, lease_ms)
-    assert isinstance(config, BusConfig)
     bus = ZenohBus(Keys(fleet), Member("world", "world"), config)
     try:
         server = WorldServer(spec, bus, time_scale=time_scale, seed=seed)
@@ -73,6 +82,162 @@ def world(
         server.run(duration)
     finally:
         bus.close()
+
+
+def _fail(exc: Exception) -> None:
+    typer.echo(f"error: {exc}", err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def agent(
+    mission: str = typer.Argument(
+        "box_pushing", help="a mission file, or a shipped mission's name"
+    ),
+    robot: str = typer.Option(..., help="this agent's robot id"),
+    fleet: str = typer.Option("default", help="fleet name"),
+    listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
+    connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    knowledge: Path | None = typer.Option(None, help="directory of learned L-ALLIANCE knowledge"),
+) -> None:
+    """Run one robot's agent process."""
+    import logging
+
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.zenoh_bus import ZenohBus
+    from alliance_net.errors import ConfigError
+    from alliance_net.keys import Keys
+    from robot_agent.agent import Agent
+    from robot_agent.mission import load_mission
+
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s agent {robot} %(message)s")
+    try:
+        m = load_mission(mission)
+        m.robot_params(robot)
+    except ConfigError as exc:
+        _fail(exc)
+    config = _bus_config(listen, connect, lease_ms)
+    bus = ZenohBus(Keys(fleet), Member("agent", robot), config)
+    try:
+        a = Agent(m, robot, bus, knowledge)
+        a.install_signal_handlers()
+        a.run()
+    finally:
+        bus.close()
+
+
+@app.command()
+def record(
+    out: Path = typer.Option(..., help="run directory to append the record to"),
+    fleet: str = typer.Option("default", help="fleet name"),
+    listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
+    connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+) -> None:
+    """Run the recorder process: everything on the fleet's key space, to OUT/record.bin."""
+    import logging
+
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.zenoh_bus import ZenohBus
+    from alliance_net.keys import Keys
+    from alliance_net.recorder import Recorder
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s recorder %(message)s")
+    config = _bus_config(listen, connect, lease_ms, faults=False)
+    bus = ZenohBus(Keys(fleet), Member("recorder", "recorder"), config)
+    try:
+        r = Recorder(bus, out)
+        r.install_signal_handlers()
+        r.run()
+    finally:
+        bus.close()
+
+
+@app.command()
+def up(
+    mission: str = typer.Argument(
+        "box_pushing", help="a mission file, or a shipped mission's name"
+    ),
+    fleet: str | None = typer.Option(None, help="fleet name (default: <mission>-<pid>)"),
+    time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
+    seed: int | None = typer.Option(None, help="world seed (default: the world file's)"),
+    duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
+    out: Path | None = typer.Option(None, help="run directory (default: runs/<fleet>)"),
+    knowledge: Path = typer.Option(Path("knowledge"), help="directory of learned knowledge"),
+    kill: list[str] = typer.Option([], help="ROBOT@SIM_S: SIGKILL that agent then (repeatable)"),
+    restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
+) -> None:
+    """Start a whole fleet on this machine, run the mission, stop everything, report."""
+    from alliance_net import up as up_mod
+    from alliance_net.errors import ConfigError
+
+    try:
+        plan = up_mod.Plan(
+            mission=mission,
+            fleet=fleet,
+            time_scale=time_scale,
+            seed=seed,
+            duration=duration,
+            out=out,
+            knowledge=knowledge,
+            kill=up_mod.parse_at(kill, "--kill"),
+            restart=up_mod.parse_at(restart, "--restart"),
+        )
+        code = up_mod.run(plan, echo=typer.echo)
+    except (ConfigError, ValueError, RuntimeError) as exc:
+        _fail(exc)
+    raise typer.Exit(code)
+
+
+@app.command("log")
+def log_cmd(
+    directory: Path = typer.Argument(..., help="a run directory"),
+    robot: str | None = typer.Option(None, help="only messages from or about this robot"),
+    key: str | None = typer.Option(
+        None, help="only keys matching this pattern (relative, * and **)"
+    ),
+    since: float | None = typer.Option(None, help="only from this sim time on"),
+    until: float | None = typer.Option(None, help="only up to this sim time"),
+    limit: int | None = typer.Option(None, help="print at most this many"),
+) -> None:
+    """Print (a filtered part of) a run's record, one message per line."""
+    import msgspec
+
+    from alliance_net.keys import key_matches
+    from alliance_net.record import Record
+
+    try:
+        rec = Record(directory)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    printed = 0
+    for e in rec.entries():
+        rel = rec.keys.relative(e.key) if e.key.startswith(rec.keys.prefix) else e.key
+        if key is not None and not key_matches(key, rel):
+            continue
+        m = rec.decode(e) if e.kind == "msg" else None
+        sim = getattr(m, "sim_time", None)
+        if m is not None and hasattr(m, "trace"):
+            sim = m.trace.now
+        if (since is not None or until is not None) and sim is None:
+            continue
+        if since is not None and sim is not None and sim < since:
+            continue
+        if until is not None and sim is not None and sim > until:
+            continue
+        if robot is not None and robot not in rel.split("/") and getattr(m, "robot", None) != robot:
+            continue
+        body = (
+            msgspec.json.encode(m).decode()
+            if m is not None
+            else ("" if e.kind != "msg" else f"<{len(e.payload)} bytes undecodable>")
+        )
+        stamp = f"{sim:9.2f}" if sim is not None else " " * 9
+        typer.echo(f"{stamp} {e.kind:5s} {rel} {body}")
+        printed += 1
+        if limit is not None and printed >= limit:
+            break
 
 
 @bench_app.command("decision")
@@ -101,7 +266,7 @@ def bench_world(
     ),
 ) -> None:
     """Physics steps per second and real-time factor of the world with N robots."""
-    from alliance_net.bench import world
+    from world_server import bench as world
 
     world.run(robots, sim_seconds, echo=typer.echo)
 

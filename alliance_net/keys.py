@@ -86,6 +86,10 @@ class Keys:
         return self.key("chaos/world")
 
     @property
+    def world_control(self) -> str:
+        return self.key("world/control")
+
+    @property
     def world_events(self) -> str:
         return self.key("world/events")
 

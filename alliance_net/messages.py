@@ -213,6 +213,13 @@ class WorldHeal(Message, tag="world_heal", frozen=True, kw_only=True):
     ids: tuple[str, ...] = ()
 
 
+class WorldControl(Message, tag="world_ctl", frozen=True, kw_only=True):
+    """Pause or resume the world (the launcher pauses it while an agent starts, so a
+    lockstep world does not run ahead of a robot that is still booting)."""
+
+    paused: bool
+
+
 class WorldEvent(Message, tag="world_event", frozen=True, kw_only=True):
     """The world server's record of a fault applied, healed or rejected."""
 
@@ -240,5 +247,6 @@ ALL_TYPES: tuple[type[Message], ...] = (
     ProcessControl,
     WorldFault,
     WorldHeal,
+    WorldControl,
     WorldEvent,
 )

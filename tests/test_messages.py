@@ -25,6 +25,7 @@ from alliance_net.messages import (
     ProcessControl,
     Scope,
     SensorFrame,
+    WorldControl,
     WorldEvent,
     WorldFault,
     WorldHeal,
@@ -89,6 +90,7 @@ SAMPLES: list[Message] = [
     ProcessControl(request="signal", role="agent", id="r1", signal="SIGSTOP"),
     WorldFault(id="blue-ir", kind="sensor_off", robot="BLUE", sensor="ir:side"),
     WorldHeal(ids=("blue-ir",)),
+    WorldControl(paused=True),
     WorldEvent(sim_time=3.0, event="applied", fault="blue-ir", kind="sensor_off", robot="BLUE"),
 ]
 

@@ -11,7 +11,7 @@ import pytest
 
 from alliance_net.errors import ConfigError
 from alliance_net.messages import ActuatorCommand, WorldFault
-from world_server.spec import builtin_world, load_world, world_from_data
+from alliance_net.worlds.spec import builtin_world, load_world, world_from_data
 from world_server.world import World
 
 

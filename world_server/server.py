@@ -24,11 +24,12 @@ from alliance_net.bus.base import Bus
 from alliance_net.messages import (
     ActuatorCommand,
     Clock,
+    WorldControl,
     WorldEvent,
     WorldFault,
     WorldHeal,
 )
-from world_server.spec import WorldSpec
+from alliance_net.worlds.spec import WorldSpec
 from world_server.world import World
 
 log = logging.getLogger(__name__)
@@ -58,6 +59,8 @@ class WorldServer:
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
         bus.subscribe(keys.chaos_world, WorldFault, self._on_fault)
         bus.subscribe(keys.chaos_world, WorldHeal, self._on_heal)
+        bus.subscribe(keys.world_control, WorldControl, self._on_control)
+        self.paused = False
         bus.declare_alive()
         self.completed_at: float | None = None
 
@@ -77,6 +80,11 @@ class WorldServer:
         for ev in self.world.heal(heal.ids):
             self._publish_event(ev)
 
+    def _on_control(self, _key: str, ctl: WorldControl, sender: str) -> None:
+        if ctl.paused != self.paused:
+            log.info("world %s by %s", "paused" if ctl.paused else "resumed", sender)
+        self.paused = ctl.paused
+
     def _publish_event(self, ev: WorldEvent) -> None:
         self.events.append(ev)
         log.info("world fault %s %s %s %s", ev.event, ev.fault, ev.kind, ev.detail)
@@ -95,6 +103,11 @@ class WorldServer:
             if duration is not None and w.sim_time >= duration - 1e-9:
                 break
             self.bus.dispatch(0.0)
+            if self.paused:
+                self.bus.dispatch(0.05)
+                wall0 = time.monotonic()  # real-time pacing restarts after a pause
+                sim0 = w.sim_time
+                continue
             w.step()
             for frame in w.frames_due():
                 self.bus.publish(keys.sense(frame.robot), frame)

@@ -31,9 +31,9 @@ from alliance_net.messages import (
     WorldState,
     WorldTruth,
 )
-from world_server.bodies import BodyType
+from alliance_net.worlds.bodies import BodyType
+from alliance_net.worlds.spec import RobotSpec, WorldObject, WorldSpec
 from world_server.raycast import make_caster
-from world_server.spec import RobotSpec, WorldObject, WorldSpec
 
 CAT_STATIC, CAT_OBJECT, CAT_ROBOT = 1, 2, 4
 BUMP_SECTORS = ("front", "left", "rear", "right")

@@ -50,12 +50,17 @@ class Member:
         check_chunk(self.id, "member id")
 
 
+RawHandler = Callable[[str, bytes, str], None]
+"""raw handler(key, payload, sender id)"""
+
+
 @dataclass
 class _Subscription:
     id: int
     key_expr: str
-    decoder: Decoder[Any]
-    handler: Handler[Any]
+    decoder: Decoder[Any] | None
+    """None: a raw subscription, handed the payload undecoded."""
+    handler: Callable[..., None]
     handle: object = None
     """The transport's own subscriber object."""
 
@@ -83,7 +88,9 @@ class Bus(ABC):
         self.member = member
         self.counters: Counter[str] = Counter()
         self.injector = FaultInjector(member.id) if faults else None
-        self._inbox: queue.SimpleQueue[_Item] = queue.SimpleQueue()
+        # queue.Queue, not SimpleQueue: a signal arriving during SimpleQueue.get(timeout)
+        # could leave the main thread waiting forever in C, its handler never run.
+        self._inbox: queue.Queue[_Item] = queue.Queue()
         self._delayed: list[tuple[float, int, _Item]] = []
         self._seq = itertools.count()
         self._subs: dict[int, _Subscription] = {}
@@ -153,6 +160,16 @@ class Bus(ABC):
         sub.handle = self._declare_subscriber(key_expr, sub_id)
         return Subscription(self, sub_id)
 
+    def subscribe_raw(self, key_expr: str, handler: RawHandler) -> Subscription:
+        """Call ``handler(key, payload, sender)`` with undecoded payloads (for the recorder)."""
+        if self._closed:
+            raise BusClosed(f"bus of {self.member.id} is closed")
+        sub_id = next(self._sub_ids)
+        sub = _Subscription(sub_id, key_expr, None, handler)
+        self._subs[sub_id] = sub
+        sub.handle = self._declare_subscriber(key_expr, sub_id)
+        return Subscription(self, sub_id)
+
     def _unsubscribe(self, sub_id: int) -> None:
         sub = self._subs.pop(sub_id, None)
         if sub is not None and not self._closed:
@@ -162,7 +179,8 @@ class Bus(ABC):
         """Malformed payloads dropped, per subscribed key expression."""
         out: Counter[str] = Counter()
         for s in self._subs.values():
-            out[s.key_expr] += s.decoder.dropped_total
+            if s.decoder is not None:
+                out[s.key_expr] += s.decoder.dropped_total
         return out
 
     # -- membership -----------------------------------------------------------------
@@ -252,6 +270,10 @@ class Bus(ABC):
         sub = self._subs.get(sub_id)
         if sub is None:
             return 0
+        if sub.decoder is None:
+            self.counters["received"] += 1
+            sub.handler(key, payload, sender)
+            return 1
         message = sub.decoder.decode(payload)
         if message is None:
             self.counters["dropped_malformed"] += 1

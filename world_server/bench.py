@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 from alliance_net.codec import encode
 from alliance_net.messages import ActuatorCommand
-from world_server.spec import world_from_data
+from alliance_net.worlds.spec import world_from_data
 from world_server.world import World
 
 

@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 
 from alliance_net.errors import ConfigError
-from world_server.bodies import BUILTIN_BODY_TYPES, BodyType
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES, BodyType
 
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
@@ -162,16 +162,15 @@ def load_world(path: str | Path) -> WorldSpec:
 
 def builtin_world(name: str) -> WorldSpec:
     """A world shipped with the package, by name (``box_pushing``)."""
-    ref = resources.files("world_server").joinpath("worlds", f"{name}.toml")
+    here = resources.files("alliance_net.worlds")
+    ref = here.joinpath(f"{name}.toml")
     if not ref.is_file():
         shipped = sorted(
-            p.name.removesuffix(".toml")
-            for p in resources.files("world_server").joinpath("worlds").iterdir()
-            if p.name.endswith(".toml")
+            p.name.removesuffix(".toml") for p in here.iterdir() if p.name.endswith(".toml")
         )
         raise ConfigError(f"world {name!r}", "$", f"one of the shipped worlds {shipped}")
     data = tomllib.loads(ref.read_text(encoding="utf-8"))
-    return world_from_data(data, f"world_server/worlds/{name}.toml")
+    return world_from_data(data, f"alliance_net/worlds/{name}.toml")
 
 
 def find_world(name_or_path: str) -> WorldSpec:

@@ -1,0 +1,162 @@
+"""Starting, watching and stopping the processes of one fleet on this machine.
+
+Every child is a fresh interpreter (never a fork of a process that holds a Zenoh
+session), in its own process group, with its output in ``DIR/logs``. On Linux each child
+also asks the kernel for SIGTERM when the launcher dies, so even a launcher killed with
+SIGKILL leaves no orphan behind. :meth:`Fleet.stop_all` ends only the processes this
+fleet started, by their process ids: SIGTERM, a grace period, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import msgspec
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:  # not Linux: the launcher's own cleanup is all there is
+        pass
+
+
+@dataclass
+class Child:
+    role: str
+    id: str
+    argv: list[str]
+    proc: subprocess.Popen[bytes]
+    log: IO[bytes]
+    started: float = field(default_factory=time.time)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+
+class Fleet:
+    def __init__(self, name: str, out: Path, connect: Sequence[str]) -> None:
+        self.name = name
+        self.out = out
+        self.connect = list(connect)
+        self.children: list[Child] = []
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+
+    def alliance_argv(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "alliance_net", *args]
+
+    def start(self, role: str, member: str, argv: list[str]) -> Child:
+        log = open(self.out / "logs" / f"{role}-{member}.log", "ab")  # noqa: SIM115
+        proc = subprocess.Popen(
+            argv,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+        )
+        child = Child(role, member, argv, proc, log)
+        self.children.append(child)
+        self.write_meta()
+        return child
+
+    def child(self, role: str, member: str) -> Child | None:
+        for c in reversed(self.children):
+            if c.role == role and c.id == member:
+                return c
+        return None
+
+    def signal(self, role: str, member: str, sig: int) -> bool:
+        c = self.child(role, member)
+        if c is None or not c.alive():
+            return False
+        os.kill(c.pid, sig)
+        if sig == signal.SIGKILL:
+            c.proc.wait(timeout=30)
+        return True
+
+    def stop(self, children: Sequence[Child], grace: float = 5.0) -> None:
+        live = [c for c in children if c.alive()]
+        for c in live:
+            try:
+                os.kill(c.pid, signal.SIGCONT)  # a frozen child cannot handle SIGTERM
+                os.kill(c.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        for c in live:
+            try:
+                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                c.proc.kill()
+                c.proc.wait(timeout=30)
+
+    def stop_all(
+        self, grace: float = 5.0, last_roles: Sequence[str] = ("world", "recorder")
+    ) -> None:
+        """Stop agents first, then the world, the recorder last (it records the rest)."""
+        order: list[list[Child]] = [
+            [c for c in self.children if c.role not in last_roles],
+            *([c for c in self.children if c.role == r] for r in last_roles),
+        ]
+        for group in order:
+            self.stop(group, grace)
+        for c in self.children:
+            if not c.log.closed:
+                c.log.close()
+        self.write_meta()
+
+    def meta(self) -> dict[str, Any]:
+        return {
+            "fleet": self.name,
+            "prefix": f"alliance/{self.name}",
+            "connect": self.connect,
+            "processes": [
+                {
+                    "role": c.role,
+                    "id": c.id,
+                    "pid": c.pid,
+                    "argv": c.argv,
+                    "started": c.started,
+                    "exit": c.proc.poll(),
+                }
+                for c in self.children
+            ],
+        }
+
+    def write_meta(self, extra: dict[str, Any] | None = None) -> None:
+        data = self.meta()
+        if extra:
+            data.update(extra)
+        path = self.out / "fleet.json"
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(msgspec.json.format(msgspec.json.encode(data), indent=2))
+        os.replace(tmp, path)
+
+
+def wait_until(
+    condition: Callable[[], bool], timeout: float, poll: Callable[[float], object]
+) -> bool:
+    """Poll ``condition``, calling ``poll(0.05)`` (a bus dispatch) between checks."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() >= deadline:
+            return False
+        poll(0.05)
+    return True

@@ -1,0 +1,203 @@
+"""The record of a run: every message on a fleet's key space, appended as it arrives.
+
+File format (``record.bin`` in the run directory): a sequence of frames, each a 4-byte
+big-endian length followed by that many bytes of msgpack encoding the list
+``[wall_time, kind, key, sender, payload]`` where kind is ``"msg"`` (payload: the
+message's bytes exactly as received), ``"join"`` or ``"leave"`` (membership; key is the
+liveliness key). A frame cut short (the recorder was killed mid-write) ends the
+readable record; everything before it reads cleanly.
+
+The recorder stores payloads undecoded, so a record keeps even messages this version
+cannot decode; the reader decodes by key when asked.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import msgspec
+
+from alliance_net.codec import Decoder
+from alliance_net.keys import Keys
+from alliance_net.messages import (
+    Activity,
+    ActuatorCommand,
+    Clock,
+    FaultDirective,
+    HealDirective,
+    Message,
+    MissionEvent,
+    MotivationTrace,
+    SensorFrame,
+    WorldControl,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
+    WorldState,
+    WorldTruth,
+)
+
+RECORD_FILE = "record.bin"
+_LEN = struct.Struct(">I")
+_encoder = msgspec.msgpack.Encoder()
+
+
+@dataclass(frozen=True)
+class Entry:
+    t: float
+    """Wall-clock time (time.time()) when the recorder received it."""
+    kind: str
+    key: str
+    sender: str
+    payload: bytes
+
+
+class RecordWriter:
+    """Appends entries and flushes at least every ``flush_every`` seconds."""
+
+    def __init__(self, directory: str | os.PathLike[str], flush_every: float = 0.5) -> None:
+        self.path = Path(directory) / RECORD_FILE
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f: IO[bytes] = open(self.path, "ab")  # noqa: SIM115 - held open for the run
+        self._flush_every = flush_every
+        self._last_flush = time.monotonic()
+        self.count = 0
+
+    def append(
+        self, kind: str, key: str, sender: str, payload: bytes, t: float | None = None
+    ) -> None:
+        body = _encoder.encode([time.time() if t is None else t, kind, key, sender, payload])
+        self._f.write(_LEN.pack(len(body)) + body)
+        self.count += 1
+        self.maybe_flush()
+
+    def maybe_flush(self) -> None:
+        if time.monotonic() - self._last_flush >= self._flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self.flush()
+            self._f.close()
+
+
+def read_entries(directory: str | os.PathLike[str]) -> Iterator[Entry]:
+    """Every complete entry of a record, in order; stops quietly at a cut-off tail."""
+    path = Path(directory) / RECORD_FILE
+    decoder = msgspec.msgpack.Decoder(tuple[float, str, str, str, bytes])
+    with open(path, "rb") as f:
+        while True:
+            head = f.read(_LEN.size)
+            if len(head) < _LEN.size:
+                return
+            (n,) = _LEN.unpack(head)
+            body = f.read(n)
+            if len(body) < n:
+                return
+            try:
+                t, kind, key, sender, payload = decoder.decode(body)
+            except msgspec.DecodeError:
+                return
+            yield Entry(t, kind, key, sender, payload)
+
+
+# key pattern (relative to the fleet prefix) → message type
+KEY_TYPES: tuple[tuple[str, type[Message]], ...] = (
+    ("robot/*/activity", Activity),
+    ("robot/*/event", MissionEvent),
+    ("robot/*/trace", MotivationTrace),
+    ("robot/*/cmd", ActuatorCommand),
+    ("world/*/sense", SensorFrame),
+    ("clock", Clock),
+    ("world/state", WorldState),
+    ("world/truth", WorldTruth),
+    ("world/events", WorldEvent),
+    ("world/control", WorldControl),
+)
+
+
+class Record:
+    """A run directory's record, decoded by key."""
+
+    def __init__(self, directory: str | os.PathLike[str], fleet: str | None = None) -> None:
+        self.directory = Path(directory)
+        self.fleet = fleet or _fleet_of(self.directory)
+        self.keys = Keys(self.fleet)
+        self._decoders: dict[type[Message], Decoder[Any]] = {}
+        self.undecodable = 0
+
+    def entries(self) -> Iterator[Entry]:
+        return read_entries(self.directory)
+
+    def type_of(self, key: str) -> type[Message] | tuple[type[Message], ...] | None:
+        from alliance_net.keys import key_matches
+
+        try:
+            rel = self.keys.relative(key)
+        except ValueError:
+            return None
+        if rel == "chaos/transport":
+            return (FaultDirective, HealDirective)
+        if rel == "chaos/world":
+            return (WorldFault, WorldHeal)
+        for pattern, t in KEY_TYPES:
+            if key_matches(pattern, rel):
+                return t
+        return None
+
+    def decode(self, entry: Entry) -> Message | None:
+        kinds = self.type_of(entry.key)
+        if kinds is None:
+            return None
+        for k in kinds if isinstance(kinds, tuple) else (kinds,):
+            d = self._decoders.get(k)
+            if d is None:
+                d = self._decoders[k] = Decoder(k)
+            m: Message | None = d.decode(entry.payload)
+            if m is not None:
+                return m
+        self.undecodable += 1
+        return None
+
+    def messages(self, *types: type[Message]) -> Iterator[tuple[Entry, Message]]:
+        """(entry, message) for every decodable message, optionally of the given types."""
+        for e in self.entries():
+            if e.kind != "msg":
+                continue
+            m = self.decode(e)
+            if m is not None and (not types or isinstance(m, types)):
+                yield e, m
+
+    def membership(self) -> Iterator[tuple[float, str, str, str]]:
+        """(time, "join"/"leave", role, id)."""
+        for e in self.entries():
+            if e.kind in ("join", "leave"):
+                try:
+                    role, member = self.keys.member_of(e.key)
+                except ValueError:
+                    continue
+                yield e.t, e.kind, role, member
+
+
+def _fleet_of(directory: Path) -> str:
+    meta = directory / "fleet.json"
+    if meta.exists():
+        data = msgspec.json.decode(meta.read_bytes())
+        if isinstance(data, dict) and isinstance(data.get("fleet"), str):
+            return str(data["fleet"])
+    for e in read_entries(directory):
+        parts = e.key.split("/")
+        if len(parts) > 2 and parts[0] == "alliance":
+            return parts[1]
+    raise ValueError(f"{directory}: cannot tell the fleet (no fleet.json, no entries)")

@@ -1,0 +1,58 @@
+"""The recorder process: appends everything on the fleet's key space to the run directory.
+
+It listens with faults off (it is an observer, not a member the chaos controller
+targets), stores payloads undecoded, records membership joins and leaves, and flushes
+at least twice a second, so a recorder killed with SIGKILL leaves a record that reads
+cleanly up to its last flush (see :mod:`alliance_net.record`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+from types import FrameType
+
+from alliance_net.bus.base import Bus
+from alliance_net.record import RecordWriter
+
+log = logging.getLogger(__name__)
+
+
+class Recorder:
+    def __init__(
+        self, bus: Bus, directory: str | os.PathLike[str], flush_every: float = 0.5
+    ) -> None:
+        self.bus = bus
+        self.writer = RecordWriter(directory, flush_every)
+        self.stop_event = threading.Event()
+        keys = bus.keys
+        bus.subscribe_raw(keys.everything, self._on_message)
+        bus.watch_members(self._on_join, self._on_leave)
+        bus.declare_alive()
+
+    def _on_message(self, key: str, payload: bytes, sender: str) -> None:
+        self.writer.append("msg", key, sender, payload)
+
+    def _on_join(self, role: str, member: str) -> None:
+        self.writer.append("join", self.bus.keys.alive(role, member), member, b"")
+
+    def _on_leave(self, role: str, member: str) -> None:
+        self.writer.append("leave", self.bus.keys.alive(role, member), member, b"")
+
+    def run(self) -> None:
+        try:
+            while not self.stop_event.is_set():
+                self.bus.dispatch(0.1)
+                self.writer.maybe_flush()
+        finally:
+            self.writer.close()
+            log.info("recorded %d entries to %s", self.writer.count, self.writer.path)
+
+    def install_signal_handlers(self) -> None:
+        def stop(_signum: int, _frame: FrameType | None) -> None:
+            self.stop_event.set()
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)

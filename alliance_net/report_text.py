@@ -1,0 +1,66 @@
+"""A plain-text summary of a run, from its record: what each robot did, what the world says."""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+from alliance_net.messages import MissionEvent, MotivationTrace, WorldTruth
+from alliance_net.record import Record
+
+
+def activations(record: Record) -> list[tuple[float, str, str, str]]:
+    """(sim time, robot, behavior set, task) of every activation, from the traces."""
+    out = []
+    for _e, m in record.messages(MotivationTrace):
+        assert isinstance(m, MotivationTrace)
+        t = m.trace
+        if t.activated is not None and t.active_task is not None:
+            out.append((t.now, m.robot, t.activated, t.active_task))
+    return out
+
+
+def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> str:
+    record = Record(directory)
+    acts = activations(record)
+    per_robot: dict[str, Counter[str]] = defaultdict(Counter)
+    for _t, robot, bs, _task in acts:
+        per_robot[robot][bs] += 1
+    events: dict[str, Counter[str]] = defaultdict(Counter)
+    truth: WorldTruth | None = None
+    for _e, m in record.messages(MissionEvent, WorldTruth):
+        if isinstance(m, MissionEvent):
+            detail = ",".join(f"{k}={v}" for k, v in sorted(m.data.items()))
+            events[m.robot][f"{m.kind}({detail})" if detail else m.kind] += 1
+        elif isinstance(m, WorldTruth):
+            truth = m
+    lines = [f"summary of {directory}"]
+    if truth is not None:
+        done = "yes" if truth.complete else "no"
+        lines.append(f"  sim time {truth.sim_time:.2f} s; mission complete: {done}")
+        for k, v in sorted(truth.progress.items()):
+            lines.append(f"  {k}: {v:.3f}")
+    for robot in sorted(set(per_robot) | set(events)):
+        sets = ", ".join(f"{k} x{v}" for k, v in sorted(per_robot[robot].items())) or "none"
+        evs = ", ".join(f"{k} x{v}" for k, v in sorted(events[robot].items())) or "none"
+        lines.append(f"  {robot}: activations {sets}; events {evs}")
+    for f in faults or []:
+        t = float(f["sim_time"])
+        line = f"  fault at sim {t:.2f} s: {f['kind']} {f['robot']}"
+        if f["kind"] == "kill":
+            tasks = {task for at, r, _bs, task in acts if r == f["robot"] and at <= t}
+            later = [
+                (at, r, task)
+                for at, r, _bs, task in acts
+                if at > t and r != f["robot"] and task in tasks
+            ]
+            if later:
+                at, r, task = later[0]
+                line += f"; {r} took over {task} {at - t:.2f} s later"
+            else:
+                line += "; nobody took over its tasks"
+        lines.append(line)
+    if record.undecodable:
+        lines.append(f"  {record.undecodable} recorded messages could not be decoded")
+    return "\n".join(lines)

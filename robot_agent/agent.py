@@ -1,0 +1,244 @@
+"""The robot agent: one process per robot, the decision core attached to a body.
+
+On each sensor frame of its robot the agent computes the sensory feedback of every
+behavior set, ticks the motivation core, runs the active behavior set and the always-on
+competences, and publishes the actuator command (answering that frame), its activity
+broadcast at rate ρ and the tick's trace. Teammates' activity broadcasts feed the core;
+their mission events feed the behaviors. Time is the frames' sim time.
+
+L-ALLIANCE: the agent observes trials (claims heard, its own activations, completions
+seen through its feedback), saves the learned knowledge every ``save_every`` sim
+seconds and on a clean exit, and loads it at start. The learned parameters are applied
+only when the mission says so.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from alliance_net.bus.base import Bus
+from alliance_net.core.broadcast import BroadcastSchedule
+from alliance_net.core.learning import Learner
+from alliance_net.core.motivation import MotivationCore
+from alliance_net.knowledge import load_knowledge, save_knowledge
+from alliance_net.messages import (
+    Activity,
+    ActuatorCommand,
+    MissionEvent,
+    MotivationTrace,
+    SensorFrame,
+)
+from robot_agent.behavior import BEHAVIORS, COMPETENCES, BehaviorSet, Command, Context
+from robot_agent.mission import Mission
+
+log = logging.getLogger(__name__)
+
+
+class Agent:
+    def __init__(
+        self, mission: Mission, robot: str, bus: Bus, knowledge_dir: Path | None = None
+    ) -> None:
+        self.mission = mission
+        self.robot = robot
+        self.bus = bus
+        self.params = mission.robot_params(robot)
+        self.core = MotivationCore(self.params)
+        t = mission.type_of(robot)
+        self.sets: dict[str, BehaviorSet] = {}
+        for s, bs in zip(t.behavior_sets, self.params.behavior_sets, strict=True):
+            self.sets[s.name] = BEHAVIORS[s.behavior](s.name, bs.task, mission.set_args(s, robot))
+        self.competences = [COMPETENCES[c]({}) for c in t.competences]
+        self.schedule = BroadcastSchedule(self.params.rho)
+        self.shared: dict[str, Any] = {}
+        self.args = mission.args(robot)
+        self.now = 0.0
+        self.tick_count = 0
+        self.seq = 0
+        self.stop_event = threading.Event()
+        self.last_frame_wall = time.monotonic()
+        self.waiting = True
+        self._events: list[tuple[float, str, str, dict[str, Any]]] = []
+        self._heard: dict[tuple[str, str], float] = {}
+        self._feedback: dict[str, bool] = {}
+        self.counters: dict[str, int] = {"frames": 0, "stale_frames": 0, "spoofed": 0}
+
+        learning = mission.spec.learning
+        self.knowledge_path = (
+            None if knowledge_dir is None else knowledge_dir / f"{mission.spec.name}-{robot}.json"
+        )
+        prior = None
+        if self.knowledge_path is not None:
+            loaded = load_knowledge(self.knowledge_path, robot)
+            prior = loaded.knowledge
+        self.learner = Learner(self.params, learning.params, prior)
+        if learning.apply:
+            self.core.apply_learned(self.learner.rates())
+        self._next_save = learning.save_every
+
+        keys = bus.keys
+        bus.subscribe(keys.sense(robot), SensorFrame, self._on_frame)
+        bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity)
+        bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event)
+        bus.watch_members(on_leave=self._on_leave)
+        bus.declare_alive()
+
+    # -- teammates ------------------------------------------------------------------------
+
+    def _on_activity(self, key: str, m: Activity, _sender: str) -> None:
+        if m.robot == self.robot:
+            return
+        if key != self.bus.keys.activity(m.robot):
+            self.counters["spoofed"] += 1
+            return
+        self.core.hear(m.robot, m.task, self.now, m.since)
+        self.learner.started(m.robot, m.task, self.now)
+        self._heard[(m.robot, m.task)] = self.now
+
+    def _on_event(self, key: str, m: MissionEvent, _sender: str) -> None:
+        if m.robot == self.robot:
+            return
+        if key != self.bus.keys.event(m.robot):
+            self.counters["spoofed"] += 1
+            return
+        self._events.append((self.now, m.robot, m.kind, dict(m.data)))
+
+    def _on_leave(self, role: str, member: str) -> None:
+        if role == "agent":
+            self.core.depart(member, self.now)  # acted on only with extension R5
+
+    def _heard_on(self, task: str, within: float) -> list[str]:
+        return [r for (r, t), at in self._heard.items() if t == task and self.now - at <= within]
+
+    # -- the control step --------------------------------------------------------------------
+
+    def _emit(self, kind: str, data: dict[str, Any]) -> None:
+        self.seq += 1
+        self.bus.publish(
+            self.bus.keys.event(self.robot),
+            MissionEvent(robot=self.robot, kind=kind, seq=self.seq, sim_time=self.now, data=data),
+        )
+
+    def _on_frame(self, _key: str, frame: SensorFrame, _sender: str) -> None:
+        if frame.robot != self.robot:
+            self.counters["spoofed"] += 1
+            return
+        if frame.sim_time < self.now:
+            self.counters["stale_frames"] += 1
+            return
+        self.counters["frames"] += 1
+        self.last_frame_wall = time.monotonic()
+        if self.waiting:
+            log.info("%s: sensor frames arriving (sim time %.2f)", self.robot, frame.sim_time)
+            self.waiting = False
+        self.now = frame.sim_time
+        self.tick_count += 1
+        names = [
+            r.name for r in self.mission.world.body_type(self.mission.bodies[self.robot]).sensors.ir
+        ]
+        ir = {n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(names)}
+        events, self._events = self._events, []
+        ctx = Context(
+            robot=self.robot,
+            now=self.now,
+            frame=frame,
+            ir=ir,
+            shared=self.shared,
+            args=self.args,
+            emit=self._emit,
+            heard=self._heard_on,
+            tick=self.tick_count,
+            events=events,
+        )
+        feedback = {name: bool(s.applicable(ctx)) for name, s in self.sets.items()}
+        finished = self.shared.pop("finished", None)
+        if finished in feedback:
+            feedback[finished] = False  # its task was just done
+        for name, fb in feedback.items():
+            if self._feedback.get(name) and not fb:
+                done = self.learner.completed(self.sets[name].task, self.now)
+                if done and self.mission.spec.learning.apply:
+                    self.core.apply_learned(self.learner.rates())
+        self._feedback = feedback
+
+        trace = self.core.tick(self.now, feedback)
+        if trace.deactivated is not None:
+            reason = trace.end_reason.value if trace.end_reason else "unknown"
+            self.sets[trace.deactivated].deactivate(ctx, reason)
+        if trace.activated is not None:
+            self.sets[trace.activated].activate(ctx)
+            self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
+
+        active = self.sets.get(trace.active) if trace.active else None
+        command = active.step(ctx) if active is not None else Command.stop()
+        suppressed = active.suppresses if active is not None else ()
+        for c in self.competences:
+            if c.registry_name not in suppressed:
+                command = c.adjust(ctx, command)
+        keys = self.bus.keys
+        self.bus.publish(
+            keys.cmd(self.robot),
+            ActuatorCommand(
+                robot=self.robot,
+                seq=frame.seq,
+                sim_time=self.now,
+                left=command.left,
+                right=command.right,
+                gripper=command.gripper,  # type: ignore[arg-type]
+            ),
+        )
+        task = trace.active_task
+        if self.schedule.due(self.now, task) and task is not None and trace.active is not None:
+            self.seq += 1
+            self.bus.publish(
+                keys.activity(self.robot),
+                Activity(
+                    robot=self.robot,
+                    task=task,
+                    behavior_set=trace.active,
+                    seq=self.seq,
+                    sim_time=self.now,
+                    since=self.core.active_since or self.now,
+                ),
+            )
+        self.bus.publish(
+            keys.trace(self.robot),
+            MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace),
+        )
+        if self.knowledge_path is not None and self.now >= self._next_save:
+            self.save_knowledge()
+            self._next_save = self.now + self.mission.spec.learning.save_every
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def save_knowledge(self) -> None:
+        if self.knowledge_path is not None:
+            save_knowledge(self.knowledge_path, self.learner.knowledge())
+
+    def run(self) -> None:
+        timeout = self.mission.spec.silence_timeout
+        try:
+            while not self.stop_event.is_set():
+                self.bus.dispatch(0.1)
+                if not self.waiting and time.monotonic() - self.last_frame_wall > timeout:
+                    log.warning("%s: the world went silent; stopping and waiting", self.robot)
+                    self.waiting = True
+                    self.bus.publish(
+                        self.bus.keys.cmd(self.robot),
+                        ActuatorCommand(robot=self.robot, seq=-1, sim_time=self.now),
+                    )
+        finally:
+            self.save_knowledge()
+
+    def install_signal_handlers(self) -> None:
+        def stop(_signum: int, _frame: FrameType | None) -> None:
+            self.stop_event.set()
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)

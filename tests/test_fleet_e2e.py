@@ -1,0 +1,153 @@
+"""Box pushing end to end: a launcher, a world, a recorder and R-2 agents as real processes."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.keys import Keys
+from alliance_net.messages import Clock, MissionEvent, WorldTruth
+from alliance_net.record import Record
+from alliance_net.report_text import activations
+from alliance_net.testing.peer import wait_for
+from robot_agent.mission import load_mission
+from tests.fleet_helpers import assert_no_fleet_process_left, finish, meta, running, start_up
+
+pytestmark = pytest.mark.slow
+
+
+def truths(rec: Record) -> list[WorldTruth]:
+    return [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
+
+
+def pushes(rec: Record) -> list[tuple[float, str, str]]:
+    return [
+        (m.sim_time, m.robot, str(m.data.get("end")))
+        for _e, m in rec.messages(MissionEvent)
+        if isinstance(m, MissionEvent) and m.kind == "pushed"
+    ]
+
+
+def test_two_r2s_push_the_box_across_each_keeping_one_end(tmp_path: Path) -> None:
+    out = tmp_path / "nofault"
+    code, text = finish(start_up(out, "--time-scale", "0", "--duration", "300"))
+    try:
+        assert code == 0, text
+        assert "mission complete" in text
+        rec = Record(out)
+        ts = truths(rec)
+        assert ts[-1].complete
+        assert ts[-1].progress["box.displacement"] >= 2.0
+        assert max(abs(t.progress["box.heading_error"]) for t in ts) < 30.0
+        ends = {
+            robot: {end for _t, r, end in pushes(rec) if r == robot}
+            for robot in ("r2-left", "r2-right")
+        }
+        assert ends == {"r2-left": {"left"}, "r2-right": {"right"}}
+        sets = {(r, bs) for _t, r, bs, _task in activations(rec)}
+        assert sets == {("r2-left", "push-left"), ("r2-right", "push-right")}
+        seq = [end for _t, _r, end in pushes(rec)][2:]  # after the simultaneous first pushes
+        alternations = sum(1 for a, b in itertools.pairwise(seq) if a != b)
+        assert alternations >= 0.8 * (len(seq) - 1), seq
+    finally:
+        assert_no_fleet_process_left(out)
+
+
+def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) -> None:
+    """The test kills r2-right's process itself (SIGKILL, pid from fleet.json) at sim 20 s;
+    the launcher restarts it at sim 110 s."""
+    out = tmp_path / "kill"
+    proc = start_up(out, "--time-scale", "0", "--duration", "260", "--restart", "r2-right@110")
+    try:
+        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        info = meta(out)
+        keys = Keys(info["fleet"])
+        bus = ZenohBus(keys, Member("test", "killer"), BusConfig(connect=tuple(info["connect"])))
+        sim = [0.0]
+        bus.subscribe(
+            keys.clock, Clock, lambda _k, c, _s: sim.__setitem__(0, max(sim[0], c.sim_time))
+        )
+        try:
+            assert wait_for(lambda: (bus.dispatch(0.02), sim[0] >= 20.0)[1], 120.0, interval=0.0)
+            victim = next(p["pid"] for p in info["processes"] if p["id"] == "r2-right")
+            os.kill(victim, signal.SIGKILL)
+            killed_at = sim[0]
+        finally:
+            bus.close()
+        code, text = finish(proc)
+        assert code in (0, 1), text
+        rec = Record(out)
+        acts = activations(rec)
+        params = load_mission("box_pushing").robot_params("r2-left")
+        pl = params.behavior_set("push-right")
+        # The survivor takes the other end: after its own push (at most 2.2 s), the dead
+        # teammate's claim counts for at most τ, then the fast rate reaches θ.
+        takeover = min(
+            t for t, r, bs, _ in acts if r == "r2-left" and bs == "push-right" and t > killed_at
+        )
+        bound = 2.2 + params.tau + params.theta / pl.delta_fast + 0.5
+        assert params.theta / pl.delta_fast <= takeover - killed_at <= bound, (takeover, killed_at)
+        alone = [(t, end) for t, r, end in pushes(rec) if killed_at < t < 110.0]
+        assert {end for _t, end in alone} == {"left", "right"}  # it pushes both ends
+        assert all(r == "r2-left" for t, r, _e in pushes(rec) if killed_at + 1 < t < 110.0)
+        ts = truths(rec)
+        at = lambda time: next(t.progress["box.displacement"] for t in ts if t.sim_time >= time)  # noqa: E731
+        assert at(105.0) > at(killed_at) + 0.1  # the box keeps advancing
+        # back to one end each once the restarted teammate settles
+        settled = [(r, end) for t, r, end in pushes(rec) if t > 170.0]
+        assert len({r for r, _ in settled}) == 2
+        for robot in ("r2-left", "r2-right"):
+            assert len({end for r, end in settled if r == robot}) == 1, settled
+        print(
+            f"kill at {killed_at:.2f}, takeover at {takeover:.2f} (delay {takeover - killed_at:.2f} s, bound {bound:.2f} s)"
+        )
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        assert_no_fleet_process_left(out)
+
+
+def test_the_launcher_stops_every_child_on_sigterm(tmp_path: Path) -> None:
+    out = tmp_path / "term"
+    proc = start_up(out, "--time-scale", "1")
+    try:
+        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        pids = [p["pid"] for p in meta(out)["processes"]]
+        assert all(running(p) for p in pids)
+        proc.send_signal(signal.SIGTERM)
+        code, text = finish(proc, 120.0)
+        assert code == 1, text  # stopped before the mission completed
+        assert "stopping on SIGTERM" in text
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert_no_fleet_process_left(out)
+
+
+def test_children_die_with_a_launcher_killed_by_sigkill(tmp_path: Path) -> None:
+    out = tmp_path / "orphans"
+    proc = start_up(out, "--time-scale", "1")
+    try:
+        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        pids = [p["pid"] for p in meta(out)["processes"]]
+        assert all(running(p) for p in pids)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        assert proc.stdout is not None
+        proc.stdout.close()
+    assert wait_for(lambda: not any(running(p) for p in pids), 60.0), [
+        p for p in pids if running(p)
+    ]
