@@ -271,6 +271,17 @@ def bench_world(
     world.run(robots, sim_seconds, echo=typer.echo)
 
 
+@bench_app.command("fleet")
+def bench_fleet(
+    robots: int = typer.Option(30, min=1, help="agent processes"),
+    duration: float = typer.Option(30.0, help="sim seconds to run"),
+) -> None:
+    """Real-time factor, CPU and memory per agent, bus traffic of a fleet of N robots."""
+    from alliance_net.bench import fleet
+
+    fleet.run(robots, duration, echo=typer.echo)
+
+
 @bench_app.command("learning")
 def bench_learning(
     seeds: int = typer.Option(20, min=1, help="independent teams"),

@@ -149,3 +149,31 @@ class AvoidObstacles(Competence):
                 else Command(-turn, turn, command.gripper)
             )
         return command
+
+
+@behavior("wander")
+class Wander(BehaviorSet):
+    """Drive about, turning now and then (obstacles are the competence's business).
+
+    Always applicable unless ``until`` (sim seconds) has passed. For load tests and as the
+    simplest example of a behavior set.
+    """
+
+    def __init__(self, name: str, task: str, args: Mapping[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.speed = float(args.get("speed", 0.15))
+        self.until = float(args.get("until", float("inf")))
+        self.turn_every = float(args.get("turn_every", 5.0))
+        self.started = 0.0
+
+    def applicable(self, ctx: Context) -> bool:
+        return ctx.now < self.until
+
+    def activate(self, ctx: Context) -> None:
+        self.started = ctx.now
+
+    def step(self, ctx: Context) -> Command:
+        phase = (ctx.now - self.started) % self.turn_every
+        if phase < 1.0:
+            return Command.drive(0.0, 0.8)
+        return Command.drive(self.speed)

@@ -1,0 +1,119 @@
+"""The robot agent's loop on an in-memory bus: frames in, commands and broadcasts out."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from pathlib import Path
+
+import msgspec
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.memory import MemoryBus, MemoryHub
+from alliance_net.keys import Keys
+from alliance_net.messages import (
+    Activity,
+    ActuatorCommand,
+    MissionEvent,
+    MotivationTrace,
+    Pose,
+    SensorFrame,
+)
+from alliance_net.testing.peer import wait_for
+from robot_agent.agent import Agent
+from robot_agent.mission import load_mission
+
+
+def frame(seq: int, t: float) -> SensorFrame:
+    return SensorFrame(
+        robot="r2-left",
+        seq=seq,
+        sim_time=t,
+        pose=Pose(1.64, 2.95, 0.0),
+        ir=(float("inf"),) * 8,
+        bump=(False,) * 4,
+    )
+
+
+def setup(tmp_path: Path) -> tuple[Agent, MemoryBus, dict[str, list[object]]]:
+    hub, keys = MemoryHub(), Keys("agent-test")
+    world = MemoryBus(hub, keys, Member("world", "world"))
+    agent_bus = MemoryBus(hub, keys, Member("agent", "r2-left"))
+    agent = Agent(load_mission("box_pushing"), "r2-left", agent_bus, tmp_path)
+    got: dict[str, list[object]] = {"cmd": [], "activity": [], "trace": [], "event": []}
+    world.subscribe(
+        keys.key("robot/*/cmd"), ActuatorCommand, lambda _k, m, _s: got["cmd"].append(m)
+    )
+    world.subscribe(
+        keys.key("robot/*/activity"), Activity, lambda _k, m, _s: got["activity"].append(m)
+    )
+    world.subscribe(
+        keys.key("robot/*/trace"), MotivationTrace, lambda _k, m, _s: got["trace"].append(m)
+    )
+    world.subscribe(
+        keys.key("robot/*/event"), MissionEvent, lambda _k, m, _s: got["event"].append(m)
+    )
+    return agent, world, got
+
+
+def test_each_frame_gets_a_command_and_the_active_set_is_broadcast(tmp_path: Path) -> None:
+    agent, world, got = setup(tmp_path)
+    keys = world.keys
+    for i in range(1, 41):  # 4 sim seconds at 10 Hz
+        world.publish(keys.sense("r2-left"), frame(i, i * 0.1))
+        agent.bus.dispatch(0.0)
+        world.dispatch(0.0)
+    cmds = [c for c in got["cmd"] if isinstance(c, ActuatorCommand)]
+    assert [c.seq for c in cmds] == list(range(1, 41))  # every frame answered
+    acts = [a for a in got["activity"] if isinstance(a, Activity)]
+    assert acts and {a.task for a in acts} == {"push-left"}
+    first = acts[0].sim_time
+    assert abs(first - (0.1 + 10.0 / 10.0)) < 0.11  # θ/δ_fast after the first frame
+    times = [a.sim_time for a in acts]
+    assert all(0.4 < b - a < 0.61 for a, b in itertools.pairwise(times))  # ρ = 2 Hz
+    assert any(c.left > 0 for c in cmds)  # pushing: driving forward
+    assert [e.data for e in got["event"] if isinstance(e, MissionEvent)][:1] == [{"end": "left"}]
+    assert len(got["trace"]) == 40
+
+
+def test_a_teammates_broadcast_reaches_the_core(tmp_path: Path) -> None:
+    agent, world, _got = setup(tmp_path)
+    keys = world.keys
+    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+    world.publish(keys.sense("r2-left"), frame(1, 0.1))
+    agent.bus.dispatch(0.0)
+    mate.publish(
+        keys.activity("r2-right"),
+        Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=0.1),
+    )
+    # a spoofed broadcast (robot and key disagree) is counted and ignored
+    mate.publish(
+        keys.activity("r2-right"),
+        Activity(robot="r9", task="push-left", behavior_set="x", sim_time=0.1),
+    )
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(2, 0.2))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() >= 1
+    assert agent.counters["spoofed"] == 1
+
+
+def test_a_silent_world_stops_the_body_and_knowledge_is_saved_on_exit(tmp_path: Path) -> None:
+    agent, world, got = setup(tmp_path)
+    keys = world.keys
+    for i in range(1, 4):
+        world.publish(keys.sense("r2-left"), frame(i, i * 0.1))
+    runner = threading.Thread(target=agent.run)
+    runner.start()
+    try:
+        stopped = lambda: any(isinstance(c, ActuatorCommand) and c.seq == -1 for c in got["cmd"])  # noqa: E731
+        assert wait_for(lambda: (world.dispatch(0.0), stopped())[1], 20.0)
+        assert agent.waiting
+        world.publish(keys.sense("r2-left"), frame(4, 0.4))  # the world comes back
+        assert wait_for(lambda: not agent.waiting, 20.0)
+    finally:
+        agent.stop_event.set()
+        runner.join(20)
+    saved = tmp_path / "box_pushing-r2-left.json"
+    assert saved.exists()
+    assert msgspec.json.decode(saved.read_bytes())["robot"] == "r2-left"

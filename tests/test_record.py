@@ -1,0 +1,119 @@
+"""The record: appended as it arrives, readable after any crash, filterable."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.codec import encode
+from alliance_net.keys import Keys
+from alliance_net.messages import Activity, Clock
+from alliance_net.record import Record, RecordWriter, read_entries
+from alliance_net.testing.peer import wait_for
+
+
+def activity(seq: int, t: float = 1.0, robot: str = "r1") -> Activity:
+    return Activity(robot=robot, task="push-left", behavior_set="push-left", seq=seq, sim_time=t)
+
+
+def test_a_cut_off_tail_ends_the_record_cleanly(tmp_path: Path) -> None:
+    keys = Keys("rec")
+    w = RecordWriter(tmp_path)
+    for i in range(10):
+        w.append("msg", keys.activity("r1"), "r1", encode(activity(i)))
+    w.close()
+    path = tmp_path / "record.bin"
+    data = path.read_bytes()
+    for cut in (1, 3, 7):
+        path.write_bytes(data[:-cut])
+        entries = list(read_entries(tmp_path))
+        assert len(entries) == 9
+        assert [Record(tmp_path, "rec").decode(e).seq for e in entries] == list(range(9))  # type: ignore[union-attr]
+
+
+def test_a_recorder_killed_with_sigkill_leaves_a_record_that_reads_cleanly(tmp_path: Path) -> None:
+    keys = Keys(f"rec-{uuid.uuid4().hex[:8]}")
+    endpoint = free_tcp_endpoint()
+    bus = ZenohBus(keys, Member("test", "pub"), BusConfig(listen=(endpoint,)))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "alliance_net",
+            "record",
+            "--out",
+            str(tmp_path),
+            "--fleet",
+            keys.fleet,
+            "--connect",
+            endpoint,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        bus.watch_members()
+        bus.declare_alive()
+        assert wait_for(
+            lambda: (bus.dispatch(0.02), ("recorder", "recorder") in bus.members())[1], 60.0
+        )
+        n = 3000
+        for i in range(n):
+            bus.publish(keys.activity("r1"), activity(i, t=i * 0.1))
+
+        def recorded() -> int:
+            if not (tmp_path / "record.bin").exists():
+                return 0
+            return sum(1 for e in read_entries(tmp_path) if e.kind == "msg")
+
+        assert wait_for(lambda: recorded() >= n, 60.0)  # flushed to disk while running
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        bus.close()
+    rec = Record(tmp_path, keys.fleet)
+    seqs = [m.seq for _e, m in rec.messages(Activity) if isinstance(m, Activity)]
+    assert seqs == list(range(n))
+    assert rec.undecodable == 0
+    joins = [(kind, role) for _t, kind, role, _m in rec.membership()]
+    assert ("join", "test") in joins
+
+
+def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
+    keys = Keys("logged")
+    w = RecordWriter(tmp_path)
+    for i in range(20):
+        robot = "r1" if i % 2 else "r2"
+        w.append("msg", keys.activity(robot), robot, encode(activity(i, t=float(i), robot=robot)))
+    w.append("msg", keys.clock, "world", encode(Clock(sim_time=5.0)))
+    w.append("msg", keys.activity("r1"), "x", b"\xc1garbage")
+    w.close()
+    (tmp_path / "fleet.json").write_text('{"fleet": "logged"}')
+
+    def log(*args: str) -> list[str]:
+        out = subprocess.run(
+            [sys.executable, "-m", "alliance_net", "log", str(tmp_path), *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=True,
+        )
+        return out.stdout.strip().splitlines()
+
+    assert len(log()) == 22
+    only_r1 = log("--robot", "r1", "--key", "robot/*/activity")
+    assert len(only_r1) == 11 and all("robot/r1/activity" in line for line in only_r1)
+    assert "undecodable" in only_r1[-1]
+    window = log("--key", "robot/**", "--since", "4", "--until", "7")
+    assert [line.split()[0] for line in window] == ["4.00", "5.00", "6.00", "7.00"]
+    assert len(log("--limit", "3")) == 3
