@@ -166,6 +166,9 @@ def up(
     out: Path | None = typer.Option(None, help="run directory (default: runs/<fleet>)"),
     knowledge: Path = typer.Option(Path("knowledge"), help="directory of learned knowledge"),
     kill: list[str] = typer.Option([], help="ROBOT@SIM_S: SIGKILL that agent then (repeatable)"),
+    seize: list[str] = typer.Option(
+        [], help="ROBOT@SIM_S: kill that agent and take its body out of the arena"
+    ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
 ) -> None:
     """Start a whole fleet on this machine, run the mission, stop everything, report."""
@@ -182,6 +185,7 @@ def up(
             out=out,
             knowledge=knowledge,
             kill=up_mod.parse_at(kill, "--kill"),
+            seize=up_mod.parse_at(seize, "--seize"),
             restart=up_mod.parse_at(restart, "--restart"),
         )
         code = up_mod.run(plan, echo=typer.echo)

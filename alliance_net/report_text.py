@@ -31,7 +31,7 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
     truth: WorldTruth | None = None
     for _e, m in record.messages(MissionEvent, WorldTruth):
         if isinstance(m, MissionEvent):
-            detail = ",".join(f"{k}={v}" for k, v in sorted(m.data.items()))
+            detail = ",".join(f"{k}={v}" for k, v in sorted(m.data.items()) if isinstance(v, str))
             events[m.robot][f"{m.kind}({detail})" if detail else m.kind] += 1
         elif isinstance(m, WorldTruth):
             truth = m
@@ -48,7 +48,7 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
     for f in faults or []:
         t = float(f["sim_time"])
         line = f"  fault at sim {t:.2f} s: {f['kind']} {f['robot']}"
-        if f["kind"] == "kill":
+        if f["kind"] in ("kill", "seize"):
             tasks = {task for at, r, _bs, task in acts if r == f["robot"] and at <= t}
             later = [
                 (at, r, task)

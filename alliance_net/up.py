@@ -27,7 +27,15 @@ from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.launcher import Fleet, wait_until
-from alliance_net.messages import Activity, Clock, WorldControl, WorldEvent, WorldTruth
+from alliance_net.messages import (
+    Activity,
+    Clock,
+    WorldControl,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
+    WorldTruth,
+)
 from alliance_net.report_text import summarize
 
 
@@ -41,6 +49,8 @@ class Plan:
     out: Path | None = None
     knowledge: Path = Path("knowledge")
     kill: list[tuple[str, float]] = field(default_factory=list)
+    seize: list[tuple[str, float]] = field(default_factory=list)
+    """Kill the agent and take its body out of the arena (the paper's "seizing")."""
     restart: list[tuple[str, float]] = field(default_factory=list)
     start_timeout: float = 60.0
 
@@ -68,7 +78,7 @@ def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
     name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
     out = plan.out or Path("runs") / name
     out.mkdir(parents=True, exist_ok=True)
-    for robot, _ in plan.kill + plan.restart:
+    for robot, _ in plan.kill + plan.seize + plan.restart:
         if robot not in mission.robots:
             raise ValueError(
                 f"no robot {robot!r} in mission {mission.spec.name} ({mission.robots})"
@@ -129,19 +139,29 @@ def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
             echo(f"all {2 + len(mission.starting_robots)} processes alive; running")
             fleet.write_meta({"state": "running", "mission": mission.spec.name})
         pending = sorted(
-            [(t, "kill", r) for r, t in plan.kill] + [(t, "restart", r) for r, t in plan.restart]
+            [(t, "kill", r) for r, t in plan.kill]
+            + [(t, "seize", r) for r, t in plan.seize]
+            + [(t, "restart", r) for r, t in plan.restart]
         )
         last_status = 0.0
         while not stop.is_set():
             bus.dispatch(0.1)
             while pending and state.sim_time >= pending[0][0]:
                 _t, what, robot = pending.pop(0)
-                if what == "kill":
+                if what in ("kill", "seize"):
                     fleet.signal("agent", robot, signal.SIGKILL)
-                    echo(f"[sim {state.sim_time:7.2f} s] fault: agent {robot} killed (SIGKILL)")
+                    if what == "seize":
+                        fault = WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
+                        bus.publish(keys.chaos_world, fault)
+                        at = f"[sim {state.sim_time:7.2f} s]"
+                        echo(f"{at} fault: {robot} seized (killed, body removed)")
+                    else:
+                        echo(f"[sim {state.sim_time:7.2f} s] fault: agent {robot} killed (SIGKILL)")
                 else:
                     # pause the world while the agent boots, so it misses no sim time
                     bus.publish(keys.world_control, WorldControl(paused=True))
+                    if any(r == robot for r, _ in plan.seize):  # its body comes back too
+                        bus.publish(keys.chaos_world, WorldHeal(ids=(f"seize-{robot}",)))
                     fleet.start("agent", robot, agent_argv[robot])
                     try:
                         _wait_alive(bus, fleet, [("agent", robot)], plan.start_timeout, stop)

@@ -49,6 +49,9 @@ def _beliefs(ctx: Context) -> dict[str, Any]:
                 s["last_pushed"] = data["end"]
                 if data["end"] != s["at"]:
                     s["last_opposite_push"] = ctx.now
+                if isinstance(data.get("x"), float) and isinstance(data.get("y"), float):
+                    # where the teammate stood to push that end (positioning system)
+                    s.setdefault("ends", {})[data["end"]] = (data["x"], data["y"])
     return s
 
 
@@ -76,17 +79,19 @@ class _Push(BehaviorSet):
         self.phase = "push"
         self.phase_start = 0.0
         self.mark: tuple[float, float] = (0.0, 0.0)
+        self.push_from: tuple[float, float] | None = None
 
     def applicable(self, ctx: Context) -> bool:
         s = _beliefs(ctx)
         return bool(s["last_pushed"] == other(self.end))
 
     def _enter(self, ctx: Context, phase: str) -> None:
+        pose = ctx.frame.pose
         if phase == "push":
             self.this_push = self.push_time * (1.0 + self.rng.uniform(-self.jitter, self.jitter))
+            self.push_from = (pose.x, pose.y) if pose is not None else None
         self.phase = phase
         self.phase_start = ctx.now
-        pose = ctx.frame.pose
         if pose is not None:
             self.mark = (pose.x, pose.y)
 
@@ -100,7 +105,11 @@ class _Push(BehaviorSet):
         s = ctx.shared
         s["last_pushed"] = self.end
         s["finished"] = self.name  # the push is done: feedback falls for one tick
-        ctx.emit("pushed", {"end": self.end})
+        data: dict[str, Any] = {"end": self.end}
+        if self.push_from is not None:
+            s.setdefault("ends", {})[self.end] = self.push_from
+            data["x"], data["y"] = self.push_from
+        ctx.emit("pushed", data)
         self._enter(ctx, "done")
         return Command.stop()
 
@@ -112,10 +121,15 @@ class R2Push(_Push):
         self.speed = float(args.get("speed", 0.15))
         self.box_length = float(args.get("box_length", 1.2))
         self.seen_box = False
+        self.target: tuple[float, float] | None = None
+        self.retried = False
+        self.lost_since: float | None = None
 
     def activate(self, ctx: Context) -> None:
         self.seen_box = False
-        self._enter(ctx, "push" if ctx.shared.get("at") == self.end else "back")
+        self.retried = False
+        # at its end it first closes in on the box (which may have moved since), then pushes
+        self._enter(ctx, "approach" if ctx.shared.get("at") == self.end else "back")
 
     def _turn_to(self, ctx: Context, target: float, then: str) -> Command:
         pose = ctx.frame.pose
@@ -128,15 +142,40 @@ class R2Push(_Push):
             return Command.stop()
         return Command.drive(0.0, max(-1.0, min(1.0, 2.0 * err)))
 
+    def _waypoint(self, ctx: Context) -> tuple[float, float] | None:
+        """A point behind the target end, if a push there has been seen (own or teammate's)."""
+        known = ctx.shared.get("ends", {}).get(self.end)
+        if known is None:
+            return None
+        h = ctx.shared["push_heading"]
+        return (known[0] - 0.3 * math.cos(h), known[1] - 0.3 * math.sin(h))
+
+    def _goto(self, ctx: Context, target: tuple[float, float], then: str) -> Command:
+        pose = ctx.frame.pose
+        if pose is None or ctx.now - self.phase_start > 25.0:
+            self._enter(ctx, then)
+            return Command.stop()
+        dx, dy = target[0] - pose.x, target[1] - pose.y
+        if math.hypot(dx, dy) < 0.06:
+            self._enter(ctx, then)
+            return Command.stop()
+        err = _wrap(math.atan2(dy, dx) - pose.heading)
+        v = self.speed if abs(err) < 0.35 else 0.0
+        return Command.drive(v, max(-1.0, min(1.0, 2.5 * err)))
+
     def step(self, ctx: Context) -> Command:
         s = ctx.shared
         along = s["push_heading"] + (math.pi / 2 if self.end == LEFT else -math.pi / 2)
         side = "side:right" if self.end == LEFT else "side:left"  # where the box is
         if self.phase == "back":
             if self._moved(ctx) >= 0.3 or ctx.now - self.phase_start > 4.0:
-                self._enter(ctx, "turn-out")
+                self.target = self._waypoint(ctx)
+                self._enter(ctx, "turn-out" if self.target is None else "goto")
                 return Command.stop()
             return Command.drive(-self.speed)
+        if self.phase == "goto" and self.target is not None:
+            # the end's place is known from the positioning system: go behind it
+            return self._goto(ctx, self.target, "turn-in")
         if self.phase == "turn-out":
             return self._turn_to(ctx, along, "follow")
         if self.phase == "follow":
@@ -156,14 +195,49 @@ class R2Push(_Push):
         if self.phase == "turn-in":
             return self._turn_to(ctx, s["push_heading"], "approach")
         if self.phase == "approach":
-            if _touching(ctx) or ctx.now - self.phase_start > 8.0:
+            if _touching(ctx):
+                s["at"] = self.end
+                self.lost_since = None
+                self._enter(ctx, "push")
+                return Command.stop()
+            if self._moved(ctx) > 0.8 or ctx.now - self.phase_start > 8.0:
+                # no box where it should be: go behind the end's last known place, once
+                self.target = self._waypoint(ctx)
+                pose = ctx.frame.pose
+                far = (
+                    pose is not None
+                    and self.target is not None
+                    and math.dist(self.target, (pose.x, pose.y)) > 0.3
+                )
+                if far and not self.retried:
+                    self.retried = True
+                    self._enter(ctx, "goto")
+                    return Command.stop()
                 s["at"] = self.end
                 self._enter(ctx, "push")
                 return Command.stop()
             return Command.drive(self.speed)
         if self.phase == "push":
-            return self._push(ctx)
+            if not _touching(ctx):
+                if self.lost_since is None:
+                    self.lost_since = ctx.now
+                elif ctx.now - self.lost_since > 0.5:
+                    self.phase_start = -math.inf  # pushing air: this push is over
+            else:
+                self.lost_since = None
+            cmd = self._push(ctx)
+            return self._square(ctx, cmd) if self.phase == "push" else cmd
         return Command.stop()
+
+    def _square(self, ctx: Context, cmd: Command) -> Command:
+        """Keep both gripper fingers on the box: push square to its face."""
+        left = ctx.ir.get("finger:left", math.inf)
+        right = ctx.ir.get("finger:right", math.inf)
+        if not (math.isfinite(left) and math.isfinite(right)):
+            return cmd
+        omega = max(-0.3, min(0.3, 3.0 * (left - right)))
+        v = (cmd.left + cmd.right) / 2
+        return Command.drive(v, omega)
 
 
 @behavior("genghis-push")

@@ -30,7 +30,7 @@ def frame(seq: int, t: float) -> SensorFrame:
         seq=seq,
         sim_time=t,
         pose=Pose(1.64, 2.95, 0.0),
-        ir=(float("inf"),) * 8,
+        ir=(float("inf"), float("inf"), 0.02, 0.02) + (float("inf"),) * 4,  # fingers on the box
         bump=(False,) * 4,
     )
 
