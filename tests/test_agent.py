@@ -72,7 +72,8 @@ def test_each_frame_gets_a_command_and_the_active_set_is_broadcast(tmp_path: Pat
     times = [a.sim_time for a in acts]
     assert all(0.4 < b - a < 0.61 for a, b in itertools.pairwise(times))  # ρ = 2 Hz
     assert any(c.left > 0 for c in cmds)  # pushing: driving forward
-    assert [e.data for e in got["event"] if isinstance(e, MissionEvent)][:1] == [{"end": "left"}]
+    events = [e.data for e in got["event"] if isinstance(e, MissionEvent)]
+    assert events[:1] == [{"end": "left", "x": 1.64, "y": 2.95}]  # where it pushed from
     assert len(got["trace"]) == 40
 
 
