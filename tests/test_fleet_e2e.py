@@ -53,6 +53,8 @@ def test_two_r2s_push_the_box_across_each_keeping_one_end(tmp_path: Path) -> Non
         assert ends == {"r2-left": {"left"}, "r2-right": {"right"}}
         sets = {(r, bs) for _t, r, bs, _task in activations(rec)}
         assert sets == {("r2-left", "push-left"), ("r2-right", "push-right")}
+        for robot in ("r2-left", "r2-right"):  # learned knowledge saved on the clean exit
+            assert (out / "knowledge" / f"box_pushing-{robot}.json").exists()
         seq = [end for _t, _r, end in pushes(rec)][2:]  # after the simultaneous first pushes
         alternations = sum(1 for a, b in itertools.pairwise(seq) if a != b)
         assert alternations >= 0.8 * (len(seq) - 1), seq

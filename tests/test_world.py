@@ -353,3 +353,53 @@ def test_the_fast_ray_cast_agrees_with_pymunks_public_query() -> None:
             hits += 1
             assert got == pytest.approx(ref.alpha, abs=1e-12)
     assert hits > 100
+
+
+def test_a_barrier_blocks_except_at_its_opening_and_delivery_is_counted() -> None:
+    w = open_world(
+        barriers=[
+            {"start": [3.0, 0.0], "end": [3.0, 4.0], "openings": [{"at": 3.0, "width": 0.6}]}
+        ],
+        zones=[{"name": "goal", "kind": "goal", "center": [5.0, 3.0], "size": [1.0, 1.0]}],
+        objects=[
+            {
+                "name": "spill1",
+                "kind": "spill",
+                "position": [1.5, 1.0],
+                "size": [0.06, 0.06],
+                "graspable": True,
+            },
+            {
+                "name": "spill2",
+                "kind": "spill",
+                "position": [5.0, 3.0],
+                "size": [0.06, 0.06],
+                "graspable": True,
+            },
+            {
+                "name": "bin",
+                "kind": "bin",
+                "position": [5.5, 1.0],
+                "size": [0.4, 0.4],
+                "static": True,
+            },
+        ],
+        objectives=[{"kind": "deliver", "name": "spills", "objects": "spill", "zone": "goal"}],
+    )
+    r = w.robots["r1"]
+    names = [ray.name for ray in r.type.sensors.ir]
+    front = names.index("front:left")
+    r.body.position = (2.6, 1.0)  # facing the barrier at x = 3
+    assert w.frame("r1").ir[front] < 0.3
+    r.body.position = (2.6, 2.97)  # facing the opening (y 2.7 .. 3.3)
+    assert w.frame("r1").ir[front] == math.inf
+    r.body.position = (5.0, 1.0)  # facing the static bin
+    assert w.frame("r1").ir[front] < 0.3
+    t = w.truth()
+    assert (t.progress["spills.delivered"], t.progress["spills.total"], t.complete) == (
+        1.0,
+        2.0,
+        False,
+    )
+    w.objects["spill1"].body.position = (5.2, 3.2)
+    assert w.truth().complete
