@@ -43,7 +43,7 @@ class WorldServer:
         *,
         time_scale: float = 1.0,
         seed: int | None = None,
-        lockstep_timeout: float = 0.25,
+        lockstep_timeout: float = 1.0,
     ) -> None:
         if time_scale < 0:
             raise ValueError("time_scale must be >= 0 (0: as fast as the robots keep up)")
