@@ -11,11 +11,11 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import threading
 from types import FrameType
 
 from alliance_net.bus.base import Bus
 from alliance_net.record import RecordWriter
+from alliance_net.stopflag import StopFlag
 
 log = logging.getLogger(__name__)
 
@@ -26,7 +26,7 @@ class Recorder:
     ) -> None:
         self.bus = bus
         self.writer = RecordWriter(directory, flush_every)
-        self.stop_event = threading.Event()
+        self.stop_event = StopFlag()
         keys = bus.keys
         bus.subscribe_raw(keys.everything, self._on_message)
         bus.watch_members(self._on_join, self._on_leave)

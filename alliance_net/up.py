@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ from alliance_net.messages import (
     WorldTruth,
 )
 from alliance_net.report_text import summarize
+from alliance_net.stopflag import StopFlag
 
 
 @dataclass
@@ -87,7 +87,7 @@ def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
     keys = Keys(name)
     bus = ZenohBus(keys, Member("launcher", "launcher"), BusConfig(listen=(endpoint,)))
     fleet = Fleet(name, out, [endpoint])
-    stop = threading.Event()
+    stop = StopFlag()
     stopped_by = ""
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
@@ -205,7 +205,7 @@ def _wait_alive(
     fleet: Fleet,
     members: list[tuple[str, str]],
     timeout: float,
-    stop: threading.Event,
+    stop: StopFlag,
 ) -> None:
     def ready() -> bool:
         if stop.is_set():

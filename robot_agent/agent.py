@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import math
 import signal
-import threading
 import time
 from pathlib import Path
 from types import FrameType
@@ -35,6 +34,7 @@ from alliance_net.messages import (
     MotivationTrace,
     SensorFrame,
 )
+from alliance_net.stopflag import StopFlag
 from robot_agent.behavior import BEHAVIORS, COMPETENCES, BehaviorSet, Command, Context
 from robot_agent.mission import Mission
 
@@ -61,7 +61,7 @@ class Agent:
         self.now = 0.0
         self.tick_count = 0
         self.seq = 0
-        self.stop_event = threading.Event()
+        self.stop_event = StopFlag()
         self.last_frame_wall = time.monotonic()
         self.waiting = True
         self._events: list[tuple[float, str, str, dict[str, Any]]] = []

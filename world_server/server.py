@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import logging
 import signal
-import threading
 import time
 from types import FrameType
 
@@ -29,6 +28,7 @@ from alliance_net.messages import (
     WorldFault,
     WorldHeal,
 )
+from alliance_net.stopflag import StopFlag
 from alliance_net.worlds.spec import WorldSpec
 from world_server.world import World
 
@@ -51,7 +51,7 @@ class WorldServer:
         self.bus = bus
         self.time_scale = time_scale
         self.lockstep_timeout = lockstep_timeout
-        self.stop_event = threading.Event()
+        self.stop_event = StopFlag()
         self.events: list[WorldEvent] = []
         self._last_frame: dict[str, int] = {}
         self._commanders: dict[str, float] = {}  # robot → wall time of its last command
