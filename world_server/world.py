@@ -290,11 +290,15 @@ class World:
             weak = 0.0 if r.held_in_place else r.weak
             v = (left + right) * 0.5 * weak
             omega = (right - left) / r.type.track * weak
-            limits = (
-                (1e7, 1e7)
-                if r.held_in_place
-                else (r.type.push_force * r.weak, r.type.turn_torque * r.weak)
-            )
+            if r.held_in_place:
+                limits = (1e7, 1e7)
+            elif now - r.last_cmd > timeout:
+                # no commands: the drive is off and the robot only rolls against the floor,
+                # so a dead robot stays where it is but can be shoved, as on a real floor
+                idle = self.spec.physics.idle_brake * r.type.mass * self.spec.physics.gravity
+                limits = (idle, idle * r.type.width)
+            else:
+                limits = (r.type.push_force * r.weak, r.type.turn_torque * r.weak)
             if limits != r.limits:
                 r.pivot.max_force, r.gear.max_force = limits
                 r.limits = limits

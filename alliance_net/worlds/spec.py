@@ -111,6 +111,9 @@ class Physics(Strict, frozen=True, forbid_unknown_fields=True):
     gravity: Positive = 9.81
     command_timeout: Positive = 0.5
     """Sim seconds without a command after which a robot stops in place."""
+    idle_brake: NonNegative = 0.3
+    """Rolling friction coefficient of a robot whose drive is off (no commands): it
+    stops, and another robot can shove it."""
     clock_rate: Positive = 10.0
     state_rate: Positive = 5.0
     truth_rate: Positive = 2.0
