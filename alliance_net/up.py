@@ -20,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
@@ -71,131 +72,206 @@ def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
     return out
 
 
-def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
-    from robot_agent.mission import load_mission
+class FleetRun:
+    """A running fleet this process started: its processes, its bus, what it has seen.
 
-    mission = load_mission(plan.mission)
-    name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
-    out = plan.out or Path("runs") / name
-    out.mkdir(parents=True, exist_ok=True)
-    for robot, _ in plan.kill + plan.seize + plan.restart:
-        if robot not in mission.robots:
-            raise ValueError(
-                f"no robot {robot!r} in mission {mission.spec.name} ({mission.robots})"
-            )
-    endpoint = free_tcp_endpoint()
-    keys = Keys(name)
-    bus = ZenohBus(keys, Member("launcher", "launcher"), BusConfig(listen=(endpoint,)))
-    fleet = Fleet(name, out, [endpoint])
-    stop = StopFlag()
-    stopped_by = ""
+    ``alliance up`` drives it with a schedule of kills and restarts; the chaos controller
+    drives it with a scenario. Signals (SIGINT, SIGTERM) set :attr:`stop`; leaving the
+    ``with`` block always stops every child and writes ``fleet.json``.
+    """
 
-    def on_signal(signum: int, _frame: FrameType | None) -> None:
-        nonlocal stopped_by
-        stopped_by = signal.Signals(signum).name
-        stop.set()
+    def __init__(self, plan: Plan, echo: Callable[[str], None] = print) -> None:
+        from robot_agent.mission import load_mission
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    state = _Watch()
-    bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: state.on_truth(t))
-    bus.subscribe(keys.clock, Clock, lambda _k, c, _s: state.on_clock(c))
-    bus.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a))
-    bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
-    bus.watch_members()
-    faults: list[dict[str, object]] = []
-    common = ["--fleet", name, "--connect", endpoint]
-    agent_argv = {
-        r: fleet.alliance_argv(
-            "agent", plan.mission, "--robot", r, *common, "--knowledge", str(plan.knowledge)
+        self.plan = plan
+        self.echo = echo
+        self.mission = mission = load_mission(plan.mission)
+        self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
+        self.out = plan.out or Path("runs") / self.name
+        self.out.mkdir(parents=True, exist_ok=True)
+        for robot, _ in plan.kill + plan.seize + plan.restart:
+            self.check_robot(robot)
+        self.endpoint = free_tcp_endpoint()
+        self.keys = keys = Keys(self.name)
+        self.bus = bus = ZenohBus(
+            keys, Member("launcher", "launcher"), BusConfig(listen=(self.endpoint,))
         )
-        for r in mission.robots
-    }
-    completed = False
-    try:
-        echo(f"fleet {name}: mission {mission.spec.name}, record in {out}")
+        self.fleet = Fleet(self.name, self.out, [self.endpoint])
+        self.stop = StopFlag()
+        self.stopped_by = ""
+        self.state = state = _Watch()
+        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: state.on_truth(t))
+        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: state.on_clock(c))
+        bus.subscribe(
+            keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a)
+        )
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
+        bus.watch_members()
+        self.faults: list[dict[str, object]] = []
+        self.extra_meta: dict[str, object] = {"mission": mission.spec.name}
+        common = ["--fleet", self.name, "--connect", self.endpoint]
+        self.common = common
+        self.agent_argv = {
+            r: self.fleet.alliance_argv(
+                "agent", plan.mission, "--robot", r, *common, "--knowledge", str(plan.knowledge)
+            )
+            for r in mission.robots
+        }
+        self._seized: set[str] = set()
+        self._old: dict[int, Any] = {}
+
+    def check_robot(self, robot: str) -> None:
+        if robot not in self.mission.robots:
+            raise ValueError(
+                f"no robot {robot!r} in mission {self.mission.spec.name} ({self.mission.robots})"
+            )
+
+    def __enter__(self) -> FleetRun:
+        def on_signal(signum: int, _frame: FrameType | None) -> None:
+            self.stopped_by = signal.Signals(signum).name
+            self.stop.set()
+
+        self._old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.fleet.stop_all()
+        self.bus.close()
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
+
+    @property
+    def sim_time(self) -> float:
+        return self.state.sim_time
+
+    def at(self) -> str:
+        return f"[sim {self.state.sim_time:7.2f} s]"
+
+    # -- starting ----------------------------------------------------------------------
+
+    def start(self) -> bool:
+        """Start recorder, agents and world; False if stopped by a signal meanwhile."""
+        fleet, mission, plan = self.fleet, self.mission, self.plan
+        self.echo(f"fleet {self.name}: mission {mission.spec.name}, record in {self.out}")
         try:
             fleet.start(
-                "recorder", "recorder", fleet.alliance_argv("record", *common, "--out", str(out))
+                "recorder",
+                "recorder",
+                fleet.alliance_argv("record", *self.common, "--out", str(self.out)),
             )
-            _wait_alive(bus, fleet, [("recorder", "recorder")], plan.start_timeout, stop)
+            self.wait_alive([("recorder", "recorder")])
             for r in mission.starting_robots:
-                fleet.start("agent", r, agent_argv[r])
-            agents = [("agent", r) for r in mission.starting_robots]
-            _wait_alive(bus, fleet, agents, plan.start_timeout, stop)
+                fleet.start("agent", r, self.agent_argv[r])
+            self.wait_alive([("agent", r) for r in mission.starting_robots])
             world_argv = [
                 "world",
                 mission.spec.world,
-                *common,
+                *self.common,
                 "--time-scale",
                 str(plan.time_scale),
             ]
             if plan.seed is not None:
                 world_argv += ["--seed", str(plan.seed)]
             fleet.start("world", "world", fleet.alliance_argv(*world_argv))
-            _wait_alive(bus, fleet, [("world", "world")], plan.start_timeout, stop)
+            self.wait_alive([("world", "world")])
         except _Stopped:
-            pass
-        if not stop.is_set():
-            echo(f"all {2 + len(mission.starting_robots)} processes alive; running")
-            fleet.write_meta({"state": "running", "mission": mission.spec.name})
-        pending = sorted(
-            [(t, "kill", r) for r, t in plan.kill]
-            + [(t, "seize", r) for r, t in plan.seize]
-            + [(t, "restart", r) for r, t in plan.restart]
+            return False
+        self.echo(f"all {2 + len(mission.starting_robots)} processes alive; running")
+        fleet.write_meta({"state": "running", **self.extra_meta})
+        return True
+
+    def wait_alive(self, members: list[tuple[str, str]]) -> None:
+        _wait_alive(self.bus, self.fleet, members, self.plan.start_timeout, self.stop)
+
+    # -- faults the launcher itself can cause ----------------------------------------------
+
+    def record_fault(self, kind: str, **detail: object) -> None:
+        self.faults.append({"sim_time": self.sim_time, "wall": time.time(), "kind": kind, **detail})
+        self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
+
+    def kill(self, robot: str) -> None:
+        self.fleet.signal("agent", robot, signal.SIGKILL)
+        self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
+        self.record_fault("kill", robot=robot)
+
+    def seize(self, robot: str) -> None:
+        self.fleet.signal("agent", robot, signal.SIGKILL)
+        self.bus.publish(
+            self.keys.chaos_world, WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
         )
-        last_status = 0.0
-        while not stop.is_set():
-            bus.dispatch(0.1)
-            while pending and state.sim_time >= pending[0][0]:
-                _t, what, robot = pending.pop(0)
-                if what in ("kill", "seize"):
-                    fleet.signal("agent", robot, signal.SIGKILL)
-                    if what == "seize":
-                        fault = WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
-                        bus.publish(keys.chaos_world, fault)
-                        at = f"[sim {state.sim_time:7.2f} s]"
-                        echo(f"{at} fault: {robot} seized (killed, body removed)")
-                    else:
-                        echo(f"[sim {state.sim_time:7.2f} s] fault: agent {robot} killed (SIGKILL)")
-                else:
-                    # pause the world while the agent boots, so it misses no sim time
-                    bus.publish(keys.world_control, WorldControl(paused=True))
-                    if any(r == robot for r, _ in plan.seize):  # its body comes back too
-                        bus.publish(keys.chaos_world, WorldHeal(ids=(f"seize-{robot}",)))
-                    fleet.start("agent", robot, agent_argv[robot])
-                    try:
-                        _wait_alive(bus, fleet, [("agent", robot)], plan.start_timeout, stop)
-                    finally:
-                        bus.publish(keys.world_control, WorldControl(paused=False))
-                    echo(f"[sim {state.sim_time:7.2f} s] agent {robot} restarted")
-                faults.append(
-                    {"sim_time": state.sim_time, "wall": time.time(), "kind": what, "robot": robot}
-                )
-                fleet.write_meta({"faults": faults})
-            if time.monotonic() - last_status >= 1.0:
-                last_status = time.monotonic()
-                echo(state.status())
-            if state.complete:
-                completed = True
-                echo(f"[sim {state.sim_time:7.2f} s] mission complete")
-                break
-            if plan.duration is not None and state.sim_time >= plan.duration:
-                echo(f"[sim {state.sim_time:7.2f} s] duration reached; mission not complete")
-                break
-            dead = [c for c in fleet.children if c.role in ("world", "recorder") and not c.alive()]
-            if dead:
-                echo(f"{dead[0].role} exited with code {dead[0].proc.returncode}; stopping")
-                break
-        if stop.is_set():
-            echo(f"stopping on {stopped_by}")
-    finally:
-        fleet.stop_all()
-        bus.close()
-        for s, h in old.items():
-            signal.signal(s, h)
-        fleet.write_meta({"faults": faults, "completed": completed, "mission": mission.spec.name})
-    text = summarize(out, faults)
-    (out / "summary.txt").write_text(text)
+        self._seized.add(robot)
+        self.echo(f"{self.at()} fault: {robot} seized (killed, body removed)")
+        self.record_fault("seize", robot=robot)
+
+    def restart(self, robot: str) -> None:
+        # pause the world while the agent boots, so it misses no sim time
+        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        if robot in self._seized:  # its body comes back too
+            self.bus.publish(self.keys.chaos_world, WorldHeal(ids=(f"seize-{robot}",)))
+            self._seized.discard(robot)
+        self.fleet.start("agent", robot, self.agent_argv[robot])
+        try:
+            self.wait_alive([("agent", robot)])
+        finally:
+            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self.echo(f"{self.at()} agent {robot} restarted")
+        self.record_fault("restart", robot=robot)
+
+    def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
+        done = self.fleet.signal(role, member, sig)
+        self.echo(
+            f"{self.at()} fault: {sig.name} to {role} {member}" + ("" if done else " (not running)")
+        )
+        self.record_fault(sig.name.lower(), role=role, robot=member)
+        return done
+
+    # -- the loop --------------------------------------------------------------------------
+
+    def poll(self, timeout: float = 0.1) -> str | None:
+        """Dispatch the bus once; why the run should end now, if it should."""
+        self.bus.dispatch(timeout)
+        if self.stop.is_set():
+            return f"stopping on {self.stopped_by}"
+        dead = [c for c in self.fleet.children if c.role in ("world", "recorder") and not c.alive()]
+        if dead:
+            return f"{dead[0].role} exited with code {dead[0].proc.returncode}; stopping"
+        return None
+
+
+def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
+    completed = False
+    with FleetRun(plan, echo) as fr:
+        if fr.start():
+            pending = sorted(
+                [(t, "kill", r) for r, t in plan.kill]
+                + [(t, "seize", r) for r, t in plan.seize]
+                + [(t, "restart", r) for r, t in plan.restart]
+            )
+            last_status = 0.0
+            while True:
+                why = fr.poll(0.1)
+                if why:
+                    echo(why)
+                    break
+                while pending and fr.sim_time >= pending[0][0]:
+                    _t, what, robot = pending.pop(0)
+                    {"kill": fr.kill, "seize": fr.seize, "restart": fr.restart}[what](robot)
+                if time.monotonic() - last_status >= 1.0:
+                    last_status = time.monotonic()
+                    echo(fr.state.status())
+                if fr.state.complete:
+                    completed = True
+                    echo(f"{fr.at()} mission complete")
+                    break
+                if plan.duration is not None and fr.sim_time >= plan.duration:
+                    echo(f"{fr.at()} duration reached; mission not complete")
+                    break
+        elif fr.stop.is_set():
+            echo(f"stopping on {fr.stopped_by}")
+        fr.extra_meta["completed"] = completed
+    text = summarize(fr.out, fr.faults)
+    (fr.out / "summary.txt").write_text(text)
     echo(text)
     return 0 if completed else 1
 
