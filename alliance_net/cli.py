@@ -194,6 +194,26 @@ def up(
     raise typer.Exit(code)
 
 
+@app.command()
+def chaos(
+    scenario: str = typer.Argument(
+        "box_seize", help="a scenario file, or a shipped scenario's name"
+    ),
+    out: Path | None = typer.Option(None, help="run directory (default: runs/<fleet>)"),
+) -> None:
+    """Run a fault-injection scenario against a fleet and judge it (exit 0: all hold)."""
+    from alliance_net.errors import ConfigError
+    from chaos.controller import Controller
+    from chaos.scenario import load_scenario
+
+    try:
+        sc = load_scenario(scenario)
+        code = Controller(sc, out, echo=typer.echo).run()
+    except (ConfigError, ValueError, RuntimeError) as exc:
+        _fail(exc)
+    raise typer.Exit(code)
+
+
 @app.command("log")
 def log_cmd(
     directory: Path = typer.Argument(..., help="a run directory"),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import logging
 import queue
 import threading
 import time
@@ -28,6 +29,8 @@ from alliance_net.codec import Decoder, encode
 from alliance_net.faults import FaultInjector
 from alliance_net.keys import Keys, check_chunk
 from alliance_net.messages import FaultDirective, HealDirective, Message
+
+log = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=Message)
 Handler = Callable[[str, M, str], None]
@@ -302,11 +305,20 @@ class Bus(ABC):
 
     def _on_fault(self, key: str, directive: FaultDirective, sender: str) -> None:
         assert self.injector is not None
-        self.injector.apply(directive, time.monotonic())
+        if self.injector.apply(directive, time.monotonic()):
+            log.info(
+                "%s: transport fault %s (%s) in force", self.member.id, directive.id, directive.kind
+            )
 
     def _on_heal(self, key: str, directive: HealDirective, sender: str) -> None:
         assert self.injector is not None
-        self.injector.heal(directive.ids)
+        for name in self.injector.heal(directive.ids):
+            log.info(
+                "%s: transport fault %s healed (%s)",
+                self.member.id,
+                name,
+                dict(self.injector.counters),
+            )
 
     # -- closing ------------------------------------------------------------------------
 

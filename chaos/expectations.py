@@ -1,0 +1,140 @@
+"""Checking a scenario's expectations against the record of its run.
+
+Each check returns a :class:`Outcome`: passed or not, and the evidence (times, robots,
+values) a reader needs to see why, without opening the record.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from alliance_net.messages import Activity, WorldTruth
+from alliance_net.record import Record
+from alliance_net.report_text import activations
+from chaos.scenario import Expect
+
+
+@dataclass
+class Outcome:
+    name: str
+    kind: str
+    passed: bool
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+
+class RunData:
+    """What the checks read from a record, decoded once."""
+
+    def __init__(
+        self, record: Record, fault_times: dict[str, float], faulted: dict[str, str]
+    ) -> None:
+        self.fault_times = fault_times
+        self.faulted = faulted
+        self.truths = [m for _e, m in record.messages(WorldTruth) if isinstance(m, WorldTruth)]
+        self.acts = activations(record)
+        self.activity = [
+            (m.sim_time, m.robot, m.task)
+            for _e, m in record.messages(Activity)
+            if isinstance(m, Activity)
+        ]
+
+    def value(self, key: str, at: float) -> float | None:
+        for t in self.truths:
+            if t.sim_time >= at and key in t.progress:
+                return t.progress[key]
+        return None
+
+
+def check(e: Expect, d: RunData) -> Outcome:
+    name = e.name or e.kind
+    if e.kind == "mission_complete":
+        done = next((t.sim_time for t in d.truths if t.complete), None)
+        ok = done is not None and (e.within is None or done <= e.within)
+        return Outcome(name, e.kind, ok, {"completed_at": done, "within": e.within})
+    if e.kind == "takeover":
+        t0 = d.fault_times.get(e.after)
+        victim = d.faulted.get(e.after, "")
+        if t0 is None:
+            return Outcome(name, e.kind, False, {"reason": f"fault {e.after} never happened"})
+        later = [(t, r) for t, r, _bs, task in d.acts if t > t0 and task == e.task and r != victim]
+        if e.robot:
+            later = [(t, r) for t, r in later if r == e.robot]
+        if not later:
+            return Outcome(
+                name, e.kind, False, {"fault_at": t0, "task": e.task, "taken_over": None}
+            )
+        t, r = later[0]
+        ok = e.within is None or t - t0 <= e.within
+        return Outcome(
+            name,
+            e.kind,
+            ok,
+            {"fault_at": t0, "task": e.task, "by": r, "at": t, "delay": t - t0, "within": e.within},
+        )
+    if e.kind == "advances":
+        t0 = d.fault_times.get(e.after)
+        if t0 is None or e.within is None:
+            return Outcome(name, e.kind, False, {"reason": f"fault {e.after} never happened"})
+        v0, v1 = d.value(e.key, t0), d.value(e.key, t0 + e.within)
+        if v1 is None and d.truths:
+            v1 = d.truths[-1].progress.get(e.key)
+        ok = v0 is not None and v1 is not None and v1 - v0 >= e.by
+        return Outcome(
+            name,
+            e.kind,
+            ok,
+            {"key": e.key, "from": t0, "value_then": v0, "value_after": v1, "by": e.by},
+        )
+    if e.kind == "value":
+        series = [t.progress[e.key] for t in d.truths if e.key in t.progress]
+        if not series:
+            return Outcome(name, e.kind, False, {"key": e.key, "reason": "never reported"})
+        v = {
+            "end": series[-1],
+            "max_abs": max(abs(x) for x in series),
+            "min": min(series),
+            "max": max(series),
+        }[e.of]
+        ok = (e.min is None or v >= e.min) and (e.max is None or v <= e.max)
+        return Outcome(
+            name, e.kind, ok, {"key": e.key, "of": e.of, "value": v, "min": e.min, "max": e.max}
+        )
+    if e.kind == "keeps_task":
+        sets = sorted({task for _t, r, _bs, task in d.acts if r == e.robot})
+        ok = bool(sets) and set(sets) <= set(e.tasks)
+        return Outcome(name, e.kind, ok, {"robot": e.robot, "activated": sets, "allowed": e.tasks})
+    # no_duplicate: two robots broadcasting the same task for longer than allowed
+    spans: dict[tuple[str, str], list[list[float]]] = {}
+    for t, r, task in d.activity:
+        if e.task and task != e.task:
+            continue
+        runs = spans.setdefault((r, task), [])
+        if runs and t - runs[-1][1] <= 1.5:
+            runs[-1][1] = t
+        else:
+            runs.append([t, t])
+    worst = (0.0, "", "", "", 0.0)
+    items = list(spans.items())
+    for i, ((ra, ta), a_runs) in enumerate(items):
+        for (rb, tb), b_runs in items[i + 1 :]:
+            if ta != tb or ra == rb:
+                continue
+            for a0, a1 in a_runs:
+                for b0, b1 in b_runs:
+                    overlap = min(a1, b1) - max(a0, b0)
+                    if overlap > worst[0]:
+                        worst = (overlap, ta, ra, rb, max(a0, b0))
+    ok = worst[0] <= e.longer_than
+    return Outcome(
+        name,
+        e.kind,
+        ok,
+        {
+            "longest_overlap": worst[0],
+            "task": worst[1],
+            "robots": [worst[2], worst[3]],
+            "from": worst[4],
+            "allowed": e.longer_than,
+        },
+    )

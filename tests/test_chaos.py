@@ -1,0 +1,109 @@
+"""The chaos controller: scenario files, and scenarios run against real fleets."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from alliance_net.errors import ConfigError
+from chaos.scenario import load_scenario
+from tests.fleet_helpers import assert_no_fleet_process_left
+
+
+def chaos(*args: str) -> tuple[int, str]:
+    out = subprocess.run(
+        [sys.executable, "-m", "alliance_net", "chaos", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    return out.returncode, out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_loss"])
+def test_shipped_scenarios_load(name: str) -> None:
+    assert load_scenario(name).name == name
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "expected"),
+    [
+        ('name = "x"\nmission = "box_pushing"\n', "duration", "required"),
+        (
+            'name = "x"\nmission = "m"\nduration = 10\n[[faults]]\nid = "a"\nkind = "kill"\nrobot = "r"\n',
+            "faults[0]",
+            "exactly one of 'at'",
+        ),
+        (
+            'name = "x"\nmission = "m"\nduration = 10\n[[faults]]\nid = "a"\nkind = "explode"\nat = 1\n',
+            "faults[0].kind",
+            "Invalid enum value",
+        ),
+        (
+            'name = "x"\nmission = "m"\nduration = 10\n[[faults]]\nid = "a"\nkind = "transport"\nat = 1\n',
+            "faults[0].transport",
+            "description",
+        ),
+        (
+            'name = "x"\nmission = "m"\nduration = 10\n[[expect]]\nkind = "takeover"\nafter = "nope"\nwithin = 3\n',
+            "expect[0].after",
+            "the id of a fault",
+        ),
+    ],
+)
+def test_a_malformed_scenario_names_the_field(
+    tmp_path: Path, text: str, field: str, expected: str
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(str(path))
+    assert (info.value.source, info.value.field) == (str(path), field)
+    assert expected in info.value.expected
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["box_nofault", "box_seize"])  # box_loss: see the README
+def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
+    out = tmp_path / name
+    code, text = chaos(name, "--out", str(out))
+    try:
+        assert code == 0, text
+        verdict = json.loads((out / "verdict.json").read_text())
+        assert verdict["passed"] is True
+        assert all(e["passed"] for e in verdict["expectations"])
+        assert f"verdict of {name}: PASSED" in text
+    finally:
+        assert_no_fleet_process_left(out)
+
+
+@pytest.mark.slow
+def test_a_false_expectation_fails_with_its_evidence(tmp_path: Path) -> None:
+    scenario = tmp_path / "impossible.toml"
+    scenario.write_text(
+        'name = "impossible"\nmission = "box_pushing"\nduration = 30.0\ntime_scale = 0.0\n'
+        "[[faults]]\n"
+        'id = "kill-left"\nkind = "kill"\nrobot = "r2-left"\nat = 5.0\n'
+        "[[expect]]\n"
+        'kind = "mission_complete"\nname = "done in 10 s"\nwithin = 10.0\n'
+        "[[expect]]\n"
+        'kind = "keeps_task"\nname = "r2-right keeps its end"\nrobot = "r2-right"\ntasks = ["push-right"]\n'
+    )
+    out = tmp_path / "run"
+    code, text = chaos(str(scenario), "--out", str(out))
+    try:
+        assert code == 1, text
+        verdict = json.loads((out / "verdict.json").read_text())
+        assert verdict["passed"] is False
+        first = verdict["expectations"][0]
+        assert (first["name"], first["passed"]) == ("done in 10 s", False)
+        assert first["evidence"]["completed_at"] is None and first["evidence"]["within"] == 10.0
+        assert [i["id"] for i in verdict["injections"]] == ["kill-left"]
+        assert "FAIL  done in 10 s" in text
+    finally:
+        assert_no_fleet_process_left(out)
