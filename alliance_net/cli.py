@@ -57,6 +57,9 @@ def world(
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
     seed: int | None = typer.Option(None, help="noise seed (default: the world file's)"),
     duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
+    start_timeout: float = typer.Option(
+        10.0, help="wall seconds to wait for every robot's agent to answer before time starts"
+    ),
 ) -> None:
     """Run the world server process of a fleet."""
     import logging
@@ -77,7 +80,9 @@ def world(
     config = _bus_config(listen, connect, lease_ms)
     bus = ZenohBus(Keys(fleet), Member("world", "world"), config)
     try:
-        server = WorldServer(spec, bus, time_scale=time_scale, seed=seed)
+        server = WorldServer(
+            spec, bus, time_scale=time_scale, seed=seed, start_timeout=start_timeout
+        )
         server.install_signal_handlers()
         server.run(duration)
     finally:
@@ -212,6 +217,17 @@ def chaos(
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     raise typer.Exit(code)
+
+
+@app.command()
+def report(directory: Path = typer.Argument(..., help="a run directory")) -> None:
+    """Draw a run's figures (PNG) and one HTML page from its record; print the page's path."""
+    from chaos.report import draw
+
+    try:
+        typer.echo(str(draw(directory)))
+    except (OSError, ValueError) as exc:
+        _fail(exc)
 
 
 @app.command("log")

@@ -210,6 +210,9 @@ class Controller:
         self.echo(summary)
         self.echo(format_verdict(sc.name, outcomes))
         self.echo(f"verdict: {out / 'verdict.json'}")
+        from chaos.report import draw
+
+        self.echo(f"report: {draw(out)}")
         return 0 if verdict["passed"] else 1
 
 

@@ -78,6 +78,13 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
         assert verdict["passed"] is True
         assert all(e["passed"] for e in verdict["expectations"])
         assert f"verdict of {name}: PASSED" in text
+        page = out / "report.html"
+        assert f"report: {page}" in text
+        body = page.read_text()
+        for png in ("activity.png", "motivation-r2-left.png", "progress.png"):
+            assert (out / png).stat().st_size > 10_000  # a drawn figure, not an empty file
+            assert f"src='{png}'" in body
+        assert "PASSED" in body
     finally:
         assert_no_fleet_process_left(out)
 

@@ -43,6 +43,8 @@ def server() -> Iterator[tuple[subprocess.Popen[str], Keys, str]]:
             endpoint,
             "--time-scale",
             "2",
+            "--start-timeout",
+            "1",
         ],
         stderr=subprocess.PIPE,
         text=True,

@@ -44,6 +44,7 @@ class WorldServer:
         time_scale: float = 1.0,
         seed: int | None = None,
         lockstep_timeout: float = 1.0,
+        start_timeout: float = 10.0,
     ) -> None:
         if time_scale < 0:
             raise ValueError("time_scale must be >= 0 (0: as fast as the robots keep up)")
@@ -51,6 +52,7 @@ class WorldServer:
         self.bus = bus
         self.time_scale = time_scale
         self.lockstep_timeout = lockstep_timeout
+        self.start_timeout = start_timeout
         self.stop_event = StopFlag()
         self.events: list[WorldEvent] = []
         self._last_frame: dict[str, int] = {}
@@ -92,10 +94,30 @@ class WorldServer:
 
     # -- the loop -----------------------------------------------------------------------------
 
+    def wait_for_agents(self, timeout: float) -> list[str]:
+        """Before time starts: send the first frames again and again until every robot in
+        the world has answered one (its agent's subscription has reached this process),
+        or ``timeout`` wall seconds pass. Returns the robots that never answered."""
+        w = self.world
+        deadline = time.monotonic() + timeout
+        while not self.stop_event.is_set():
+            silent = [r for r in w.robots if w.robots[r].last_cmd_seq < 0]
+            if not silent or time.monotonic() >= deadline:
+                return silent
+            for rid in silent:
+                frame = w.frame(rid)
+                self.bus.publish(self.bus.keys.sense(rid), frame)
+                self._last_frame[rid] = frame.seq
+            self.bus.dispatch(0.1)
+        return []
+
     def run(self, duration: float | None = None, stop_when_complete: bool = False) -> None:
         w = self.world
         keys = self.bus.keys
         p = w.spec.physics
+        silent = self.wait_for_agents(self.start_timeout)
+        if silent:
+            log.warning("starting without an answer from %s", ", ".join(silent))
         next_clock = next_state = next_truth = 0.0
         wall0 = time.monotonic()
         sim0 = w.sim_time
