@@ -13,6 +13,7 @@ This is the application layer: it composes the packages (the mission comes from
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import time
@@ -34,6 +35,7 @@ from alliance_net.messages import (
     WorldEvent,
     WorldFault,
     WorldHeal,
+    WorldState,
     WorldTruth,
 )
 from alliance_net.report_text import summarize
@@ -106,6 +108,7 @@ class FleetRun:
             keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a)
         )
         bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
+        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: state.on_state(w))
         bus.watch_members()
         self.faults: list[dict[str, object]] = []
         self.extra_meta: dict[str, object] = {"mission": mission.spec.name}
@@ -218,6 +221,33 @@ class FleetRun:
         self.echo(f"{self.at()} agent {robot} restarted")
         self.record_fault("restart", robot=robot)
 
+    def replace(self, old: str, new: str) -> None:
+        """Take robot ``old`` out (process killed, body removed) and put robot ``new`` (a
+        spare of the world, perhaps of another type) where ``old`` stood, with its agent."""
+        self.check_robot(new)
+        pose = self.state.bodies.get(old)
+        self.fleet.signal("agent", old, signal.SIGKILL)
+        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        self.bus.publish(
+            self.keys.chaos_world, WorldFault(id=f"seize-{old}", kind="remove_body", robot=old)
+        )
+        self._seized.add(old)
+        add = WorldFault(
+            id=f"add-{new}",
+            kind="add_body",
+            robot=new,
+            position=None if pose is None else (pose[0], pose[1]),
+            heading=0.0 if pose is None else math.degrees(pose[2]),
+        )
+        self.bus.publish(self.keys.chaos_world, add)
+        self.fleet.start("agent", new, self.agent_argv[new])
+        try:
+            self.wait_alive([("agent", new)])
+        finally:
+            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self.echo(f"{self.at()} fault: {old} replaced by {new}")
+        self.record_fault("replace", robot=old, by=new)
+
     def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
         done = self.fleet.signal(role, member, sig)
         self.echo(
@@ -309,6 +339,7 @@ class _Watch:
         self.truth: WorldTruth | None = None
         self.active: dict[str, tuple[str, float]] = {}
         self.events: list[WorldEvent] = []
+        self.bodies: dict[str, tuple[float, float, float]] = {}
 
     @property
     def complete(self) -> bool:
@@ -320,6 +351,9 @@ class _Watch:
 
     def on_clock(self, c: Clock) -> None:
         self.sim_time = max(self.sim_time, c.sim_time)
+
+    def on_state(self, w: WorldState) -> None:
+        self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}
 
     def on_activity(self, a: Activity) -> None:
         self.active[a.robot] = (a.task, a.sim_time)

@@ -90,6 +90,9 @@ class Controller:
             fr.seize(f.robot)
         elif f.kind == "restart":
             fr.restart(f.robot)
+        elif f.kind == "replace":
+            fr.replace(f.robot, f.by)
+            detail["by"] = f.by
         elif f.kind == "freeze":
             fr.signal("agent", f.robot, signal.SIGSTOP)
             self._frozen.add(f.robot)

@@ -87,7 +87,11 @@ def check(e: Expect, d: RunData) -> Outcome:
             {"key": e.key, "from": t0, "value_then": v0, "value_after": v1, "by": e.by},
         )
     if e.kind == "value":
-        series = [t.progress[e.key] for t in d.truths if e.key in t.progress]
+        series = [
+            t.progress[e.key]
+            for t in d.truths
+            if e.key in t.progress and (e.until is None or t.sim_time <= e.until)
+        ]
         if not series:
             return Outcome(name, e.kind, False, {"key": e.key, "reason": "never reported"})
         v = {
@@ -104,6 +108,34 @@ def check(e: Expect, d: RunData) -> Outcome:
         sets = sorted({task for _t, r, _bs, task in d.acts if r == e.robot})
         ok = bool(sets) and set(sets) <= set(e.tasks)
         return Outcome(name, e.kind, ok, {"robot": e.robot, "activated": sets, "allowed": e.tasks})
+    if e.kind == "rate_ratio":
+        if e.before is None or e.during is None:
+            return Outcome(name, e.kind, False, {"reason": "needs 'before' and 'during' windows"})
+
+        def rate(w: tuple[float, float]) -> float:
+            n = sum(
+                1
+                for t, r, _bs, task in d.acts
+                if r == e.robot and task == e.task and w[0] <= t < w[1]
+            )
+            return n / (w[1] - w[0])
+
+        before, during = rate(e.before), rate(e.during)
+        ratio = during / before if before > 0 else float("inf")
+        ok = e.max is None or ratio <= e.max
+        return Outcome(
+            name,
+            e.kind,
+            ok,
+            {
+                "robot": e.robot,
+                "task": e.task,
+                "per_min_before": 60 * before,
+                "per_min_during": 60 * during,
+                "ratio": ratio,
+                "max": e.max,
+            },
+        )
     # no_duplicate: two robots broadcasting the same task for longer than allowed
     spans: dict[tuple[str, str], list[list[float]]] = {}
     for t, r, task in d.activity:

@@ -67,19 +67,38 @@ class World(Strict, frozen=True, forbid_unknown_fields=True):
 class Fault(Strict, frozen=True, forbid_unknown_fields=True):
     id: Annotated[str, msgspec.Meta(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")]
     kind: Literal[
-        "kill", "seize", "restart", "freeze", "thaw", "stop", "transport", "world", "heal"
+        "kill",
+        "seize",
+        "restart",
+        "replace",
+        "freeze",
+        "thaw",
+        "stop",
+        "transport",
+        "world",
+        "heal",
     ]
     at: NonNegative | None = None
     when: Trigger | None = None
     robot: str = ""
     transport: Transport | None = None
     world: World | None = None
+    by: str = ""
+    """replace: the spare robot that takes ``robot``'s place."""
     heals: list[str] = msgspec.field(default_factory=list)
     """heal: the ids of earlier faults to undo (transport and world faults, freezes)."""
 
 
 class Expect(Strict, frozen=True, forbid_unknown_fields=True):
-    kind: Literal["mission_complete", "takeover", "advances", "value", "keeps_task", "no_duplicate"]
+    kind: Literal[
+        "mission_complete",
+        "takeover",
+        "advances",
+        "value",
+        "keeps_task",
+        "no_duplicate",
+        "rate_ratio",
+    ]
     name: str = ""
     within: Positive | None = None
     after: str = ""
@@ -91,8 +110,14 @@ class Expect(Strict, frozen=True, forbid_unknown_fields=True):
     min: float | None = None
     max: float | None = None
     of: Literal["end", "max_abs", "min", "max"] = "end"
+    until: float | None = None
+    """value: only the reports up to this sim time."""
     longer_than: NonNegative = 0.0
     tasks: list[str] = msgspec.field(default_factory=list)
+    before: tuple[float, float] | None = None
+    """rate_ratio: the window (sim s) of the reference rate."""
+    during: tuple[float, float] | None = None
+    """rate_ratio: the window compared with it; passes when rate(during)/rate(before) <= max."""
 
 
 class Scenario(Strict, frozen=True, forbid_unknown_fields=True):
@@ -126,7 +151,12 @@ def scenario_from_data(data: dict[str, Any], source: str) -> Scenario:
         needs = {"transport": f.transport, "world": f.world}
         if f.kind in needs and needs[f.kind] is None:
             raise ConfigError(source, f"{at}.{f.kind}", f"the {f.kind} fault's description")
-        if f.kind in ("kill", "seize", "restart", "freeze", "thaw", "stop") and not f.robot:
+        if f.kind == "replace" and not f.by:
+            raise ConfigError(source, f"{at}.by", "the spare robot that takes the place")
+        if (
+            f.kind in ("kill", "seize", "restart", "replace", "freeze", "thaw", "stop")
+            and not f.robot
+        ):
             raise ConfigError(source, f"{at}.robot", f"the robot a {f.kind} acts on")
         if f.kind == "heal":
             for h in f.heals:

@@ -245,9 +245,15 @@ class GenghisPush(_Push):
     """Genghis-II pushes only at its own end, when a teammate pushes the other one."""
 
     def activate(self, ctx: Context) -> None:
-        self._enter(ctx, "push")
+        self._enter(ctx, "push" if _touching(ctx) else "approach")
 
     def step(self, ctx: Context) -> Command:
+        if self.phase == "approach":
+            # walk into the box first (it may have moved since the last push)
+            if _touching(ctx) or self._moved(ctx) > 1.0 or ctx.now - self.phase_start > 30.0:
+                self._enter(ctx, "push")
+                return Command.stop()
+            return Command.drive(self.push_speed)
         return self._push(ctx) if self.phase == "push" else Command.stop()
 
 
@@ -269,11 +275,7 @@ class GoHome(BehaviorSet):
         self.started = ctx.now
 
     def step(self, ctx: Context) -> Command:
-        t = ctx.now - self.started
-        if t < 4.0:
+        # Back away from the box (it cannot turn round safely next to it), then stay.
+        if ctx.now - self.started < 40.0:
             return Command.drive(-self.speed)
-        if t < 10.0:
-            return Command.drive(0.0, 0.5)
-        if t < 60.0:
-            return Command.drive(self.speed)
         return Command.stop()

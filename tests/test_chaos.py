@@ -25,7 +25,7 @@ def chaos(*args: str) -> tuple[int, str]:
     return out.returncode, out.stdout + out.stderr
 
 
-@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_loss"])
+@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_loss", "box_genghis"])
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 
@@ -68,7 +68,7 @@ def test_a_malformed_scenario_names_the_field(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["box_nofault", "box_seize"])  # box_loss: see the README
+@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_genghis"])  # box_loss: see README
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     code, text = chaos(name, "--out", str(out))
