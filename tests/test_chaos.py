@@ -68,7 +68,9 @@ def test_a_malformed_scenario_names_the_field(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_genghis"])  # box_loss: see README
+@pytest.mark.parametrize(
+    "name", ["box_nofault", "box_seize", "box_genghis"]
+)  # box_loss: see README
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     code, text = chaos(name, "--out", str(out))
