@@ -121,11 +121,16 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
 
         alone = alternation("r2-left", killed_at, 110.0)
         assert alone is not None and alone >= 0.75  # while alone it alternates ends
-        # Whether the survivor then keeps to one end is printed, not asserted: in the
-        # physical fleet it holds in most runs but not all (a robot that loses the box
-        # leaves its teammate pushing both ends again); see the issue note.
+        # Then each keeps to one end (mostly: a robot still takes the other end now and then
+        # when its teammate is slow to find the box and its own impatience reaches θ first),
+        # unless the box reached the goal first and the run ended.
         after = {r: alternation(r, 150.0, 300.0) for r in ("r2-left", "r2-right")}
         print(f"end alternation: alone {alone:.2f}; after the restart {after}")
+        shares = [v for v in after.values() if v is not None]
+        if len(shares) == 2:
+            assert sum(shares) / 2 <= 0.7, after  # alone it is 1.0: a change at every push
+        else:
+            assert truths(rec)[-1].complete, after
         print(
             f"kill at {killed_at:.2f}, need at {need:.2f}, takeover at {takeover:.2f}"
             f" (delay {takeover - need:.2f} s from the need, bound {bound:.2f} s)"
