@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from alliance_net.messages import Activity, WorldTruth
+from alliance_net.messages import Activity, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 from alliance_net.report_text import activations
 from chaos.scenario import Expect
@@ -38,6 +38,12 @@ class RunData:
             for _e, m in record.messages(Activity)
             if isinstance(m, Activity)
         ]
+
+        self.traces: dict[str, list[tuple[float, str | None]]] = {}
+        for _e, m in record.messages(MotivationTrace):
+            if isinstance(m, MotivationTrace):
+                self.traces.setdefault(m.robot, []).append((m.trace.now, m.trace.active_task))
+        self.record = record
 
     def value(self, key: str, at: float) -> float | None:
         for t in self.truths:
@@ -108,6 +114,27 @@ def check(e: Expect, d: RunData) -> Outcome:
         sets = sorted({task for _t, r, _bs, task in d.acts if r == e.robot})
         ok = bool(sets) and set(sets) <= set(e.tasks)
         return Outcome(name, e.kind, ok, {"robot": e.robot, "activated": sets, "allowed": e.tasks})
+    if e.kind == "on_task":
+        ticks = d.traces.get(e.robot, [])
+        when = e.at if e.at is not None else (ticks[-1][0] if ticks else 0.0)
+        earlier = [task for t, task in ticks if t <= when]
+        doing = earlier[-1] if earlier else None
+        return Outcome(
+            name,
+            e.kind,
+            doing == e.task,
+            {"robot": e.robot, "at": when, "doing": doing, "expected": e.task},
+        )
+    if e.kind == "predicate":
+        import importlib
+
+        module, _, func = e.function.partition(":")
+        try:
+            fn = getattr(importlib.import_module(module), func)
+            passed, evidence = fn(d)
+        except Exception as exc:  # a broken predicate fails its expectation, not the run
+            return Outcome(name, e.kind, False, {"error": f"{type(exc).__name__}: {exc}"})
+        return Outcome(name, e.kind, bool(passed), dict(evidence))
     if e.kind == "rate_ratio":
         if e.before is None or e.during is None:
             return Outcome(name, e.kind, False, {"reason": "needs 'before' and 'during' windows"})

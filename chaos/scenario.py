@@ -98,6 +98,8 @@ class Expect(Strict, frozen=True, forbid_unknown_fields=True):
         "keeps_task",
         "no_duplicate",
         "rate_ratio",
+        "on_task",
+        "predicate",
     ]
     name: str = ""
     within: Positive | None = None
@@ -112,6 +114,11 @@ class Expect(Strict, frozen=True, forbid_unknown_fields=True):
     of: Literal["end", "max_abs", "min", "max"] = "end"
     until: float | None = None
     """value: only the reports up to this sim time."""
+    at: float | None = None
+    """on_task: the sim time (default: the end of the run)."""
+    function: str = ""
+    """predicate: ``module:function`` called with the run's data (a
+    :class:`chaos.expectations.RunData`); it returns (passed, evidence dict)."""
     longer_than: NonNegative = 0.0
     tasks: list[str] = msgspec.field(default_factory=list)
     before: tuple[float, float] | None = None
@@ -170,6 +177,12 @@ def scenario_from_data(data: dict[str, Any], source: str) -> Scenario:
             raise ConfigError(source, f"{at}.after", "the id of the fault the time counts from")
         if e.kind in ("takeover", "advances") and e.within is None:
             raise ConfigError(source, f"{at}.within", "a time limit (sim seconds)")
+        if e.kind == "predicate" and ":" not in e.function:
+            raise ConfigError(
+                source, f"{at}.function", "module:function, such as mypkg.checks:fair"
+            )
+        if e.kind == "on_task" and not (e.robot and e.task):
+            raise ConfigError(source, at, "a robot and a task")
         if e.kind in ("value", "advances") and not e.key:
             raise ConfigError(source, f"{at}.key", "a ground-truth key such as box.displacement")
     return sc

@@ -25,7 +25,9 @@ def chaos(*args: str) -> tuple[int, str]:
     return out.returncode, out.stdout + out.stderr
 
 
-@pytest.mark.parametrize("name", ["box_nofault", "box_seize", "box_loss", "box_genghis"])
+@pytest.mark.parametrize(
+    "name", ["box_nofault", "box_seize", "box_loss", "box_genghis", "box_readd", "box_partition"]
+)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 
