@@ -70,9 +70,9 @@ def test_a_malformed_scenario_names_the_field(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", ["box_nofault", "box_seize", "box_genghis"]
-)  # box_loss: see README
+@pytest.mark.parametrize(  # box_loss is left out: it fails in most runs (see the README)
+    "name", ["box_nofault", "box_seize", "box_genghis", "box_readd", "box_partition"]
+)
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     code, text = chaos(name, "--out", str(out))
