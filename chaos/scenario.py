@@ -8,6 +8,7 @@ level.
 
 from __future__ import annotations
 
+import random
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -64,6 +65,16 @@ class World(Strict, frozen=True, forbid_unknown_fields=True):
     heading: float = 0.0
 
 
+class Repeat(Strict, frozen=True, forbid_unknown_fields=True):
+    """A seeded random schedule: the fault again every ``every`` ± ``spread`` sim seconds,
+    ``count`` times in all, on a robot drawn from ``robots`` each time (when given)."""
+
+    every: Positive
+    spread: NonNegative = 0.0
+    count: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 1
+    robots: list[str] = msgspec.field(default_factory=list)
+
+
 class Fault(Strict, frozen=True, forbid_unknown_fields=True):
     id: Annotated[str, msgspec.Meta(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")]
     kind: Literal[
@@ -85,6 +96,7 @@ class Fault(Strict, frozen=True, forbid_unknown_fields=True):
     world: World | None = None
     by: str = ""
     """replace: the spare robot that takes ``robot``'s place."""
+    repeat: Repeat | None = None
     heals: list[str] = msgspec.field(default_factory=list)
     """heal: the ids of earlier faults to undo (transport and world faults, freezes)."""
 
@@ -139,12 +151,42 @@ class Scenario(Strict, frozen=True, forbid_unknown_fields=True):
     expect: list[Expect] = msgspec.field(default_factory=list)
 
 
+def expand(sc: Scenario) -> Scenario:
+    """Turn every repeated fault into its concrete faults ``<id>-1`` .. ``<id>-<count>``,
+    drawn from a generator seeded by the scenario's seed and the fault's id."""
+    if not any(f.repeat for f in sc.faults):
+        return sc
+    out: list[Fault] = []
+    for f in sc.faults:
+        r = f.repeat
+        if r is None:
+            out.append(f)
+            continue
+        rng = random.Random(f"{sc.seed or 0}/{f.id}")
+        t = f.at if f.at is not None else 0.0
+        for i in range(1, r.count + 1):
+            t += max(0.0, rng.uniform(r.every - r.spread, r.every + r.spread))
+            robot = rng.choice(r.robots) if r.robots else f.robot
+            out.append(
+                msgspec.structs.replace(
+                    f, id=f"{f.id}-{i}", at=round(t, 3), robot=robot, repeat=None
+                )
+            )
+    return msgspec.structs.replace(sc, faults=out)
+
+
 def scenario_from_data(data: dict[str, Any], source: str) -> Scenario:
     try:
         sc = msgspec.convert(data, Scenario)
     except msgspec.ValidationError as exc:
         field, expected = _split(str(exc))
         raise ConfigError(source, field, expected) from None
+    for i, f in enumerate(sc.faults):
+        if f.repeat is not None and f.when is not None:
+            raise ConfigError(
+                source, f"faults[{i}].repeat", "a fault with 'at' (a repeat starts there)"
+            )
+    sc = expand(sc)
     ids: set[str] = set()
     for i, f in enumerate(sc.faults):
         at = f"faults[{i}]"

@@ -118,3 +118,22 @@ def test_a_false_expectation_fails_with_its_evidence(tmp_path: Path) -> None:
         assert "FAIL  done in 10 s" in text
     finally:
         assert_no_fleet_process_left(out)
+
+
+def test_a_random_schedule_is_seeded_and_expanded(tmp_path: Path) -> None:
+    path = tmp_path / "random.toml"
+    path.write_text(
+        'name = "r"\nmission = "box_pushing"\nduration = 400\nseed = 11\n'
+        "[[faults]]\n"
+        'id = "chaos-kill"\nkind = "kill"\nat = 10.0\n'
+        'repeat = { every = 60.0, spread = 20.0, count = 4, robots = ["r2-left", "r2-right"] }\n'
+    )
+    a, b = load_scenario(str(path)), load_scenario(str(path))
+    assert a == b  # one seed, one schedule
+    times = [f.at for f in a.faults]
+    assert [f.id for f in a.faults] == [f"chaos-kill-{i}" for i in range(1, 5)]
+    gaps = [t1 - t0 for t0, t1 in zip([10.0, *times], times, strict=False)]  # type: ignore[list-item]
+    assert all(40.0 <= g <= 80.0 for g in gaps), gaps
+    assert {f.robot for f in a.faults} <= {"r2-left", "r2-right"}
+    path.write_text(path.read_text().replace("seed = 11", "seed = 12"))
+    assert [f.at for f in load_scenario(str(path)).faults] != times
