@@ -205,6 +205,9 @@ def chaos(
         "box_seize", help="a scenario file, or a shipped scenario's name"
     ),
     out: Path | None = typer.Option(None, help="run directory (default: runs/<fleet>)"),
+    attach: Path | None = typer.Option(
+        None, help="a running fleet's run directory (from alliance up) to act on instead"
+    ),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it (exit 0: all hold)."""
     from alliance_net.errors import ConfigError
@@ -213,7 +216,7 @@ def chaos(
 
     try:
         sc = load_scenario(scenario)
-        code = Controller(sc, out, echo=typer.echo).run()
+        code = Controller(sc, out, echo=typer.echo, attach=attach).run()
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     raise typer.Exit(code)

@@ -35,9 +35,14 @@ LIFETIME = 5.0
 
 class Controller:
     def __init__(
-        self, scenario: Scenario, out: Path | None = None, echo: Callable[[str], None] = print
+        self,
+        scenario: Scenario,
+        out: Path | None = None,
+        echo: Callable[[str], None] = print,
+        attach: Path | None = None,
     ) -> None:
         self.scenario = scenario
+        self.attach = attach
         self.echo = echo
         self.plan = Plan(
             mission=scenario.mission,
@@ -56,9 +61,9 @@ class Controller:
 
     # -- faults -------------------------------------------------------------------------
 
-    def _due(self, f: Fault, fr: FleetRun) -> bool:
+    def _due(self, f: Fault, fr: Any) -> bool:
         if f.at is not None:
-            return fr.sim_time >= f.at
+            return bool(fr.sim_time >= f.at)
         trig = f.when
         assert trig is not None
         if fr.sim_time < trig.after:
@@ -73,7 +78,7 @@ class Controller:
             and truth.progress.get(trig.reached.key, float("-inf")) >= trig.reached.at_least
         )
 
-    def _inject(self, f: Fault, fr: FleetRun) -> None:
+    def _inject(self, f: Fault, fr: Any) -> None:
         self.fault_times[f.id] = fr.sim_time
         self.faulted[f.id] = f.robot
         detail: dict[str, Any] = {
@@ -144,7 +149,7 @@ class Controller:
             self._heal(fr, f.heals)
         self.injections.append(detail)
 
-    def _heal(self, fr: FleetRun, ids: list[str] | None = None) -> None:
+    def _heal(self, fr: Any, ids: list[str] | None = None) -> None:
         """Undo the named faults (all of them when ``ids`` is None)."""
         transport = [i for i in self._transport if ids is None or i in ids]
         if transport:
@@ -167,7 +172,14 @@ class Controller:
     def run(self) -> int:
         sc = self.scenario
         self.echo(f"scenario {sc.name}: {sc.description}".rstrip(": "))
-        with FleetRun(self.plan, self.echo) as fr:
+        fleet: Any
+        if self.attach is not None:
+            from chaos.attach import AttachedFleet
+
+            fleet = AttachedFleet(self.attach, self.echo)
+        else:
+            fleet = FleetRun(self.plan, self.echo)
+        with fleet as fr:
             out = fr.out
             pending = list(sc.faults)
             last_status = last_renew = 0.0
@@ -198,6 +210,8 @@ class Controller:
                 self._heal(fr)
                 fr.extra_meta["scenario"] = sc.name
                 fr.extra_meta["injections"] = self.injections
+        if self.attach is not None:
+            time.sleep(1.0)  # the fleet's recorder flushes twice a second: let it catch up
         record = Record(out)
         data = RunData(record, self.fault_times, self.faulted)
         outcomes = [check(e, data) for e in sc.expect]

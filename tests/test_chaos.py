@@ -137,3 +137,37 @@ def test_a_random_schedule_is_seeded_and_expanded(tmp_path: Path) -> None:
     assert {f.robot for f in a.faults} <= {"r2-left", "r2-right"}
     path.write_text(path.read_text().replace("seed = 11", "seed = 12"))
     assert [f.at for f in load_scenario(str(path)).faults] != times
+
+
+@pytest.mark.slow
+def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path) -> None:
+    import signal
+
+    from alliance_net.testing.peer import wait_for
+    from tests.fleet_helpers import finish, meta, running, start_up
+
+    fleet_dir = tmp_path / "fleet"
+    up = start_up(fleet_dir, "--time-scale", "2")
+    try:
+        assert wait_for(lambda: meta(fleet_dir).get("state") == "running", 120.0)
+        scenario = tmp_path / "attached.toml"
+        scenario.write_text(
+            'name = "attached"\nmission = "box_pushing"\nduration = 40.0\n'
+            "[[faults]]\n"
+            'id = "kill-right"\nkind = "kill"\nrobot = "r2-right"\nat = 15.0\n'
+            "[[expect]]\n"
+            'kind = "takeover"\nname = "the survivor takes the right end"\nafter = "kill-right"\n'
+            'task = "push-right"\nrobot = "r2-left"\nwithin = 12.0\n'
+        )
+        code, text = chaos(str(scenario), "--attach", str(fleet_dir))
+        assert code == 0, text
+        assert "attached to fleet" in text
+        verdict = json.loads((fleet_dir / "verdict.json").read_text())
+        assert verdict["passed"] is True
+        victim = next(p for p in meta(fleet_dir)["processes"] if p["id"] == "r2-right")
+        assert not running(victim["pid"])  # killed by the attached controller
+    finally:
+        if up.poll() is None:
+            up.send_signal(signal.SIGTERM)
+        finish(up, 120.0)
+    assert_no_fleet_process_left(fleet_dir)

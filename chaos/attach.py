@@ -1,0 +1,148 @@
+"""Driving a fleet that is already running (started by ``alliance up``), from its fleet.json.
+
+The controller joins the fleet's Zenoh network as a member of its own, acts on processes
+by their process ids (so only on this machine), and on links and the world through the
+fleet's chaos keys. It cannot start processes: ``restart`` and ``replace`` need the
+launcher and are refused. The fleet's own recorder keeps the record the expectations are
+checked against.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.keys import Keys
+from alliance_net.messages import Activity, Clock, WorldEvent, WorldFault, WorldState, WorldTruth
+from alliance_net.stopflag import StopFlag
+from alliance_net.up import _Watch
+
+
+class AttachedFleet:
+    def __init__(self, directory: Path, echo: Callable[[str], None] = print) -> None:
+        meta_path = directory / "fleet.json"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{meta_path}: cannot read the fleet's description ({exc})") from None
+        if meta.get("state") != "running":
+            raise ValueError(f"{meta_path}: the fleet is not running (state {meta.get('state')!r})")
+        self.echo = echo
+        self.out = directory
+        self.name = str(meta["fleet"])
+        self.keys = keys = Keys(self.name)
+        self.pids = {
+            (p["role"], p["id"]): int(p["pid"]) for p in meta["processes"] if p.get("exit") is None
+        }
+        self.bus = bus = ZenohBus(
+            keys, Member("chaos", f"chaos-{os.getpid()}"), BusConfig(connect=tuple(meta["connect"]))
+        )
+        self.state = state = _Watch()
+        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: state.on_truth(t))
+        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: state.on_clock(c))
+        bus.subscribe(
+            keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a)
+        )
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
+        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: state.on_state(w))
+        bus.watch_members()
+        bus.declare_alive()
+        self.stop = StopFlag()
+        self.stopped_by = ""
+        self.faults: list[dict[str, object]] = []
+        self.extra_meta: dict[str, object] = {}
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> AttachedFleet:
+        def on_signal(signum: int, _frame: FrameType | None) -> None:
+            self.stopped_by = signal.Signals(signum).name
+            self.stop.set()
+
+        self._old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bus.close()
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        data = {"fleet": self.name, "faults": self.faults, **self.extra_meta}
+        (self.out / "chaos.json").write_text(json.dumps(data, indent=2, default=str))
+
+    @property
+    def sim_time(self) -> float:
+        return self.state.sim_time
+
+    def at(self) -> str:
+        return f"[sim {self.state.sim_time:7.2f} s]"
+
+    def start(self) -> bool:
+        """Wait until the fleet's clock is heard."""
+        deadline = time.monotonic() + 60.0
+        while self.state.sim_time <= 0.0:
+            if self.stop.is_set():
+                return False
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no clock from fleet {self.name} within 60 s")
+            self.bus.dispatch(0.05)
+        self.echo(f"attached to fleet {self.name} at sim time {self.sim_time:.2f} s")
+        return True
+
+    def poll(self, timeout: float = 0.1) -> str | None:
+        self.bus.dispatch(timeout)
+        if self.stop.is_set():
+            return f"stopping on {self.stopped_by}"
+        if ("world", "world") not in self.bus.members() and self.sim_time > 0:
+            return "the fleet's world server has gone; stopping"
+        return None
+
+    def record_fault(self, kind: str, **detail: object) -> None:
+        self.faults.append({"sim_time": self.sim_time, "wall": time.time(), "kind": kind, **detail})
+
+    def _pid(self, role: str, member: str) -> int:
+        pid = self.pids.get((role, member))
+        if pid is None:
+            raise ValueError(f"fleet {self.name} has no running {role} {member!r}")
+        return pid
+
+    def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
+        try:
+            os.kill(self._pid(role, member), sig)
+            done = True
+        except ProcessLookupError:
+            done = False
+        note = "" if done else " (not running)"
+        self.echo(f"{self.at()} fault: {sig.name} to {role} {member}{note}")
+        self.record_fault(sig.name.lower(), role=role, robot=member)
+        return done
+
+    def kill(self, robot: str) -> None:
+        os.kill(self._pid("agent", robot), signal.SIGKILL)
+        self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
+        self.record_fault("kill", robot=robot)
+
+    def seize(self, robot: str) -> None:
+        os.kill(self._pid("agent", robot), signal.SIGKILL)
+        self.bus.publish(
+            self.keys.chaos_world, WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
+        )
+        self.echo(f"{self.at()} fault: {robot} seized (killed, body removed)")
+        self.record_fault("seize", robot=robot)
+
+    def restart(self, robot: str) -> None:
+        raise ValueError(
+            "restart needs the launcher; a scenario run with --attach cannot start processes"
+        )
+
+    def replace(self, old: str, new: str) -> None:
+        raise ValueError(
+            "replace needs the launcher; a scenario run with --attach cannot start processes"
+        )
