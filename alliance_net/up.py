@@ -23,7 +23,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from alliance_net.bus.base import Member
+from alliance_net.bus.base import Bus, Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
@@ -102,13 +102,7 @@ class FleetRun:
         self.stop = StopFlag()
         self.stopped_by = ""
         self.state = state = _Watch()
-        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: state.on_truth(t))
-        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: state.on_clock(c))
-        bus.subscribe(
-            keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a)
-        )
-        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
-        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: state.on_state(w))
+        state.follow(bus)
         bus.watch_members()
         self.faults: list[dict[str, object]] = []
         self.extra_meta: dict[str, object] = {"mission": mission.spec.name}
@@ -351,6 +345,16 @@ class _Watch:
 
     def on_clock(self, c: Clock) -> None:
         self.sim_time = max(self.sim_time, c.sim_time)
+
+    def follow(self, bus: Bus) -> None:
+        """Keep this up to date from the fleet's clock, truth, activity, world state and
+        events (delivered by the bus's dispatch)."""
+        keys = bus.keys
+        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: self.on_truth(t))
+        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: self.on_clock(c))
+        bus.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, a, _s: self.on_activity(a))
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: self.events.append(e))
+        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
 
     def on_state(self, w: WorldState) -> None:
         self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}

@@ -22,7 +22,7 @@ from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
-from alliance_net.messages import Activity, Clock, WorldEvent, WorldFault, WorldState, WorldTruth
+from alliance_net.messages import WorldFault
 from alliance_net.stopflag import StopFlag
 from alliance_net.up import _Watch
 
@@ -47,13 +47,7 @@ class AttachedFleet:
             keys, Member("chaos", f"chaos-{os.getpid()}"), BusConfig(connect=tuple(meta["connect"]))
         )
         self.state = state = _Watch()
-        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: state.on_truth(t))
-        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: state.on_clock(c))
-        bus.subscribe(
-            keys.key("robot/*/activity"), Activity, lambda _k, a, _s: state.on_activity(a)
-        )
-        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: state.events.append(e))
-        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: state.on_state(w))
+        state.follow(bus)
         bus.watch_members()
         bus.declare_alive()
         self.stop = StopFlag()

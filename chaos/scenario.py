@@ -16,9 +16,8 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from alliance_net.errors import ConfigError
+from alliance_net.errors import ConfigError, field_error, load_toml
 from alliance_net.messages import FaultKind, Scope, WorldFaultKind
-from alliance_net.worlds.spec import _split
 
 NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
@@ -179,8 +178,7 @@ def scenario_from_data(data: dict[str, Any], source: str) -> Scenario:
     try:
         sc = msgspec.convert(data, Scenario)
     except msgspec.ValidationError as exc:
-        field, expected = _split(str(exc))
-        raise ConfigError(source, field, expected) from None
+        raise field_error(source, exc) from None
     for i, f in enumerate(sc.faults):
         if f.repeat is not None and f.when is not None:
             raise ConfigError(
@@ -234,12 +232,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     """A scenario file, or the name of a shipped scenario."""
     if name_or_path.endswith(".toml") or Path(name_or_path).exists():
         p = Path(name_or_path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(str(p), "$", "an existing scenario file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(p), "$", f"valid TOML ({exc})") from None
+        data = load_toml(p, "scenario")
         return scenario_from_data(data, str(p))
     here = resources.files("chaos").joinpath("scenarios")
     ref = here.joinpath(f"{name_or_path}.toml")

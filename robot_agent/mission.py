@@ -24,7 +24,7 @@ from alliance_net.core.params import (
     TeammateParams,
     validate,
 )
-from alliance_net.errors import ConfigError
+from alliance_net.errors import ConfigError, field_error, load_toml
 from alliance_net.worlds.spec import WorldSpec, find_world
 from robot_agent.behavior import BEHAVIORS, COMPETENCES
 
@@ -165,10 +165,7 @@ def mission_from_data(data: dict[str, Any], source: str) -> Mission:
     try:
         spec = msgspec.convert(data, MissionSpec)
     except msgspec.ValidationError as exc:
-        from alliance_net.worlds.spec import _split
-
-        field, expected = _split(str(exc))
-        raise ConfigError(source, field, expected) from None
+        raise field_error(source, exc) from None
     world = find_world(spec.world)
     bodies = {r.body for r in world.robots}
     for body in sorted(bodies):
@@ -208,12 +205,7 @@ def load_mission(name_or_path: str) -> Mission:
 
     if name_or_path.endswith(".toml") or Path(name_or_path).exists():
         p = Path(name_or_path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(str(p), "$", "an existing mission file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(p), "$", f"valid TOML ({exc})") from None
+        data = load_toml(p, "mission")
         return mission_from_data(data, str(p))
     ref = resources.files("robot_agent").joinpath("missions", f"{name_or_path}.toml")
     if not ref.is_file():

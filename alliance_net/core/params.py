@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import msgspec
 
-from alliance_net.errors import ConfigError
+from alliance_net.errors import ConfigError, field_error
 
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
 Name = Annotated[str, msgspec.Meta(min_length=1)]
@@ -101,8 +101,7 @@ def robot_params(data: Mapping[str, Any] | RobotParams, source: str = "<python>"
     try:
         params = msgspec.convert(raw, RobotParams)
     except msgspec.ValidationError as exc:
-        field, expected = _split_msgspec_error(str(exc))
-        raise ConfigError(source, field, expected) from None
+        raise field_error(source, exc) from None
     _check_semantics(params, source)
     return params
 
@@ -111,27 +110,6 @@ def validate(params: RobotParams, source: str = "<python>") -> RobotParams:
     """Check a Struct built in code as strictly as decoded data; returns it unchanged."""
     robot_params(params, source)
     return params
-
-
-def _split_msgspec_error(message: str) -> tuple[str, str]:
-    # msgspec says "Expected `float` > 0.0 - at `$.behavior_sets[0].psi`", or
-    # "Object contains unknown field `x` - at `$.behavior_sets[0]`".
-    where = "$"
-    if " - at `" in message:
-        message, _, path = message.rpartition(" - at `")
-        where = path.rstrip("`")
-    for marker, expected in (
-        ("unknown field `", "no such field (check the spelling)"),
-        ("missing required field `", "a value (the field is required)"),
-    ):
-        if marker in message:
-            name = message.split(marker, 1)[1].split("`", 1)[0]
-            return _field_path(f"{where}.{name}"), expected
-    return _field_path(where), message
-
-
-def _field_path(path: str) -> str:
-    return path[2:] if path.startswith("$.") else path.lstrip("$") or "$"
 
 
 def _check_semantics(p: RobotParams, source: str) -> None:

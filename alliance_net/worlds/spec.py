@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from alliance_net.errors import ConfigError
+from alliance_net.errors import ConfigError, field_error, load_toml
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES, BodyType
 
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
@@ -145,8 +145,7 @@ def world_from_data(data: dict[str, Any], source: str) -> WorldSpec:
     try:
         spec = msgspec.convert(data, WorldSpec)
     except msgspec.ValidationError as exc:
-        field, expected = _split(str(exc))
-        raise ConfigError(source, field, expected) from None
+        raise field_error(source, exc) from None
     _check(spec, source)
     return spec
 
@@ -154,12 +153,7 @@ def world_from_data(data: dict[str, Any], source: str) -> WorldSpec:
 def load_world(path: str | Path) -> WorldSpec:
     """Read a world file; errors name the file, the field and what was expected."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(str(p), "$", "an existing world file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(p), "$", f"valid TOML ({exc})") from None
+    data = load_toml(p, "world")
     return world_from_data(data, str(p))
 
 
@@ -181,22 +175,6 @@ def find_world(name_or_path: str) -> WorldSpec:
     if name_or_path.endswith(".toml") or Path(name_or_path).exists():
         return load_world(name_or_path)
     return builtin_world(name_or_path)
-
-
-def _split(message: str) -> tuple[str, str]:
-    where = "$"
-    if " - at `" in message:
-        message, _, path = message.rpartition(" - at `")
-        where = path.rstrip("`")
-    for marker, expected in (
-        ("unknown field `", "no such field (check the spelling)"),
-        ("missing required field `", "a value (the field is required)"),
-    ):
-        if marker in message:
-            name = message.split(marker, 1)[1].split("`", 1)[0]
-            where = f"{where}.{name}"
-            message = expected
-    return (where[2:] if where.startswith("$.") else where), message
 
 
 def _check(w: WorldSpec, source: str) -> None:
