@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
-from types import FrameType
 
 from alliance_net.bus.base import Bus
 from alliance_net.record import RecordWriter
@@ -51,8 +49,4 @@ class Recorder:
             log.info("recorded %d entries to %s", self.writer.count, self.writer.path)
 
     def install_signal_handlers(self) -> None:
-        def stop(_signum: int, _frame: FrameType | None) -> None:
-            self.stop_event.set()
-
-        signal.signal(signal.SIGTERM, stop)
-        signal.signal(signal.SIGINT, stop)
+        self.stop_event.catch_signals()

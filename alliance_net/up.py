@@ -20,8 +20,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
-from typing import Any
 
 from alliance_net.bus.base import Bus, Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
@@ -100,7 +98,6 @@ class FleetRun:
         )
         self.fleet = Fleet(self.name, self.out, [self.endpoint])
         self.stop = StopFlag()
-        self.stopped_by = ""
         self.state = state = _Watch()
         state.follow(bus)
         bus.watch_members()
@@ -115,7 +112,7 @@ class FleetRun:
             for r in mission.robots
         }
         self._seized: set[str] = set()
-        self._old: dict[int, Any] = {}
+        self._restore: Callable[[], None] = lambda: None
 
     def check_robot(self, robot: str) -> None:
         if robot not in self.mission.robots:
@@ -124,18 +121,13 @@ class FleetRun:
             )
 
     def __enter__(self) -> FleetRun:
-        def on_signal(signum: int, _frame: FrameType | None) -> None:
-            self.stopped_by = signal.Signals(signum).name
-            self.stop.set()
-
-        self._old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        self._restore = self.stop.catch_signals()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.fleet.stop_all()
         self.bus.close()
-        for s, h in self._old.items():
-            signal.signal(s, h)
+        self._restore()
         self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
 
     @property
@@ -256,7 +248,7 @@ class FleetRun:
         """Dispatch the bus once; why the run should end now, if it should."""
         self.bus.dispatch(timeout)
         if self.stop.is_set():
-            return f"stopping on {self.stopped_by}"
+            return f"stopping on {self.stop.reason}"
         dead = [c for c in self.fleet.children if c.role in ("world", "recorder") and not c.alive()]
         if dead:
             return f"{dead[0].role} exited with code {dead[0].proc.returncode}; stopping"
@@ -292,7 +284,7 @@ def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
                     echo(f"{fr.at()} duration reached; mission not complete")
                     break
         elif fr.stop.is_set():
-            echo(f"stopping on {fr.stopped_by}")
+            echo(f"stopping on {fr.stop.reason}")
         fr.extra_meta["completed"] = completed
     text = summarize(fr.out, fr.faults)
     (fr.out / "summary.txt").write_text(text)

@@ -15,8 +15,6 @@ import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
-from typing import Any
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig
@@ -51,23 +49,17 @@ class AttachedFleet:
         bus.watch_members()
         bus.declare_alive()
         self.stop = StopFlag()
-        self.stopped_by = ""
         self.faults: list[dict[str, object]] = []
         self.extra_meta: dict[str, object] = {}
-        self._old: dict[int, Any] = {}
+        self._restore: Callable[[], None] = lambda: None
 
     def __enter__(self) -> AttachedFleet:
-        def on_signal(signum: int, _frame: FrameType | None) -> None:
-            self.stopped_by = signal.Signals(signum).name
-            self.stop.set()
-
-        self._old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        self._restore = self.stop.catch_signals()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.bus.close()
-        for s, h in self._old.items():
-            signal.signal(s, h)
+        self._restore()
         data = {"fleet": self.name, "faults": self.faults, **self.extra_meta}
         (self.out / "chaos.json").write_text(json.dumps(data, indent=2, default=str))
 
@@ -93,7 +85,7 @@ class AttachedFleet:
     def poll(self, timeout: float = 0.1) -> str | None:
         self.bus.dispatch(timeout)
         if self.stop.is_set():
-            return f"stopping on {self.stopped_by}"
+            return f"stopping on {self.stop.reason}"
         if ("world", "world") not in self.bus.members() and self.sim_time > 0:
             return "the fleet's world server has gone; stopping"
         return None

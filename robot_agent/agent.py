@@ -16,10 +16,8 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import time
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from alliance_net.bus.base import Bus
@@ -55,6 +53,8 @@ class Agent:
         for s, bs in zip(t.behavior_sets, self.params.behavior_sets, strict=True):
             self.sets[s.name] = BEHAVIORS[s.behavior](s.name, bs.task, mission.set_args(s, robot))
         self.competences = [COMPETENCES[c]({}) for c in t.competences]
+        body = mission.world.body_type(mission.bodies[robot])
+        self.ir_names = [r.name for r in body.sensors.ir]  # the order of SensorFrame.ir
         self.schedule = BroadcastSchedule(self.params.rho)
         self.shared: dict[str, Any] = {}
         self.args = mission.args(robot)
@@ -139,10 +139,9 @@ class Agent:
             self.waiting = False
         self.now = frame.sim_time
         self.tick_count += 1
-        names = [
-            r.name for r in self.mission.world.body_type(self.mission.bodies[self.robot]).sensors.ir
-        ]
-        ir = {n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(names)}
+        ir = {
+            n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(self.ir_names)
+        }
         events, self._events = self._events, []
         ctx = Context(
             robot=self.robot,
@@ -237,8 +236,4 @@ class Agent:
             self.save_knowledge()
 
     def install_signal_handlers(self) -> None:
-        def stop(_signum: int, _frame: FrameType | None) -> None:
-            self.stop_event.set()
-
-        signal.signal(signal.SIGTERM, stop)
-        signal.signal(signal.SIGINT, stop)
+        self.stop_event.catch_signals()

@@ -15,9 +15,7 @@ its latest frame, so a dead or frozen robot slows the world only by that timeout
 from __future__ import annotations
 
 import logging
-import signal
 import time
-from types import FrameType
 
 from alliance_net.bus.base import Bus
 from alliance_net.messages import (
@@ -160,6 +158,8 @@ class WorldServer:
                     self.bus.dispatch(min(left, 0.05))
             else:
                 self._wait_for_robots()
+        if self.stop_event.reason:
+            log.info("world server stopping on %s", self.stop_event.reason)
 
     def _wait_for_robots(self) -> None:
         deadline = time.monotonic() + self.lockstep_timeout
@@ -177,9 +177,4 @@ class WorldServer:
             self.bus.dispatch(min(0.01, deadline - now))
 
     def install_signal_handlers(self) -> None:
-        def stop(signum: int, _frame: FrameType | None) -> None:
-            log.info("world server stopping on signal %d", signum)
-            self.stop_event.set()
-
-        signal.signal(signal.SIGTERM, stop)
-        signal.signal(signal.SIGINT, stop)
+        self.stop_event.catch_signals()
