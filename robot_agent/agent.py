@@ -97,7 +97,7 @@ class Agent:
         if key != self.bus.keys.activity(m.robot):
             self.counters["spoofed"] += 1
             return
-        self.core.hear(m.robot, m.task, self.now, m.since)
+        self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
         self.learner.started(m.robot, m.task, self.now)
         self._heard[(m.robot, m.task)] = self.now
 

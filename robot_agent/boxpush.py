@@ -3,9 +3,9 @@
 R-2: ``push-left`` and ``push-right``. Each is applicable when the opposite end of the box
 was pushed last, by the robot itself or, through the broadcast ``pushed`` event, by a
 teammate. At the start each R-2 believes the end opposite to it was just pushed. A push
-is a fixed time of driving into the box. To push the other end the R-2 changes ends: it
-backs up, turns along the box, follows it with its side IRs to the end, backs up a
-little, turns into the box and drives in until its finger IRs or bumper touch it.
+is a fixed time of driving into the box. To push the other end the R-2 changes ends (see
+:class:`R2Push`): it backs out to a lane behind the box, drives along it to behind the other
+end, turns into the box and drives in until its finger IRs or bumper touch it.
 
 Genghis-II: ``push`` at its current end only, applicable while teammates push the
 opposite end, and ``go-home``, applicable when nobody has pushed the opposite end for a
@@ -41,7 +41,14 @@ def _beliefs(ctx: Context) -> dict[str, Any]:
         s["at"] = start
         s["last_opposite_push"] = ctx.now
         pose = ctx.frame.pose
-        s["push_heading"] = pose.heading if pose is not None else 0.0
+        if "push_heading" in ctx.args:  # the direction across the room, degrees
+            s["push_heading"] = math.radians(float(ctx.args["push_heading"]))
+        else:  # or the one it faces at the start (one noisy reading)
+            s["push_heading"] = pose.heading if pose is not None else 0.0
+        # "an implicit assumption ... that at the beginning of the mission, the R-2 is facing
+        # into a known end of the box": that end's place is where it stands
+        s["ends"] = {} if pose is None else {start: (pose.x, pose.y)}
+        s["start"] = None if pose is None else (start, pose.x, pose.y)
     if s.get("events_tick") != ctx.tick:
         s["events_tick"] = ctx.tick
         for _t, _robot, kind, data in ctx.events:
@@ -79,7 +86,7 @@ class _Push(BehaviorSet):
         self.phase = "push"
         self.phase_start = 0.0
         self.mark: tuple[float, float] = (0.0, 0.0)
-        self.push_from: tuple[float, float] | None = None
+        self.touched = False
 
     def applicable(self, ctx: Context) -> bool:
         s = _beliefs(ctx)
@@ -88,27 +95,38 @@ class _Push(BehaviorSet):
     def _enter(self, ctx: Context, phase: str) -> None:
         pose = ctx.frame.pose
         if phase == "push":
-            self.this_push = self.push_time * (1.0 + self.rng.uniform(-self.jitter, self.jitter))
-            self.push_from = (pose.x, pose.y) if pose is not None else None
+            self.touched = False
+            spread = 1.0 + self.rng.uniform(-self.jitter, self.jitter)
+            self.this_push = self.push_time * spread * self._push_scale(ctx)
         self.phase = phase
         self.phase_start = ctx.now
         if pose is not None:
             self.mark = (pose.x, pose.y)
+
+    def _push_scale(self, ctx: Context) -> float:
+        """How much longer (or shorter) than ``push_time`` this push lasts: 1 here."""
+        return 1.0
 
     def _moved(self, ctx: Context) -> float:
         pose = ctx.frame.pose
         return 0.0 if pose is None else math.dist(self.mark, (pose.x, pose.y))
 
     def _push(self, ctx: Context) -> Command:
+        if _touching(ctx):
+            self.touched = True
         if ctx.now - self.phase_start < self.this_push:
             return Command.drive(self.push_speed)
         s = ctx.shared
         s["last_pushed"] = self.end
         s["finished"] = self.name  # the push is done: feedback falls for one tick
+        s["pushes"] = s.get("pushes", 0) + 1
         data: dict[str, Any] = {"end": self.end}
-        if self.push_from is not None:
-            s.setdefault("ends", {})[self.end] = self.push_from
-            data["x"], data["y"] = self.push_from
+        pose = ctx.frame.pose
+        if pose is not None and self.touched:
+            # where it stands against the box at the end of its push: the end's place now
+            # (a push that never touched the box says nothing of where the end is)
+            s.setdefault("ends", {})[self.end] = (pose.x, pose.y)
+            data["x"], data["y"] = pose.x, pose.y
         ctx.emit("pushed", data)
         self._enter(ctx, "done")
         return Command.stop()
@@ -116,20 +134,160 @@ class _Push(BehaviorSet):
 
 @behavior("r2-push")
 class R2Push(_Push):
+    """An R-2's push at one end, acquiring that end first when it is not there.
+
+    The R-2 knows where it is (its positioning system) and where each end of the box was
+    when it, or a teammate, last finished a push there (the ``pushed`` events carry the
+    pusher's position). To reach the other end it backs straight out to a lane behind the
+    box, drives along the lane to behind that end, turns to face the box and drives in until
+    its finger IRs or bumper touch. The lane to the left end and the lane to the right end
+    are at different distances behind the box, so two R-2s changing ends at once in opposite
+    directions do not meet, and both lanes clear an R-2 standing (alive or dead) at an end.
+
+    While it travels it believes itself at no end (``at`` is None): if the set is stopped on
+    the way (its feedback changes because a teammate pushed), the next push, at whichever
+    end, starts with the journey from where the robot stands.
+    """
+
     def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
         super().__init__(name, task, args)
-        self.speed = float(args.get("speed", 0.15))
+        self.speed = float(args.get("speed", 0.15))  # closing in on the box
+        self.travel_speed = float(args.get("travel_speed", 0.28))  # along the lane
         self.box_length = float(args.get("box_length", 1.2))
-        self.seen_box = False
-        self.target: tuple[float, float] | None = None
+        default_lane = 0.4 if self.end == LEFT else 0.7
+        self.lane = float(args.get("lane", default_lane))
+        self.standoff = float(args.get("standoff", 0.4))
+        self.reach = float(args.get("reach", 1.0))
+        self.first_reach = float(args.get("first_reach", 3.0))
+        self.slack = float(args.get("slack", 0.15))
+        self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
+        self.usual_lag = float(args.get("usual_lag", 0.13))
+        self.where = str(args.get("where", "any"))
+        if self.where not in ("any", "here", "far"):
+            raise ValueError(f"where: expected 'any', 'here' or 'far', not {self.where!r}")
+        self.active = False
+        self.blocked_since: float | None = None
+        self.route: list[tuple[float, float]] = []
         self.retried = False
         self.lost_since: float | None = None
 
+    def applicable(self, ctx: Context) -> bool:
+        if not super().applicable(ctx):
+            return False
+        if self.where == "any" or self.active:
+            return True
+        return self._near(ctx) == (self.where == "here")
+
+    def deactivate(self, ctx: Context, reason: str) -> None:
+        self.active = False
+
     def activate(self, ctx: Context) -> None:
-        self.seen_box = False
+        self.active = True
         self.retried = False
-        # at its end it first closes in on the box (which may have moved since), then pushes
-        self._enter(ctx, "approach" if ctx.shared.get("at") == self.end else "back")
+        self.lost_since = None
+        _beliefs(ctx)
+        if self._near(ctx):
+            # at its end it closes in on the box (which may have moved since), squaring up
+            # to its face on the way; it turns to face the box first if it does not
+            pose = ctx.frame.pose
+            off = math.pi if pose is None else abs(_wrap(pose.heading - ctx.shared["push_heading"]))
+            self._enter(ctx, "approach" if off < 0.3 else "turn-in")
+        else:
+            self._plan(ctx)
+
+    # -- geometry -------------------------------------------------------------------------
+
+    def _axes(self, ctx: Context) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The push direction and the direction from the right end to the left end."""
+        h = ctx.shared["push_heading"]
+        return (math.cos(h), math.sin(h)), (-math.sin(h), math.cos(h))
+
+    def _end_position(self, ctx: Context) -> tuple[float, float] | None:
+        """Where an R-2 stands to push this end.
+
+        Across the room (along the push direction): where the last push at this end ended,
+        or at the other end when none has been seen. Along the box: where the R-2 knew the
+        end to be at the start, a robot's half width in from the end of the box (pushes at
+        an angle and a turning box must not walk the pushing spot toward the middle).
+        """
+        s = ctx.shared
+        ends: dict[str, tuple[float, float]] = s.get("ends", {})
+        lateral = self._lateral(ctx)
+        known = ends.get(self.end, ends.get(other(self.end)))
+        if known is None or self.end not in lateral:
+            return None
+        (hx, hy), (ax, ay) = self._axes(ctx)
+        depth = known[0] * hx + known[1] * hy
+        side = lateral[self.end]
+        return (depth * hx + side * ax, depth * hy + side * ay)
+
+    def _lateral(self, ctx: Context) -> dict[str, float]:
+        """Each end's pushing spot along the box, from the end the robot started at."""
+        start = ctx.shared.get("start")
+        if start is None:
+            return {}
+        end, x, y = start
+        _h, (ax, ay) = self._axes(ctx)
+        side = x * ax + y * ay  # + toward the left end
+        span = self.box_length - 0.3
+        return {end: side, other(end): side - span if end == LEFT else side + span}
+
+    def _push_scale(self, ctx: Context) -> float:
+        """Push longer at the end that lags, shorter at the end that leads.
+
+        The lag is how far this end (where the robot touches the box now) is behind the
+        other end (where the last push there ended), across the room, less the lag that
+        steady alternation leaves (``usual_lag``: the other end has just been pushed).
+        Without it, small differences between pushes add up and the box turns.
+        """
+        pose = ctx.frame.pose
+        mate = ctx.shared.get("ends", {}).get(other(self.end))
+        if pose is None or mate is None or self.align_gain <= 0.0:
+            return 1.0
+        (hx, hy), _along = self._axes(ctx)
+        lag = float((mate[0] - pose.x) * hx + (mate[1] - pose.y) * hy)
+        return max(0.5, min(1.6, 1.0 + self.align_gain * (lag - self.usual_lag)))
+
+    def _near(self, ctx: Context) -> bool:
+        """Whether the robot stands at this end's pushing spot (or just behind it), so it
+        can push there without crossing to it."""
+        pose, spot = ctx.frame.pose, self._end_position(ctx)
+        if pose is None or spot is None:
+            return bool(ctx.shared.get("at") == self.end)
+        (hx, hy), (ax, ay) = self._axes(ctx)
+        sideways = (pose.x - spot[0]) * ax + (pose.y - spot[1]) * ay
+        behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
+        return abs(sideways) < self.slack and -0.4 < behind < 0.9
+
+    def _plan(self, ctx: Context) -> None:
+        """The route from where the robot stands to a point behind this end."""
+        s = ctx.shared
+        s["at"] = None
+        pose = ctx.frame.pose
+        target = self._end_position(ctx)
+        if pose is None or target is None:
+            self.route = []
+            self._enter(ctx, "turn-in")  # nothing to go by: face the box and drive in
+            return
+        (hx, hy), _along = self._axes(ctx)
+        ends: dict[str, tuple[float, float]] = s.get("ends", {})
+        depth = min([target[0] * hx + target[1] * hy] + [x * hx + y * hy for x, y in ends.values()])
+        lane = depth - self.lane
+
+        def on_lane(p: tuple[float, float]) -> tuple[float, float]:
+            back = lane - (p[0] * hx + p[1] * hy)
+            return (p[0] + back * hx, p[1] + back * hy)
+
+        here = (pose.x, pose.y)
+        route = []
+        if here[0] * hx + here[1] * hy > lane:
+            route.append(on_lane(here))
+        route.append(on_lane(target))
+        route.append((target[0] - self.standoff * hx, target[1] - self.standoff * hy))
+        self.route = route
+        self._enter(ctx, "route")
+
+    # -- motion ---------------------------------------------------------------------------
 
     def _turn_to(self, ctx: Context, target: float, then: str) -> Command:
         pose = ctx.frame.pose
@@ -137,61 +295,62 @@ class R2Push(_Push):
             self._enter(ctx, then)
             return Command.stop()
         err = _wrap(target - pose.heading)
-        if abs(err) < 0.06:
+        if abs(err) < 0.05:
             self._enter(ctx, then)
             return Command.stop()
-        return Command.drive(0.0, max(-1.0, min(1.0, 2.0 * err)))
+        return Command.drive(0.0, max(-1.2, min(1.2, 2.5 * err)))
 
-    def _waypoint(self, ctx: Context) -> tuple[float, float] | None:
-        """A point behind the target end, if a push there has been seen (own or teammate's)."""
-        known = ctx.shared.get("ends", {}).get(self.end)
-        if known is None:
-            return None
-        h = ctx.shared["push_heading"]
-        return (known[0] - 0.3 * math.cos(h), known[1] - 0.3 * math.sin(h))
-
-    def _goto(self, ctx: Context, target: tuple[float, float], then: str) -> Command:
+    def _follow_route(self, ctx: Context) -> Command:
         pose = ctx.frame.pose
-        if pose is None or ctx.now - self.phase_start > 25.0:
-            self._enter(ctx, then)
+        if pose is None or not self.route:
+            self.route = []
+            self._enter(ctx, "turn-in")
             return Command.stop()
-        dx, dy = target[0] - pose.x, target[1] - pose.y
-        if math.hypot(dx, dy) < 0.06:
-            self._enter(ctx, then)
+        if ctx.now - self.phase_start > 30.0:
+            self._plan(ctx)  # lost its way: start again from here (λ ends it at the latest)
+            return Command.stop()
+        tx, ty = self.route[0]
+        dx, dy = tx - pose.x, ty - pose.y
+        dist = math.hypot(dx, dy)
+        if dist < 0.05:
+            self.route.pop(0)
+            if not self.route:
+                self._enter(ctx, "turn-in")
             return Command.stop()
         err = _wrap(math.atan2(dy, dx) - pose.heading)
-        v = self.speed if abs(err) < 0.35 else 0.0
-        return Command.drive(v, max(-1.0, min(1.0, 2.5 * err)))
+        sign = 1.0
+        if abs(err) > 1.9:  # the point is behind: back up to it rather than turn round
+            err = _wrap(err - math.pi)
+            sign = -1.0
+        v = min(self.travel_speed, 0.05 + dist) if abs(err) < 0.3 else 0.0
+        ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
+        if sign > 0 and v > 0 and ahead < 0.2 and len(self.route) > 1:
+            # something in the lane (a teammate crossing the other way): the robot bound
+            # for the right end goes round behind it; the other waits a little, then too
+            if self.blocked_since is None:
+                self.blocked_since = ctx.now
+            if self.end == RIGHT or ctx.now - self.blocked_since > 4.0:
+                self._detour(ctx)
+                self.blocked_since = None
+            return Command.stop()
+        self.blocked_since = None
+        return Command.drive(sign * v, max(-1.2, min(1.2, 2.5 * err)))
+
+    def _detour(self, ctx: Context) -> None:
+        """Move the rest of the route (but its last point) 0.4 m further from the box."""
+        pose = ctx.frame.pose
+        if pose is None:
+            return
+        (hx, hy), _along = self._axes(ctx)
+        d = 0.4
+        last = self.route[-1]
+        moved = [(x - d * hx, y - d * hy) for x, y in self.route[:-1]]
+        self.route = [(pose.x - d * hx, pose.y - d * hy), *moved, last]
 
     def step(self, ctx: Context) -> Command:
         s = ctx.shared
-        along = s["push_heading"] + (math.pi / 2 if self.end == LEFT else -math.pi / 2)
-        side = "side:right" if self.end == LEFT else "side:left"  # where the box is
-        if self.phase == "back":
-            if self._moved(ctx) >= 0.3 or ctx.now - self.phase_start > 4.0:
-                self.target = self._waypoint(ctx)
-                self._enter(ctx, "turn-out" if self.target is None else "goto")
-                return Command.stop()
-            return Command.drive(-self.speed)
-        if self.phase == "goto" and self.target is not None:
-            # the end's place is known from the positioning system: go behind it
-            return self._goto(ctx, self.target, "turn-in")
-        if self.phase == "turn-out":
-            return self._turn_to(ctx, along, "follow")
-        if self.phase == "follow":
-            sees = [v < 0.5 for k, v in ctx.ir.items() if k.startswith(side)]
-            if any(sees):
-                self.seen_box = True
-            past = self.seen_box and not any(sees)
-            if past or self._moved(ctx) > self.box_length + 0.6 or ctx.now - self.phase_start > 15:
-                self._enter(ctx, "back-along")
-                return Command.stop()
-            return Command.drive(self.speed)
-        if self.phase == "back-along":
-            if self._moved(ctx) >= 0.3 or ctx.now - self.phase_start > 4.0:
-                self._enter(ctx, "turn-in")
-                return Command.stop()
-            return Command.drive(-self.speed)
+        if self.phase == "route":
+            return self._follow_route(ctx)
         if self.phase == "turn-in":
             return self._turn_to(ctx, s["push_heading"], "approach")
         if self.phase == "approach":
@@ -200,23 +359,21 @@ class R2Push(_Push):
                 self.lost_since = None
                 self._enter(ctx, "push")
                 return Command.stop()
-            if self._moved(ctx) > 0.8 or ctx.now - self.phase_start > 8.0:
-                # no box where it should be: go behind the end's last known place, once
-                self.target = self._waypoint(ctx)
-                pose = ctx.frame.pose
-                far = (
-                    pose is not None
-                    and self.target is not None
-                    and math.dist(self.target, (pose.x, pose.y)) > 0.3
-                )
-                if far and not self.retried:
-                    self.retried = True
-                    self._enter(ctx, "goto")
+            # a robot that has not pushed yet (just started, or started again somewhere
+            # behind the box) walks on until it finds the box
+            first = not ctx.shared.get("pushes")
+            reach, patience = (self.first_reach, 30.0) if first else (self.reach, 12.0)
+            if self._moved(ctx) > reach or ctx.now - self.phase_start > patience:
+                if not self.retried and self._end_position(ctx) is not None:
+                    self.retried = True  # no box where it should be: go round again, once
+                    self._plan(ctx)
                     return Command.stop()
-                s["at"] = self.end
+                s["at"] = self.end  # push where it is; the push ends at once without contact
                 self._enter(ctx, "push")
                 return Command.stop()
-            return Command.drive(self.speed)
+            ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
+            v = self.travel_speed if ahead > 0.3 else self.speed  # slow once it sees the box
+            return self._square(ctx, Command.drive(v))
         if self.phase == "push":
             if not _touching(ctx):
                 if self.lost_since is None:
@@ -236,6 +393,11 @@ class R2Push(_Push):
         if not (math.isfinite(left) and math.isfinite(right)):
             return cmd
         omega = max(-0.3, min(0.3, 3.0 * (left - right)))
+        pose = ctx.frame.pose
+        if pose is not None:  # square up, but never more than ~17 degrees off the push line
+            off = _wrap(pose.heading - ctx.shared["push_heading"])
+            if (off > 0.3 and omega > 0) or (off < -0.3 and omega < 0):
+                omega = 0.0
         v = (cmd.left + cmd.right) / 2
         return Command.drive(v, omega)
 

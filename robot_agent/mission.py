@@ -46,6 +46,10 @@ class SetSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     slow_by_type: dict[str, Positive] = msgspec.field(default_factory=dict)
     """δ_slow toward teammates of a body type (e.g. lower toward Genghis-II)."""
     phi_by_type: dict[str, Positive] = msgspec.field(default_factory=dict)
+    slow_by_set: dict[str, Positive] = msgspec.field(default_factory=dict)
+    """δ_slow toward a teammate working on the task through the named behavior set (one
+    that must first cross to the task may be given longer); before ``slow_by_type``."""
+    phi_by_set: dict[str, Positive] = msgspec.field(default_factory=dict)
 
 
 class TypeSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -146,6 +150,12 @@ class Mission:
                     psi=s.psi,
                     lambda_=s.lambda_,
                     teammates=overrides,
+                    claims_via={
+                        name: TeammateParams(
+                            phi=s.phi_by_set.get(name), delta_slow=s.slow_by_set.get(name)
+                        )
+                        for name in {*s.slow_by_set, *s.phi_by_set}
+                    },
                 )
             )
         params = RobotParams(
@@ -185,6 +195,16 @@ def mission_from_data(data: dict[str, Any], source: str) -> Mission:
                     raise ConfigError(
                         source, f"{at}.slow_by_type", f"a body type of the world {sorted(bodies)}"
                     )
+        set_names = {s.name for t2 in spec.robot_types.values() for s in t2.behavior_sets}
+        for i, s in enumerate(t.behavior_sets):
+            for field, names in (("slow_by_set", s.slow_by_set), ("phi_by_set", s.phi_by_set)):
+                for name in names:
+                    if name not in set_names:
+                        raise ConfigError(
+                            source,
+                            f"robot_types.{tname}.behavior_sets[{i}].{field}",
+                            f"a behavior set of the mission {sorted(set_names)}, not {name!r}",
+                        )
         for i, c in enumerate(t.competences):
             if c not in COMPETENCES:
                 raise ConfigError(

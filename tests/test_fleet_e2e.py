@@ -88,13 +88,17 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
         rec = Record(out)
         acts = activations(rec)
         params = load_mission("box_pushing").robot_params("r2-left")
-        pl = params.behavior_set("push-right")
-        # The survivor takes the other end. Its push-right is needed from the moment its own
-        # push at the left completes after the kill; from then the dead teammate's claim can
-        # slow it for at most τ (or θ/δ_slow, whichever is less), then the fast rate reaches θ.
-        takeover = min(
-            t for t, r, bs, _ in acts if r == "r2-left" and bs == "push-right" and t > killed_at
+        # The survivor takes the other end, through the behavior set for pushing an end it
+        # must first cross to. Its push-right is needed from the moment its own push at the
+        # left completes after the kill; from then the dead teammate's claim can slow it for
+        # at most τ (or θ/δ_slow, whichever is less), then the fast rate reaches θ.
+        takeover, via = min(
+            (t, bs)
+            for t, r, bs, task in acts
+            if r == "r2-left" and task == "push-right" and t > killed_at
         )
+        assert via == "push-right-far"
+        pl = params.behavior_set(via)
         need = max(
             t for t, r, end in pushes(rec) if r == "r2-left" and end == "left" and t < takeover
         )

@@ -47,13 +47,14 @@ class LearnedRates(msgspec.Struct, frozen=True):
 class _Claim:
     """What r_i knows of one teammate's claim on one behavior set's task."""
 
-    __slots__ = ("first_heard", "last_heard", "since", "start")
+    __slots__ = ("first_heard", "last_heard", "since", "start", "via")
 
-    def __init__(self, at: float, since: float | None) -> None:
+    def __init__(self, at: float, since: float | None, via: str | None = None) -> None:
         self.first_heard: float | None = at  # first broadcast in the current need cycle
         self.last_heard = at
         self.start = at  # first broadcast of this claim, across need cycles
         self.since = since  # the teammate's own activation time, when it says
+        self.via = via  # the teammate's behavior set, when it says
 
 
 class _SetState:
@@ -84,17 +85,17 @@ class _SetState:
         self.reset_done: set[str] = set()  # teammates whose reset fired in this need cycle
         self.reset_by: list[str] = []  # resets waiting for the next tick
 
-    def phi(self, mate: str) -> float:
+    def phi(self, mate: str, via: str | None = None) -> float:
         learned = self.learned
         if learned is not None and mate in learned.phi:
             return learned.phi[mate]
-        return self.params.phi_for(mate)
+        return self.params.phi_for(mate, via)
 
-    def delta_slow(self, mate: str) -> float:
+    def delta_slow(self, mate: str, via: str | None = None) -> float:
         learned = self.learned
         if learned is not None and mate in learned.delta_slow:
             return learned.delta_slow[mate]
-        return self.params.delta_slow_for(mate)
+        return self.params.delta_slow_for(mate, via)
 
     def psi(self) -> float:
         learned = self.learned
@@ -164,10 +165,18 @@ class MotivationCore:
         for name, rates in learned.items():
             self._by_name[name].learned = rates
 
-    def hear(self, teammate: str, task: str, at: float, since: float | None = None) -> None:
+    def hear(
+        self,
+        teammate: str,
+        task: str,
+        at: float,
+        since: float | None = None,
+        via: str | None = None,
+    ) -> None:
         """r_i received, at time ``at``, r_k's broadcast that it works on ``task``.
 
-        ``since`` is r_k's activation time if its broadcast says so (used by R4 only).
+        ``since`` is r_k's activation time if its broadcast says so (used by R4 only);
+        ``via`` the behavior set r_k works through (for ``claims_via`` parameters).
         Broadcasts about tasks this robot has no behavior set for are ignored.
         """
         if teammate == self._params.robot:
@@ -176,9 +185,11 @@ class MotivationCore:
         for s in self._by_task.get(task, ()):
             claim = s.claims.get(teammate)
             if claim is None or at - claim.last_heard > tau:
-                s.claims[teammate] = _Claim(at, since)
+                s.claims[teammate] = _Claim(at, since, via)
                 claim = s.claims[teammate]
             else:
+                if via is not None:
+                    claim.via = via
                 if at > claim.last_heard:
                     claim.last_heard = at
                 if claim.first_heard is None:
@@ -339,8 +350,8 @@ class MotivationCore:
         qualifying: list[str] = []
         for mate, claim in s.claims.items():
             age = 0.0 if claim.first_heard is None else now - claim.first_heard
-            if age < s.phi(mate):
-                rate = s.delta_slow(mate)
+            if age < s.phi(mate, claim.via):
+                rate = s.delta_slow(mate, claim.via)
                 qualifying.append(mate)
                 if slow_from is None or rate < slowest:
                     slowest = rate
@@ -364,7 +375,10 @@ class MotivationCore:
         if self._params.extensions.tie_break and s.claims and s.active_since is not None:
             mine = s.active_since
             me = self._params.robot
+            holding = 3.0 / self._params.rho  # a claim still being broadcast, not just remembered
             for mate, claim in s.claims.items():
+                if now - claim.last_heard > holding:
+                    continue
                 theirs = claim.since if claim.since is not None else claim.start
                 if theirs < mine or (theirs == mine and mate < me):
                     return EndReason.TIE_BREAK

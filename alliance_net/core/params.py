@@ -48,16 +48,22 @@ class BehaviorSetParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True)
     lambda_: Positive = msgspec.field(name="lambda")
     """λ_ij: time active before giving up regardless."""
     teammates: dict[str, TeammateParams] = msgspec.field(default_factory=dict)
+    claims_via: dict[str, TeammateParams] = msgspec.field(default_factory=dict)
+    """φ and δ_slow toward a teammate whose broadcast says it works on the task through
+    the named behavior set (δ_slow_ij(k, t) depends on what r_k is doing at t: a teammate
+    that must first cross the room to the task is given longer). Before ``teammates``."""
 
-    def phi_for(self, teammate: str) -> float:
-        entry = self.teammates.get(teammate)
-        return self.phi if entry is None or entry.phi is None else entry.phi
+    def phi_for(self, teammate: str, via: str | None = None) -> float:
+        for entry in (self.claims_via.get(via or ""), self.teammates.get(teammate)):
+            if entry is not None and entry.phi is not None:
+                return entry.phi
+        return self.phi
 
-    def delta_slow_for(self, teammate: str) -> float:
-        entry = self.teammates.get(teammate)
-        if entry is None or entry.delta_slow is None:
-            return self.delta_slow
-        return entry.delta_slow
+    def delta_slow_for(self, teammate: str, via: str | None = None) -> float:
+        for entry in (self.claims_via.get(via or ""), self.teammates.get(teammate)):
+            if entry is not None and entry.delta_slow is not None:
+                return entry.delta_slow
+        return self.delta_slow
 
 
 class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

@@ -1,0 +1,123 @@
+"""A whole team in one process: the world and every agent on an in-memory bus, in lockstep.
+
+For unit tests of the box pushing behaviors against the real physics, and for trying
+behavior changes over many seeds quickly. It is no stand-in for the fleet tests, which
+start real processes over Zenoh; it runs the same World and Agent classes, with the bus's
+fault injector, but with none of the timing of separate processes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from alliance_net.bus.base import Member
+from alliance_net.bus.memory import MemoryBus, MemoryHub
+from alliance_net.keys import Keys
+from alliance_net.messages import ActuatorCommand, FaultDirective, MissionEvent, Scope
+from alliance_net.worlds.spec import builtin_world
+from robot_agent.agent import Agent
+from robot_agent.mission import load_mission
+from world_server.world import World
+
+
+@dataclass
+class TeamRun:
+    """What one in-process run did."""
+
+    complete_at: float | None = None
+    end_time: float = 0.0
+    displacement: float = 0.0
+    max_heading_error: float = 0.0
+    pushes: list[tuple[float, str, str]] = field(default_factory=list)  # (time, robot, end)
+    activations: list[tuple[float, str, str]] = field(default_factory=list)
+
+
+class InProcessTeam:
+    def __init__(self, mission: str = "box_pushing", seed: int = 1) -> None:
+        self.mission = load_mission(mission)
+        self.hub = MemoryHub()
+        self.keys = Keys(f"inproc-{seed}")
+        self.world = World(builtin_world(self.mission.spec.world), seed)
+        self.wbus = MemoryBus(self.hub, self.keys, Member("world", "world"))
+        self.wbus.subscribe(self.keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
+        self.run_info = TeamRun()
+        self.wbus.subscribe(self.keys.key("robot/*/event"), MissionEvent, self._on_event)
+        self.agents: dict[str, Agent] = {}
+        for rid in list(self.world.robots):
+            self.start_agent(rid)
+        self.seed = seed
+
+    def _on_cmd(self, _key: str, cmd: ActuatorCommand, _sender: str) -> None:
+        self.world.command(cmd)
+
+    def _on_event(self, _key: str, m: MissionEvent, _sender: str) -> None:
+        if m.kind == "pushed":
+            self.run_info.pushes.append((m.sim_time, m.robot, str(m.data.get("end"))))
+
+    def start_agent(self, robot: str) -> Agent:
+        bus = MemoryBus(self.hub, self.keys, Member("agent", robot))
+        agent = Agent(self.mission, robot, bus, None)
+        self.agents[robot] = agent
+        return agent
+
+    def kill(self, robot: str, remove_body: bool = False) -> None:
+        agent = self.agents.pop(robot)
+        agent.bus.close()
+        if remove_body:
+            self.world.remove_robot(robot)
+
+    def drop(self, keys: str, probability: float, seed: int, fault_id: str = "drop") -> None:
+        d = FaultDirective(
+            id=fault_id,
+            kind="drop",
+            scope=Scope(keys=keys),
+            probability=probability,
+            seed=seed,
+            lifetime=86400.0,
+        )
+        self.wbus.publish(self.keys.chaos, d)
+        self._pump()
+
+    def _pump(self) -> None:
+        for _ in range(3):
+            for a in list(self.agents.values()):
+                a.bus.dispatch(0.0)
+            self.wbus.dispatch(0.0)
+
+    def run(
+        self,
+        until: float,
+        *,
+        at: dict[float, Callable[[InProcessTeam], None]] | None = None,
+        stop_on_complete: bool = True,
+    ) -> TeamRun:
+        w = self.world
+        pending = sorted((at or {}).items())
+        info = self.run_info
+        last_active: dict[str, str | None] = {}
+        while w.sim_time < until:
+            while pending and w.sim_time >= pending[0][0]:
+                pending.pop(0)[1](self)
+            w.step()
+            frames = w.frames_due()
+            if not frames:
+                continue
+            for frame in frames:
+                self.wbus.publish(self.keys.sense(frame.robot), frame)
+            self._pump()
+            for rid, a in self.agents.items():
+                active = a.core.active
+                if active is not None and active != last_active.get(rid):
+                    info.activations.append((w.sim_time, rid, active))
+                last_active[rid] = active
+            truth = w.truth()
+            info.displacement = truth.progress.get("box.displacement", 0.0)
+            err = abs(truth.progress.get("box.heading_error", 0.0))
+            info.max_heading_error = max(info.max_heading_error, err)
+            if truth.complete and info.complete_at is None:
+                info.complete_at = w.sim_time
+                if stop_on_complete:
+                    break
+        info.end_time = w.sim_time
+        return info
