@@ -159,7 +159,7 @@ class R2Push(_Push):
         self.standoff = float(args.get("standoff", 0.4))
         self.reach = float(args.get("reach", 1.0))
         self.first_reach = float(args.get("first_reach", 3.0))
-        self.slack = float(args.get("slack", 0.15))
+        self.slack = float(args.get("slack", 0.22))
         self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
         self.usual_lag = float(args.get("usual_lag", 0.13))
         self.where = str(args.get("where", "any"))

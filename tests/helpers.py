@@ -15,6 +15,7 @@ def behavior_set(
     psi: float = 100.0,
     lambda_: float = 1000.0,
     teammates: dict[str, TeammateParams] | None = None,
+    claims_via: dict[str, TeammateParams] | None = None,
 ) -> BehaviorSetParams:
     return BehaviorSetParams(
         name=name,
@@ -25,6 +26,7 @@ def behavior_set(
         psi=psi,
         lambda_=lambda_,
         teammates=teammates or {},
+        claims_via=claims_via or {},
     )
 
 

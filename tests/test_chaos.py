@@ -70,8 +70,8 @@ def test_a_malformed_scenario_names_the_field(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(  # box_loss and box_readd are left out: they fail now and then (README)
-    "name", ["box_nofault", "box_seize", "box_genghis", "box_partition"]
+@pytest.mark.parametrize(
+    "name", ["box_nofault", "box_seize", "box_genghis", "box_readd", "box_partition", "box_loss"]
 )
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     out = tmp_path / name

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import pytest
 
 from alliance_net.core.motivation import MotivationCore
+from alliance_net.errors import ConfigError
 from alliance_net.core.params import TeammateParams
 from alliance_net.core.trace import EndReason, RateKind, TickTrace
 from tests.helpers import behavior_set, robot
@@ -258,3 +259,32 @@ def test_time_may_not_go_backwards() -> None:
     core.tick(5.0, {"a": True})
     with pytest.raises(ValueError, match="backwards"):
         core.tick(4.0, {"a": True})
+
+
+def test_a_claim_through_a_named_behavior_set_uses_that_sets_delta_slow_and_phi() -> None:
+    # r2 first claims the task through "far" (δ_slow 0.5, φ 4), later through "near" (the
+    # set's defaults, δ_slow 1): the rate follows what the broadcast says r2 is doing.
+    bs = behavior_set(claims_via={"far": TeammateParams(delta_slow=0.5, phi=4.0)}, phi=100.0)
+    core = MotivationCore(robot(bs))
+    task = core.params.behavior_set("a").task
+    rows = [  # (time, via heard just before the tick or None, motivation, rate kind)
+        (0, None, 0.0, F),
+        (1, "far", 0.0, S),  # first claim: reset
+        (2, "far", 0.5, S),
+        (3, "far", 1.0, S),
+        (4, "far", 1.5, S),
+        (5, "far", 3.5, F),  # age 4.5 > φ through "far": no longer slows
+        (6, "near", 4.5, S),  # now through "near": φ 100, δ_slow 1
+        (7, "near", 5.5, S),
+    ]
+    for t, via, m, kind in rows:
+        if via is not None:
+            core.hear("r2", task, t - 0.5, via=via)
+        s = core.tick(float(t), {"a": True}).sets[0]
+        assert (t, s.motivation, s.rate_kind) == (t, m, kind)
+
+
+def test_a_claims_via_delta_slow_must_stay_below_delta_fast() -> None:
+    bs = behavior_set(claims_via={"far": TeammateParams(delta_slow=5.0)})
+    with pytest.raises(ConfigError, match=r"claims_via\.far\.delta_slow"):
+        MotivationCore(robot(bs))

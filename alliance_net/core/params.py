@@ -169,3 +169,12 @@ def _check_semantics(p: RobotParams, source: str) -> None:
             for fname, maybe in overrides:
                 if maybe is not None and not math.isfinite(maybe):
                     fail(f"{where}.{fname}", "a finite positive number")
+        for via, tp in bs.claims_via.items():
+            where = f"{at}.claims_via.{via}"
+            if tp.delta_slow is not None and not (0.0 < tp.delta_slow < bs.delta_fast):
+                fail(
+                    f"{where}.delta_slow",
+                    f"less than delta_fast ({bs.delta_fast}); got {tp.delta_slow}",
+                )
+            if tp.phi is not None and not math.isfinite(tp.phi):
+                fail(f"{where}.phi", "a finite positive number")

@@ -1,0 +1,53 @@
+"""The box pushing behaviors against the real physics, the whole team in one process.
+
+These check the R-2's change of ends and the choice between the behavior sets for the end
+it stands at and the one it must cross to. The same experiments run as separate processes
+over Zenoh in tests/test_fleet_e2e.py and tests/test_chaos.py.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from alliance_net.messages import WorldFault
+from tests.inproc_team import InProcessTeam
+
+
+def test_two_r2s_keep_one_end_each_and_push_the_box_home() -> None:
+    team = InProcessTeam(seed=1)
+    run = team.run(120.0)
+    assert run.complete_at is not None and run.complete_at < 90.0, run
+    assert run.max_heading_error < 20.0
+    sets = {(robot, bs) for _t, robot, bs in run.activations}
+    assert sets == {("r2-left", "push-left"), ("r2-right", "push-right")}
+    ends = [end for _t, _r, end in run.pushes]
+    assert sum(a != b for a, b in zip(ends, ends[1:], strict=False)) >= 0.8 * (len(ends) - 1)
+
+
+def test_an_r2_alone_crosses_to_the_other_end_and_pushes_both() -> None:
+    team = InProcessTeam(seed=2)
+
+    def seize(t: InProcessTeam) -> None:
+        t.kill("r2-right")
+        t.world.apply_fault(WorldFault(id="seize", kind="remove_body", robot="r2-right"))
+
+    run = team.run(200.0, at={20.0: seize})
+    after = [(t, r, e) for t, r, e in run.pushes if t > 21.0]
+    assert {r for _t, r, _e in after} == {"r2-left"}
+    ends = [e for _t, _r, e in after]
+    assert len(ends) >= 6, after
+    assert all(a != b for a, b in zip(ends, ends[1:], strict=False)), ends  # every push
+    crossed = [bs for t, r, bs in run.activations if r == "r2-left" and t > 20.0]
+    assert set(crossed) == {"push-left-far", "push-right-far"}
+    assert run.displacement > 1.2, run.displacement  # about 0.1 m a push, alone as in pairs
+    assert run.max_heading_error < 25.0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_team_completes_with_30_percent_of_the_activity_broadcasts_lost(seed: int) -> None:
+    team = InProcessTeam(seed=seed)
+    team.drop("robot/*/activity", 0.3, seed)
+    run = team.run(200.0)
+    assert run.complete_at is not None and run.complete_at < 180.0, run
+    assert run.max_heading_error < 30.0
+    assert team.agents["r2-left"].bus.counters["lost_to_faults"] > 20
