@@ -7,6 +7,8 @@ over Zenoh in tests/test_fleet_e2e.py and tests/test_chaos.py.
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from alliance_net.messages import WorldFault
@@ -21,7 +23,7 @@ def test_two_r2s_keep_one_end_each_and_push_the_box_home() -> None:
     sets = {(robot, bs) for _t, robot, bs in run.activations}
     assert sets == {("r2-left", "push-left"), ("r2-right", "push-right")}
     ends = [end for _t, _r, end in run.pushes]
-    assert sum(a != b for a, b in zip(ends, ends[1:], strict=False)) >= 0.8 * (len(ends) - 1)
+    assert sum(a != b for a, b in itertools.pairwise(ends)) >= 0.8 * (len(ends) - 1)
 
 
 def test_an_r2_alone_crosses_to_the_other_end_and_pushes_both() -> None:
@@ -36,7 +38,7 @@ def test_an_r2_alone_crosses_to_the_other_end_and_pushes_both() -> None:
     assert {r for _t, r, _e in after} == {"r2-left"}
     ends = [e for _t, _r, e in after]
     assert len(ends) >= 6, after
-    assert all(a != b for a, b in zip(ends, ends[1:], strict=False)), ends  # every push
+    assert all(a != b for a, b in itertools.pairwise(ends)), ends  # every push
     crossed = [bs for t, r, bs in run.activations if r == "r2-left" and t > 20.0]
     assert set(crossed) == {"push-left-far", "push-right-far"}
     assert run.displacement > 1.2, run.displacement  # about 0.1 m a push, alone as in pairs

@@ -12,9 +12,9 @@ from collections.abc import Sequence
 import pytest
 
 from alliance_net.core.motivation import MotivationCore
-from alliance_net.errors import ConfigError
 from alliance_net.core.params import TeammateParams
 from alliance_net.core.trace import EndReason, RateKind, TickTrace
+from alliance_net.errors import ConfigError
 from tests.helpers import behavior_set, robot
 
 # (time, feedback, heard before the tick as (teammate, time), motivation, rate kind, active)
