@@ -71,7 +71,9 @@ class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     tie_break: bool = False
     """R4: when two robots hold the same task, the one that activated later yields at once
-    (equal activation times: the larger robot id yields) instead of waiting for ψ."""
+    (equal activation times: the larger robot id yields) instead of waiting for ψ. Only a
+    claim heard within the last 3/ρ_i counts as held (not one remembered from a teammate
+    that has gone silent)."""
     fast_death_notice: bool = False
     """R5: a teammate that the transport reports gone stops counting as working on a task
     at once, instead of after τ of silence."""
