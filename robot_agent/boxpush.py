@@ -185,8 +185,7 @@ class R2Push(_Push):
         self.active = True
         self.retried = False
         self.lost_since = None
-        _beliefs(ctx)
-        if self._near(ctx):
+        if self._near(ctx):  # (the beliefs exist: applicable() ran this tick)
             # at its end it closes in on the box (which may have moved since), squaring up
             # to its face on the way; it turns to face the box first if it does not
             pose = ctx.frame.pose

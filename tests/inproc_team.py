@@ -46,7 +46,6 @@ class InProcessTeam:
         self.agents: dict[str, Agent] = {}
         for rid in list(self.world.robots):
             self.start_agent(rid)
-        self.seed = seed
 
     def _on_cmd(self, _key: str, cmd: ActuatorCommand, _sender: str) -> None:
         self.world.command(cmd)
