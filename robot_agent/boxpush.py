@@ -160,6 +160,7 @@ class R2Push(_Push):
         self.reach = float(args.get("reach", 1.0))
         self.first_reach = float(args.get("first_reach", 3.0))
         self.slack = float(args.get("slack", 0.22))
+        self.margin = float(args.get("margin", 0.08))
         self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
         self.usual_lag = float(args.get("usual_lag", 0.13))
         self.where = str(args.get("where", "any"))
@@ -168,6 +169,8 @@ class R2Push(_Push):
         self.active = False
         self.blocked_since: float | None = None
         self.route: list[tuple[float, float]] = []
+        self.stuck_after = float(args.get("stuck_after", 4.0))
+        self.best_dist, self.best_at = math.inf, 0.0  # progress toward the route's next point
         self.retried = False
         self.lost_since: float | None = None
 
@@ -249,14 +252,31 @@ class R2Push(_Push):
 
     def _near(self, ctx: Context) -> bool:
         """Whether the robot stands at this end's pushing spot (or just behind it), so it
-        can push there without crossing to it."""
+        can push there without crossing to it.
+
+        The answer has hysteresis (``margin``, metres): the push-here and push-far sets of
+        an end ask the same question, and a robot standing on the edge of the spot would
+        otherwise see the answer flip with the noise of its positioning system, each flip
+        zeroing both sets' motivation through their sensory feedback, so that neither ever
+        reached the threshold. Computed once a tick for each end.
+        """
+        s = ctx.shared
+        cache: dict[str, tuple[int, bool]] = s.setdefault("near", {})
+        seen = cache.get(self.end)
+        if seen is not None and seen[0] == ctx.tick:
+            return seen[1]
+        was = seen is not None and seen[1]
         pose, spot = ctx.frame.pose, self._end_position(ctx)
         if pose is None or spot is None:
-            return bool(ctx.shared.get("at") == self.end)
-        (hx, hy), (ax, ay) = self._axes(ctx)
-        sideways = (pose.x - spot[0]) * ax + (pose.y - spot[1]) * ay
-        behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
-        return abs(sideways) < self.slack and -0.4 < behind < 0.9
+            near = bool(s.get("at") == self.end)
+        else:
+            (hx, hy), (ax, ay) = self._axes(ctx)
+            sideways = (pose.x - spot[0]) * ax + (pose.y - spot[1]) * ay
+            behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
+            m = self.margin if was else 0.0
+            near = abs(sideways) < self.slack + m and -0.4 - m < behind < 0.9 + m
+        cache[self.end] = (ctx.tick, near)
+        return near
 
     def _plan(self, ctx: Context) -> None:
         """The route from where the robot stands to a point behind this end."""
@@ -284,6 +304,7 @@ class R2Push(_Push):
         route.append(on_lane(target))
         route.append((target[0] - self.standoff * hx, target[1] - self.standoff * hy))
         self.route = route
+        self.best_dist, self.best_at = math.inf, ctx.now
         self._enter(ctx, "route")
 
     # -- motion ---------------------------------------------------------------------------
@@ -312,6 +333,7 @@ class R2Push(_Push):
         dx, dy = tx - pose.x, ty - pose.y
         dist = math.hypot(dx, dy)
         if dist < 0.05:
+            self.best_dist, self.best_at = math.inf, ctx.now
             self.route.pop(0)
             if not self.route:
                 self._enter(ctx, "turn-in")
@@ -321,9 +343,30 @@ class R2Push(_Push):
         if abs(err) > 1.9:  # the point is behind: back up to it rather than turn round
             err = _wrap(err - math.pi)
             sign = -1.0
+        if dist < self.best_dist - 0.02:
+            self.best_dist, self.best_at = dist, ctx.now
+        elif ctx.now - self.best_at > self.stuck_after:
+            # no closer for a while (held by a teammate it cannot see, behind it or beside
+            # it): near enough is enough, else it goes round
+            self.best_dist, self.best_at = math.inf, ctx.now
+            if dist < 0.3:
+                self.route.pop(0)
+                if not self.route:
+                    self._enter(ctx, "turn-in")
+            elif sign > 0:
+                self._detour(ctx)
+            else:
+                self.route.pop(0)  # cannot back up to it: on to the next point from here
+                if not self.route:
+                    self._enter(ctx, "turn-in")
+            return Command.stop()
         v = min(self.travel_speed, 0.05 + dist) if abs(err) < 0.3 else 0.0
         ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
-        if sign > 0 and v > 0 and ahead < 0.2 and len(self.route) > 1:
+        if sign > 0 and v > 0 and ahead < 0.2:
+            if len(self.route) == 1:
+                # the last leg ends a standoff from the box, so what is this close is no
+                # box but a teammate leaving the end: let it go
+                return Command.stop()
             # something in the lane (a teammate crossing the other way): the robot bound
             # for the right end goes round behind it; the other waits a little, then too
             if self.blocked_since is None:
@@ -345,6 +388,7 @@ class R2Push(_Push):
         last = self.route[-1]
         moved = [(x - d * hx, y - d * hy) for x, y in self.route[:-1]]
         self.route = [(pose.x - d * hx, pose.y - d * hy), *moved, last]
+        self.best_dist, self.best_at = math.inf, ctx.now
 
     def step(self, ctx: Context) -> Command:
         s = ctx.shared

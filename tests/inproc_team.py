@@ -14,7 +14,13 @@ from dataclasses import dataclass, field
 from alliance_net.bus.base import Member
 from alliance_net.bus.memory import MemoryBus, MemoryHub
 from alliance_net.keys import Keys
-from alliance_net.messages import ActuatorCommand, FaultDirective, MissionEvent, Scope
+from alliance_net.messages import (
+    ActuatorCommand,
+    FaultDirective,
+    HealDirective,
+    MissionEvent,
+    Scope,
+)
 from alliance_net.worlds.spec import builtin_world
 from robot_agent.agent import Agent
 from robot_agent.mission import load_mission
@@ -76,6 +82,15 @@ class InProcessTeam:
             lifetime=86400.0,
         )
         self.wbus.publish(self.keys.chaos, d)
+        self._pump()
+
+    def partition(self, *groups: tuple[str, ...], fault_id: str = "split") -> None:
+        d = FaultDirective(id=fault_id, kind="partition", groups=groups, lifetime=86400.0)
+        self.wbus.publish(self.keys.chaos, d)
+        self._pump()
+
+    def heal(self, *ids: str) -> None:
+        self.wbus.publish(self.keys.chaos, HealDirective(ids=ids))
         self._pump()
 
     def _pump(self) -> None:

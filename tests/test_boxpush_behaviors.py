@@ -62,3 +62,44 @@ def test_genghis_pushes_while_a_teammate_pushes_the_other_end_and_goes_home_when
     assert (push.applicable(c), home.applicable(c)) == (False, True)
     home.activate(c)
     assert home.step(ctx(32.0, shared, "right", tick=4)).left < 0  # backs away from the box
+
+
+def _at(now: float, shared: dict[str, Any], x: float, y: float, tick: int) -> Context:
+    frame = SensorFrame(robot="r", seq=tick, sim_time=now, pose=Pose(x, y, 0.0))
+    return Context(
+        robot="r",
+        now=now,
+        frame=frame,
+        ir={},
+        shared=shared,
+        args={"end": "left", "push_heading": 0.0},
+        emit=lambda _k, _d: None,
+        heard=lambda _t, _w: [],
+        tick=tick,
+        events=[],
+    )
+
+
+def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot() -> None:
+    """A robot standing on the edge of its pushing spot, its position noisy: once it has
+    been at the spot, the push-here set stays applicable and the push-far set does not (each
+    flip would zero both motivations). Coming from outside it needs to be clearly in."""
+    shared: dict[str, Any] = {}
+    here = R2Push("push-left", "push-left", {"end": "left", "where": "here", "slack": 0.22})
+    far = R2Push("push-left-far", "push-left", {"end": "left", "where": "far", "slack": 0.22})
+    # the start: at the left end's spot, the right end "just pushed", so left is needed
+    c = _at(0.0, shared, 2.3, 3.0, tick=1)
+    assert (here.applicable(c), far.applicable(c)) == (True, False)
+    answers = set()
+    for tick in range(2, 40):  # 0.20 to 0.24 m to the side of the spot: over the edge
+        side = 0.22 + (0.02 if tick % 2 else -0.02)
+        c = _at(tick * 0.1, shared, 2.3, 3.0 - side, tick=tick)
+        answers.add((here.applicable(c), far.applicable(c)))
+    assert answers == {(True, False)}
+    # clearly away: far; back to the edge (just outside): still far
+    c = _at(5.0, shared, 2.3, 3.0 - 0.5, tick=50)
+    assert (here.applicable(c), far.applicable(c)) == (False, True)
+    c = _at(5.1, shared, 2.3, 3.0 - 0.24, tick=51)
+    assert (here.applicable(c), far.applicable(c)) == (False, True)
+    c = _at(5.2, shared, 2.3, 3.0 - 0.1, tick=52)
+    assert (here.applicable(c), far.applicable(c)) == (True, False)

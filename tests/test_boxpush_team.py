@@ -53,3 +53,23 @@ def test_the_team_completes_with_30_percent_of_the_activity_broadcasts_lost(seed
     assert run.complete_at is not None and run.complete_at < 180.0, run
     assert run.max_heading_error < 30.0
     assert team.agents["r2-left"].bus.counters["lost_to_faults"] > 20
+
+
+@pytest.mark.parametrize("seed", [3, 12])
+def test_after_a_partition_heals_the_r2s_go_back_to_one_end_each(seed: int) -> None:
+    team = InProcessTeam(seed=seed)
+    split = {
+        20.0: lambda t: t.partition(("r2-left",), ("r2-right",)),
+        70.0: lambda t: t.heal("split"),
+    }
+    run = team.run(200.0, at=split)
+    for robot in ("r2-left", "r2-right"):  # alone, each pushed both ends
+        during = {e for t, r, e in run.pushes if r == robot and 25.0 < t < 70.0}
+        assert during == {"left", "right"}, (robot, run.pushes)
+    assert run.complete_at is not None, run
+    after = [(r, e) for t, r, e in run.pushes if t > 90.0]
+    changes = [
+        sum(a != b for a, b in itertools.pairwise(e for r, e in after if r == robot))
+        for robot in ("r2-left", "r2-right")
+    ]
+    assert sum(changes) <= 0.3 * len(after), after
