@@ -171,13 +171,24 @@ class Record:
         return None
 
     def messages(self, *types: type[Message]) -> Iterator[tuple[Entry, Message]]:
-        """(entry, message) for every decodable message, optionally of the given types."""
+        """(entry, message) for every decodable message, optionally of the given types.
+
+        A mission event sent more than once (a mission's ``event_copies``) is yielded once:
+        its copies are the same message (robot, seq and sim time).
+        """
+        seen: set[tuple[str, int, float]] = set()
         for e in self.entries():
             if e.kind != "msg":
                 continue
             m = self.decode(e)
-            if m is not None and (not types or isinstance(m, types)):
-                yield e, m
+            if m is None or (types and not isinstance(m, types)):
+                continue
+            if isinstance(m, MissionEvent):
+                ident = (m.robot, m.seq, m.sim_time)
+                if ident in seen:
+                    continue
+                seen.add(ident)
+            yield e, m
 
     def membership(self) -> Iterator[tuple[float, str, str, str]]:
         """(time, "join"/"leave", role, id)."""

@@ -65,9 +65,16 @@ class Agent:
         self.last_frame_wall = time.monotonic()
         self.waiting = True
         self._events: list[tuple[float, str, str, dict[str, Any]]] = []
+        self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
+        self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
         self._feedback: dict[str, bool] = {}
-        self.counters: dict[str, int] = {"frames": 0, "stale_frames": 0, "spoofed": 0}
+        self.counters: dict[str, int] = {
+            "frames": 0,
+            "stale_frames": 0,
+            "spoofed": 0,
+            "event_copies": 0,
+        }
 
         learning = mission.spec.learning
         self.knowledge_path = (
@@ -107,7 +114,14 @@ class Agent:
         if key != self.bus.keys.event(m.robot):
             self.counters["spoofed"] += 1
             return
-        self._events.append((self.now, m.robot, m.kind, dict(m.data)))
+        ident = (m.robot, m.seq, m.sim_time)  # a copy (event_copies) is the same message
+        if ident in self._seen_events:
+            self.counters["event_copies"] += 1
+            return
+        self._seen_events[ident] = None
+        if len(self._seen_events) > 512:
+            del self._seen_events[next(iter(self._seen_events))]
+        self._events.append((m.sim_time, m.robot, m.kind, dict(m.data)))
 
     def _on_leave(self, role: str, member: str) -> None:
         if role == "agent":
@@ -120,10 +134,18 @@ class Agent:
 
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
         self.seq += 1
-        self.bus.publish(
-            self.bus.keys.event(self.robot),
-            MissionEvent(robot=self.robot, kind=kind, seq=self.seq, sim_time=self.now, data=data),
-        )
+        m = MissionEvent(robot=self.robot, kind=kind, seq=self.seq, sim_time=self.now, data=data)
+        self.bus.publish(self.bus.keys.event(self.robot), m)
+        spec = self.mission.spec
+        for i in range(1, spec.event_copies):
+            self._copies.append((self.now + i * spec.event_spacing, m))
+
+    def _send_copies(self) -> None:
+        due = [c for c in self._copies if c[0] <= self.now]
+        if due:
+            self._copies = [c for c in self._copies if c[0] > self.now]
+            for _at, m in due:
+                self.bus.publish(self.bus.keys.event(self.robot), m)
 
     def _on_frame(self, _key: str, frame: SensorFrame, _sender: str) -> None:
         if frame.robot != self.robot:
@@ -142,7 +164,8 @@ class Agent:
         ir = {
             n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(self.ir_names)
         }
-        events, self._events = self._events, []
+        self._send_copies()
+        events, self._events = sorted(self._events, key=lambda e: e[0]), []
         ctx = Context(
             robot=self.robot,
             now=self.now,

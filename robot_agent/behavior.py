@@ -56,7 +56,9 @@ class Context:
     """heard(task, within_s): teammates heard claiming ``task`` in the last seconds."""
     tick: int = 0
     events: list[tuple[float, str, str, dict[str, Any]]] = field(default_factory=list)
-    """Teammates' mission events received since the last tick: (time, robot, kind, data)."""
+    """Teammates' mission events received since the last tick, oldest first: (sim time it
+    was sent, robot, kind, data). A message that arrives late (delayed, reordered) can be
+    older than one already seen."""
 
 
 class BehaviorSet:

@@ -51,9 +51,12 @@ def _beliefs(ctx: Context) -> dict[str, Any]:
         s["start"] = None if pose is None else (start, pose.x, pose.y)
     if s.get("events_tick") != ctx.tick:
         s["events_tick"] = ctx.tick
-        for _t, _robot, kind, data in ctx.events:
+        for t, _robot, kind, data in ctx.events:
             if kind == "pushed" and data.get("end") in (LEFT, RIGHT):
+                if t < s.get("last_pushed_at", -math.inf):
+                    continue  # older than the push it knows of (a late message)
                 s["last_pushed"] = data["end"]
+                s["last_pushed_at"] = t
                 if data["end"] != s["at"]:
                     s["last_opposite_push"] = ctx.now
                 if isinstance(data.get("x"), float) and isinstance(data.get("y"), float):
@@ -118,6 +121,7 @@ class _Push(BehaviorSet):
             return Command.drive(self.push_speed)
         s = ctx.shared
         s["last_pushed"] = self.end
+        s["last_pushed_at"] = ctx.now
         s["finished"] = self.name  # the push is done: feedback falls for one tick
         s["pushes"] = s.get("pushes", 0) + 1
         data: dict[str, Any] = {"end": self.end}

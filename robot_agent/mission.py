@@ -78,6 +78,11 @@ class MissionSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     learning: LearningSpec = msgspec.field(default_factory=LearningSpec)
     silence_timeout: Positive = 1.0
     """Wall seconds without a sensor frame after which an agent stops its body and waits."""
+    event_copies: Annotated[int, msgspec.Meta(ge=1, le=10)] = 1
+    """How many times each mission event is sent (the same message again), so that one lost
+    message does not lose the event; receivers keep the first copy that arrives."""
+    event_spacing: Positive = 0.5
+    """Sim seconds between two copies of a mission event."""
 
 
 class Mission:

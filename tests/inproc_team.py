@@ -48,6 +48,7 @@ class InProcessTeam:
         self.wbus = MemoryBus(self.hub, self.keys, Member("world", "world"))
         self.wbus.subscribe(self.keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
         self.run_info = TeamRun()
+        self._events_seen: set[tuple[str, int, float]] = set()
         self.wbus.subscribe(self.keys.key("robot/*/event"), MissionEvent, self._on_event)
         self.agents: dict[str, Agent] = {}
         for rid in list(self.world.robots):
@@ -57,7 +58,9 @@ class InProcessTeam:
         self.world.command(cmd)
 
     def _on_event(self, _key: str, m: MissionEvent, _sender: str) -> None:
-        if m.kind == "pushed":
+        ident = (m.robot, m.seq, m.sim_time)
+        if m.kind == "pushed" and ident not in self._events_seen:
+            self._events_seen.add(ident)
             self.run_info.pushes.append((m.sim_time, m.robot, str(m.data.get("end"))))
 
     def start_agent(self, robot: str) -> Agent:

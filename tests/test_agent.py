@@ -118,3 +118,38 @@ def test_a_silent_world_stops_the_body_and_knowledge_is_saved_on_exit(tmp_path: 
     saved = tmp_path / "box_pushing-r2-left.json"
     assert saved.exists()
     assert msgspec.json.decode(saved.read_bytes())["robot"] == "r2-left"
+
+
+def test_events_go_out_event_copies_times_and_count_once_and_a_late_one_is_ignored(
+    tmp_path: Path,
+) -> None:
+    agent, world, got = setup(tmp_path)
+    keys = world.keys
+    spec = agent.mission.spec
+    assert (spec.event_copies, spec.event_spacing) == (3, 0.3)  # the box pushing mission's
+    for i in range(1, 61):  # 6 sim seconds: the first push (2 s) is over at about 3.2 s
+        world.publish(keys.sense("r2-left"), frame(i, i * 0.1))
+        agent.bus.dispatch(0.0)
+        world.dispatch(0.0)
+    sent = [e for e in got["event"] if isinstance(e, MissionEvent)]
+    assert len(sent) == 3 and all(e == sent[0] for e in sent), sent  # three identical copies
+
+    # a teammate's event arrives three times: the agent counts it once
+    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+    pushed = MissionEvent(
+        robot="r2-right", kind="pushed", seq=7, sim_time=6.1, data={"end": "right"}
+    )
+    for _ in range(3):
+        mate.publish(keys.event("r2-right"), pushed)
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(62, 6.2))
+    agent.bus.dispatch(0.0)
+    assert agent.counters["event_copies"] == 2
+    assert agent.shared["last_pushed"] == "right"
+    # an older event that arrives late (delayed on the way) does not undo the newer one
+    late = MissionEvent(robot="r2-right", kind="pushed", seq=6, sim_time=5.0, data={"end": "left"})
+    mate.publish(keys.event("r2-right"), late)
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(63, 6.3))
+    agent.bus.dispatch(0.0)
+    assert agent.shared["last_pushed"] == "right"

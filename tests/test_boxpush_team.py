@@ -73,3 +73,15 @@ def test_after_a_partition_heals_the_r2s_go_back_to_one_end_each(seed: int) -> N
         for robot in ("r2-left", "r2-right")
     ]
     assert sum(changes) <= 0.3 * len(after), after
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_team_completes_with_30_percent_of_activity_and_events_lost(seed: int) -> None:
+    """Each pushed event goes out three times (the mission's event_copies): a robot that
+    missed one would believe the wrong end was pushed last."""
+    team = InProcessTeam(seed=seed)
+    team.drop("robot/*/activity", 0.3, seed)
+    team.drop("robot/*/event", 0.3, seed + 100, fault_id="drop-events")
+    run = team.run(200.0)
+    assert run.complete_at is not None and run.complete_at < 180.0, run
+    assert team.agents["r2-left"].bus.counters["lost_to_faults"] > 20

@@ -25,9 +25,23 @@ def chaos(*args: str) -> tuple[int, str]:
     return out.returncode, out.stdout + out.stderr
 
 
-@pytest.mark.parametrize(
-    "name", ["box_nofault", "box_seize", "box_loss", "box_genghis", "box_readd", "box_partition"]
-)
+SHIPPED = [
+    "box_nofault",
+    "box_seize",
+    "box_genghis",
+    "box_readd",
+    "box_partition",
+    "box_loss",
+    "box_loss_events",
+]
+
+
+def test_every_shipped_scenario_is_listed_here() -> None:
+    folder = Path(__file__).parent.parent / "chaos" / "scenarios"
+    assert sorted(p.stem for p in folder.glob("*.toml")) == sorted(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 
@@ -70,9 +84,7 @@ def test_a_malformed_scenario_names_the_field(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", ["box_nofault", "box_seize", "box_genghis", "box_readd", "box_partition", "box_loss"]
-)
+@pytest.mark.parametrize("name", SHIPPED)
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     code, text = chaos(name, "--out", str(out))

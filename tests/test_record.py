@@ -13,7 +13,7 @@ from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.codec import encode
 from alliance_net.keys import Keys
-from alliance_net.messages import Activity, Clock
+from alliance_net.messages import Activity, Clock, MissionEvent
 from alliance_net.record import Record, RecordWriter, read_entries
 from alliance_net.testing.peer import wait_for
 
@@ -35,6 +35,19 @@ def test_a_cut_off_tail_ends_the_record_cleanly(tmp_path: Path) -> None:
         entries = list(read_entries(tmp_path))
         assert len(entries) == 9
         assert [Record(tmp_path, "rec").decode(e).seq for e in entries] == list(range(9))  # type: ignore[union-attr]
+
+
+def test_copies_of_a_mission_event_are_read_back_once(tmp_path: Path) -> None:
+    keys = Keys("rec")
+    w = RecordWriter(tmp_path)
+    first = MissionEvent(robot="r1", kind="pushed", seq=3, sim_time=4.0, data={"end": "left"})
+    again = MissionEvent(robot="r1", kind="pushed", seq=4, sim_time=6.0, data={"end": "left"})
+    for m in (first, first, again, first, again):  # copies, one arriving after the next event
+        w.append("msg", keys.event("r1"), "r1", encode(m))
+    w.close()
+    got = [m for _e, m in Record(tmp_path, "rec").messages(MissionEvent)]
+    assert got == [first, again]
+    assert len(list(read_entries(tmp_path))) == 5  # the raw record keeps every copy
 
 
 def test_a_recorder_killed_with_sigkill_leaves_a_record_that_reads_cleanly(tmp_path: Path) -> None:
