@@ -211,9 +211,10 @@ class FleetRun:
         """Take robot ``old`` out (process killed, body removed) and put robot ``new`` (a
         spare of the world, perhaps of another type) where ``old`` stood, with its agent."""
         self.check_robot(new)
+        # pause first: the world would otherwise run on while the launcher works
+        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
         pose = self.state.bodies.get(old)
         self.fleet.signal("agent", old, signal.SIGKILL)
-        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
         self.bus.publish(
             self.keys.chaos_world, WorldFault(id=f"seize-{old}", kind="remove_body", robot=old)
         )

@@ -135,6 +135,52 @@ def test_world_faults_over_the_bus_are_applied_healed_and_recorded(
         bus.close()
 
 
+def test_in_lockstep_time_waits_for_the_agent_of_a_robot_added_mid_run() -> None:
+    """A body added while the world runs (a replacement) holds lockstep time until its agent
+    answers, as at the start; meanwhile the other robots' agents keep answering."""
+    keys = Keys(f"world-{uuid.uuid4().hex[:8]}")
+    endpoint = free_tcp_endpoint()
+    argv = ["world", "box_pushing", "--fleet", keys.fleet, "--listen", endpoint]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "alliance_net", *argv, "--time-scale", "0", "--start-timeout", "60"],
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    bus = ZenohBus(keys, Member("agent", "stand-in"), BusConfig(connect=(endpoint,)))
+    try:
+        latest: dict[str, SensorFrame] = {}
+        events: list[WorldEvent] = []
+        bus.subscribe(
+            keys.key("world/*/sense"), SensorFrame, lambda _k, f, _s: latest.__setitem__(f.robot, f)
+        )
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: events.append(e))
+        answering = {"r2-left", "r2-right"}
+
+        def answer() -> float:
+            bus.dispatch(0.02)
+            for robot in answering & set(latest):
+                f = latest[robot]
+                bus.publish(keys.cmd(robot), ActuatorCommand(robot=robot, seq=f.seq))
+            return max((f.sim_time for f in latest.values()), default=0.0)
+
+        assert wait_for(lambda: answer() > 3.0, 60.0, interval=0.0)  # lockstep time runs
+        bus.publish(
+            keys.chaos_world,
+            WorldFault(id="add", kind="add_body", robot="genghis", position=(1.0, 1.0)),
+        )
+        assert wait_for(lambda: (answer(), any(e.fault == "add" for e in events))[1], 60.0)
+        assert wait_for(lambda: (answer(), "genghis" in latest)[1], 60.0)
+        held = answer()
+        for _ in range(100):  # a while of wall time (2 s or more) without genghis answering
+            assert answer() - held < 0.5  # (without the wait: about 20 sim s a wall second)
+        answering.add("genghis")
+        assert wait_for(lambda: answer() > held + 3.0, 60.0, interval=0.0)  # on again
+    finally:
+        bus.close()
+        proc.kill()
+        proc.wait(timeout=30)
+
+
 def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
     from pathlib import Path
 

@@ -9,12 +9,15 @@ a world-state snapshot and the ground truth. World faults arrive on the fleet's
 Time: with ``time_scale`` k > 0 the world runs at k times real time; with k = 0 it runs
 as fast as the robots keep up (lockstep: after sending frames it waits, up to
 ``lockstep_timeout`` wall seconds, until every robot that has commanded it has answered
-its latest frame, so a dead or frozen robot slows the world only by that timeout).
+its latest frame, so a dead or frozen robot slows the world only by that timeout). In
+lockstep, time also waits (up to ``start_timeout``) for the first answer of each robot:
+at the start, and when a body joins the world while it runs (added, or put back).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 
 from alliance_net.bus.base import Bus
@@ -55,6 +58,7 @@ class WorldServer:
         self.events: list[WorldEvent] = []
         self._last_frame: dict[str, int] = {}
         self._commanders: dict[str, float] = {}  # robot → wall time of its last command
+        self._joining: dict[str, tuple[float, float]] = {}  # robot → (joined, deadline), wall
         keys = bus.keys
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
         bus.subscribe(keys.chaos_world, WorldFault, self._on_fault)
@@ -74,11 +78,22 @@ class WorldServer:
             self._commanders[cmd.robot] = time.monotonic()
 
     def _on_fault(self, _key: str, fault: WorldFault, _sender: str) -> None:
+        before = set(self.world.robots)
         self._publish_event(self.world.apply_fault(fault))
+        self._note_joined(before)
 
     def _on_heal(self, _key: str, heal: WorldHeal, _sender: str) -> None:
+        before = set(self.world.robots)
         for ev in self.world.heal(heal.ids):
             self._publish_event(ev)
+        self._note_joined(before)
+
+    def _note_joined(self, before: set[str]) -> None:
+        """Bodies that came into the world (added, or put back by a heal): in lockstep, time
+        waits for their agents' first answer as it does at the start."""
+        now = time.monotonic()
+        for rid in set(self.world.robots) - before:
+            self._joining[rid] = (now, now + self.start_timeout)
 
     def _on_control(self, _key: str, ctl: WorldControl, sender: str) -> None:
         if ctl.paused != self.paused:
@@ -157,9 +172,32 @@ class WorldServer:
                         break
                     self.bus.dispatch(min(left, 0.05))
             else:
+                self._wait_for_joining()
                 self._wait_for_robots()
         if self.stop_event.reason:
             log.info("world server stopping on %s", self.stop_event.reason)
+
+    def _wait_for_joining(self) -> None:
+        """Lockstep: hold time until each robot that joined the world has answered a frame
+        sent after it joined (or ``start_timeout`` wall seconds pass). Its agent may be up
+        (alive on the bus) before its subscription has reached this process; without the
+        wait, time ran on meanwhile, by several sim seconds on a loaded machine."""
+        w = self.world
+        while self._joining and not self.stop_event.is_set():
+            now = time.monotonic()
+            for rid, (joined, deadline) in list(self._joining.items()):
+                if rid not in w.robots or self._commanders.get(rid, -math.inf) > joined:
+                    del self._joining[rid]
+                elif now >= deadline:
+                    log.warning("%s joined the world but its agent never answered", rid)
+                    del self._joining[rid]
+            if not self._joining:
+                return
+            for rid in self._joining:
+                frame = w.frame(rid)
+                self.bus.publish(self.bus.keys.sense(rid), frame)
+                self._last_frame[rid] = frame.seq
+            self.bus.dispatch(0.1)
 
     def _wait_for_robots(self) -> None:
         deadline = time.monotonic() + self.lockstep_timeout
