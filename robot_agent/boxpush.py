@@ -269,7 +269,7 @@ class R2Push(_Push):
         seen = cache.get(self.end)
         if seen is not None and seen[0] == ctx.tick:
             return seen[1]
-        was = seen is not None and seen[1]
+        was = seen is not None and seen[1] and seen[0] == ctx.tick - 1  # near a tick ago
         pose, spot = ctx.frame.pose, self._end_position(ctx)
         if pose is None or spot is None:
             near = bool(s.get("at") == self.end)
@@ -352,17 +352,14 @@ class R2Push(_Push):
         elif ctx.now - self.best_at > self.stuck_after:
             # no closer for a while (held by a teammate it cannot see, behind it or beside
             # it): near enough is enough, else it goes round
+            # (it cannot see behind it: backing up, it goes on to the next point from here)
             self.best_dist, self.best_at = math.inf, ctx.now
-            if dist < 0.3:
+            if dist < 0.3 or sign < 0:
                 self.route.pop(0)
                 if not self.route:
                     self._enter(ctx, "turn-in")
-            elif sign > 0:
-                self._detour(ctx)
             else:
-                self.route.pop(0)  # cannot back up to it: on to the next point from here
-                if not self.route:
-                    self._enter(ctx, "turn-in")
+                self._detour(ctx)
             return Command.stop()
         v = min(self.travel_speed, 0.05 + dist) if abs(err) < 0.3 else 0.0
         ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
