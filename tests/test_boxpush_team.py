@@ -85,3 +85,18 @@ def test_the_team_completes_with_30_percent_of_activity_and_events_lost(seed: in
     run = team.run(200.0)
     assert run.complete_at is not None and run.complete_at < 180.0, run
     assert team.agents["r2-left"].bus.counters["lost_to_faults"] > 20
+
+
+def test_after_a_kill_and_a_restart_the_two_r2s_keep_one_end_each() -> None:
+    """r2-right's agent killed at 20 s (its body stays at its end) and started again at
+    110 s. Both R-2s then stand at the same end with the same parameters; without the
+    mission's tie-break (R4) they reached θ in the same tick each time the other end was
+    needed and crossed to it together, back and forth (no run of 12 completed)."""
+    team = InProcessTeam(seed=1)
+    assert team.mission.spec.extensions.tie_break
+    faults = {20.0: lambda t: t.kill("r2-right"), 110.0: lambda t: t.start_agent("r2-right")}
+    run = team.run(300.0, at=faults)
+    assert run.complete_at is not None, run
+    for robot in ("r2-left", "r2-right"):
+        ends = [e for t, r, e in run.pushes if r == robot and t > 150.0]
+        assert len(ends) >= 3 and len(set(ends)) == 1, (robot, ends)
