@@ -20,7 +20,13 @@ from typing import Any
 
 import msgspec
 
-from alliance_net.messages import FaultDirective, HealDirective, WorldFault, WorldHeal
+from alliance_net.messages import (
+    FaultDirective,
+    HealDirective,
+    WorldFault,
+    WorldHeal,
+    WorldTruth,
+)
 from alliance_net.record import Record
 from alliance_net.report_text import summarize
 from alliance_net.up import FleetRun, Plan
@@ -211,7 +217,9 @@ class Controller:
                 fr.extra_meta["scenario"] = sc.name
                 fr.extra_meta["injections"] = self.injections
         if self.attach is not None:
-            time.sleep(1.0)  # the fleet's recorder flushes twice a second: let it catch up
+            seen = fr.state.truth
+            if seen is not None:
+                _wait_for_record(out, seen.sim_time, 10.0)
         record = Record(out)
         data = RunData(record, self.fault_times, self.faulted)
         outcomes = [check(e, data) for e in sc.expect]
@@ -231,6 +239,20 @@ class Controller:
 
         self.echo(f"report: {draw(out)}")
         return 0 if verdict["passed"] else 1
+
+
+def _wait_for_record(out: Path, sim_time: float, timeout: float) -> bool:
+    """Until the record (written by a fleet's recorder, flushed twice a second) holds the
+    ground truth of ``sim_time``, or ``timeout`` wall seconds pass."""
+    deadline = time.monotonic() + timeout
+    while True:
+        latest = max(
+            (m.sim_time for _e, m in Record(out).messages(WorldTruth) if isinstance(m, WorldTruth)),
+            default=-1.0,
+        )
+        if latest >= sim_time or time.monotonic() >= deadline:
+            return latest >= sim_time
+        time.sleep(0.1)
 
 
 def format_verdict(name: str, outcomes: list[Outcome]) -> str:
