@@ -13,7 +13,7 @@ from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
-from alliance_net.messages import Clock, MissionEvent, WorldTruth
+from alliance_net.messages import Clock, MissionEvent, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 from alliance_net.report_text import activations
 from alliance_net.testing.peer import wait_for
@@ -80,12 +80,20 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
             assert wait_for(lambda: (bus.dispatch(0.02), sim[0] >= 20.0)[1], 120.0, interval=0.0)
             victim = next(p["pid"] for p in info["processes"] if p["id"] == "r2-right")
             os.kill(victim, signal.SIGKILL)
-            killed_at = sim[0]
+            seen_at = sim[0]
         finally:
             bus.close()
         code, text = finish(proc)
         assert code in (0, 1), text
         rec = Record(out)
+        # When it died: its last decision in the record. The clock this test sees can lag
+        # the lockstep world on a loaded machine (once by 13 sim s), so not sim[0].
+        killed_at = max(
+            m.trace.now
+            for _e, m in rec.messages(MotivationTrace)
+            if isinstance(m, MotivationTrace) and m.robot == "r2-right" and m.trace.now < 110.0
+        )
+        assert killed_at >= seen_at - 0.5, (killed_at, seen_at)
         acts = activations(rec)
         params = load_mission("box_pushing").robot_params("r2-left")
         # The survivor takes the other end, through the behavior set for pushing an end it
@@ -136,7 +144,8 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
         else:
             assert truths(rec)[-1].complete, after
         print(
-            f"kill at {killed_at:.2f}, need at {need:.2f}, takeover at {takeover:.2f}"
+            f"kill seen at {seen_at:.2f}, took effect at {killed_at:.2f},"
+            f" need at {need:.2f}, takeover at {takeover:.2f}"
             f" (delay {takeover - need:.2f} s from the need, bound {bound:.2f} s)"
         )
     finally:
