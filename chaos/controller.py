@@ -30,7 +30,7 @@ from alliance_net.messages import (
 from alliance_net.record import Record
 from alliance_net.report_text import summarize
 from alliance_net.up import FleetRun, Plan
-from chaos.expectations import Outcome, RunData, check
+from chaos.expectations import Outcome, RunData, check, stopped_deciding
 from chaos.scenario import Fault, Scenario
 
 RENEW_EVERY = 1.0
@@ -173,6 +173,21 @@ class Controller:
         if transport or world:
             self.echo(f"{fr.at()} healed {', '.join(transport + world)}")
 
+    def _times_of_effect(self, data: RunData) -> None:
+        """A process fault's time is when its victim stopped deciding, by the record, when
+        that is later than when the controller sent it: the clock the controller sees can
+        lag a lockstep world, and the checks measure from the fault's time."""
+        for inj in self.injections:
+            robot = inj.get("robot")
+            if inj["kind"] not in ("kill", "seize", "replace", "freeze", "stop") or not robot:
+                continue
+            sent = float(inj["sim_time"])
+            took = stopped_deciding(data.traces.get(robot, []), sent)
+            if took is not None and took > sent + 0.2:
+                inj["took_effect"] = took
+                self.fault_times[inj["id"]] = took
+                self.echo(f"fault {inj['id']} sent at sim {sent:.2f} s took effect at {took:.2f} s")
+
     # -- the run ------------------------------------------------------------------------
 
     def run(self) -> int:
@@ -222,6 +237,7 @@ class Controller:
                 _wait_for_record(out, seen.sim_time, 10.0)
         record = Record(out)
         data = RunData(record, self.fault_times, self.faulted)
+        self._times_of_effect(data)
         outcomes = [check(e, data) for e in sc.expect]
         verdict = {
             "scenario": sc.name,

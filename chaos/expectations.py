@@ -6,6 +6,7 @@ values) a reader needs to see why, without opening the record.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +51,19 @@ class RunData:
             if t.sim_time >= at and key in t.progress:
                 return t.progress[key]
         return None
+
+
+def stopped_deciding(
+    traces: list[tuple[float, str | None]], after: float, gap: float = 1.0
+) -> float | None:
+    """When a robot's process stopped, by its decisions in the record: its last decision
+    before its first silence of more than ``gap`` sim seconds from ``after`` on. None when
+    it made no decision then, or never fell silent (nothing to tell from the record)."""
+    times = [t for t, _task in traces if t >= after - gap]
+    for prev, t in itertools.pairwise(times):
+        if t - prev > gap:
+            return prev
+    return None
 
 
 def check(e: Expect, d: RunData) -> Outcome:

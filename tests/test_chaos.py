@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from alliance_net.errors import ConfigError
+from chaos.expectations import stopped_deciding
 from chaos.scenario import load_scenario
 from tests.fleet_helpers import assert_no_fleet_process_left
 
@@ -44,6 +45,16 @@ def test_every_shipped_scenario_is_listed_here() -> None:
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
+
+
+def test_a_process_fault_takes_effect_when_its_victim_stops_deciding() -> None:
+    ticks: list[tuple[float, str | None]] = [(round(0.1 * i, 1), None) for i in range(336)]
+    restarted: list[tuple[float, str | None]] = [
+        (round(0.1 * i, 1), None) for i in range(1100, 1200)
+    ]
+    assert stopped_deciding(ticks + restarted, 20.0) == 33.5  # sent at 20 s, dead at 33.5 s
+    assert stopped_deciding(ticks + restarted, 40.0) is None  # not deciding then: can't tell
+    assert stopped_deciding(ticks, 20.0) is None  # deciding to the record's end: can't tell
 
 
 @pytest.mark.parametrize(
