@@ -111,18 +111,10 @@ class WorldServer:
         """Before time starts: send the first frames again and again until every robot in
         the world has answered one (its agent's subscription has reached this process),
         or ``timeout`` wall seconds pass. Returns the robots that never answered."""
-        w = self.world
-        deadline = time.monotonic() + timeout
-        while not self.stop_event.is_set():
-            silent = [r for r in w.robots if w.robots[r].last_cmd_seq < 0]
-            if not silent or time.monotonic() >= deadline:
-                return silent
-            for rid in silent:
-                frame = w.frame(rid)
-                self.bus.publish(self.bus.keys.sense(rid), frame)
-                self._last_frame[rid] = frame.seq
-            self.bus.dispatch(0.1)
-        return []
+        now = time.monotonic()
+        for rid in self.world.robots:
+            self._joining[rid] = (now - 1e-9, now + timeout)
+        return self._wait_for_joining()
 
     def run(self, duration: float | None = None, stop_when_complete: bool = False) -> None:
         w = self.world
@@ -172,32 +164,35 @@ class WorldServer:
                         break
                     self.bus.dispatch(min(left, 0.05))
             else:
-                self._wait_for_joining()
+                for rid in self._wait_for_joining():
+                    log.warning("%s joined the world but its agent never answered", rid)
                 self._wait_for_robots()
         if self.stop_event.reason:
             log.info("world server stopping on %s", self.stop_event.reason)
 
-    def _wait_for_joining(self) -> None:
+    def _wait_for_joining(self) -> list[str]:
         """Lockstep: hold time until each robot that joined the world has answered a frame
         sent after it joined (or ``start_timeout`` wall seconds pass). Its agent may be up
         (alive on the bus) before its subscription has reached this process; without the
         wait, time ran on meanwhile, by several sim seconds on a loaded machine."""
         w = self.world
+        silent: list[str] = []
         while self._joining and not self.stop_event.is_set():
             now = time.monotonic()
             for rid, (joined, deadline) in list(self._joining.items()):
                 if rid not in w.robots or self._commanders.get(rid, -math.inf) > joined:
                     del self._joining[rid]
                 elif now >= deadline:
-                    log.warning("%s joined the world but its agent never answered", rid)
+                    silent.append(rid)
                     del self._joining[rid]
             if not self._joining:
-                return
+                return silent
             for rid in self._joining:
                 frame = w.frame(rid)
                 self.bus.publish(self.bus.keys.sense(rid), frame)
                 self._last_frame[rid] = frame.seq
             self.bus.dispatch(0.1)
+        return silent
 
     def _wait_for_robots(self) -> None:
         deadline = time.monotonic() + self.lockstep_timeout
