@@ -8,7 +8,7 @@ into the caller.
 from __future__ import annotations
 
 from collections import Counter
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 import msgspec
 
@@ -27,11 +27,13 @@ def encode(message: Message) -> bytes:
 
 
 class Decoder(Generic[M]):
-    """Decodes payloads of one message type; counts what it had to drop, by reason."""
+    """Decodes payloads of one message type, or of one tagged union of message types
+    (what :mod:`alliance_net.schema` says a key carries); counts what it had to drop, by
+    reason."""
 
     __slots__ = ("_decoder", "dropped", "max_size", "type")
 
-    def __init__(self, type_: type[M], max_size: int = MAX_PAYLOAD) -> None:
+    def __init__(self, type_: type[M] | Any, max_size: int = MAX_PAYLOAD) -> None:
         self.type = type_
         self.max_size = max_size
         self._decoder = msgspec.msgpack.Decoder(type_)

@@ -93,6 +93,9 @@ class Keys:
     def world_events(self) -> str:
         return self.key("world/events")
 
+    def stats(self, role: str, member: str) -> str:
+        return self.key(f"stats/{check_chunk(role, 'role')}/{check_chunk(member, 'member id')}")
+
     def host_ctl(self, host: str) -> str:
         return self.key(f"host/{check_chunk(host, 'host name')}/ctl")
 

@@ -231,7 +231,18 @@ class WorldEvent(Message, tag="world_event", frozen=True, kw_only=True):
     detail: str = ""
 
 
-ChaosMessage = FaultDirective | HealDirective
+class BusStats(Message, tag="stats", frozen=True, kw_only=True):
+    """A member's bus counters, published now and then and when its bus closes, so the
+    record says what each process received, dropped as malformed and lost to faults."""
+
+    role: Id
+    id: Id
+    counters: dict[str, int] = msgspec.field(default_factory=dict)
+    malformed: dict[str, int] = msgspec.field(default_factory=dict)
+    """Payloads dropped as malformed, per subscribed key expression."""
+    final: bool = False
+    """Sent when the bus closed (the last word of that member)."""
+
 
 ALL_TYPES: tuple[type[Message], ...] = (
     Activity,
@@ -249,4 +260,5 @@ ALL_TYPES: tuple[type[Message], ...] = (
     WorldHeal,
     WorldControl,
     WorldEvent,
+    BusStats,
 )

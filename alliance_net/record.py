@@ -25,23 +25,8 @@ import msgspec
 
 from alliance_net.codec import Decoder
 from alliance_net.keys import Keys
-from alliance_net.messages import (
-    Activity,
-    ActuatorCommand,
-    Clock,
-    FaultDirective,
-    HealDirective,
-    Message,
-    MissionEvent,
-    MotivationTrace,
-    SensorFrame,
-    WorldControl,
-    WorldEvent,
-    WorldFault,
-    WorldHeal,
-    WorldState,
-    WorldTruth,
-)
+from alliance_net.messages import BusStats, Message, MissionEvent
+from alliance_net.schema import carried_on
 
 RECORD_FILE = "record.bin"
 _LEN = struct.Struct(">I")
@@ -112,21 +97,6 @@ def read_entries(directory: str | os.PathLike[str]) -> Iterator[Entry]:
             yield Entry(t, kind, key, sender, payload)
 
 
-# key pattern (relative to the fleet prefix) → message type
-KEY_TYPES: tuple[tuple[str, type[Message]], ...] = (
-    ("robot/*/activity", Activity),
-    ("robot/*/event", MissionEvent),
-    ("robot/*/trace", MotivationTrace),
-    ("robot/*/cmd", ActuatorCommand),
-    ("world/*/sense", SensorFrame),
-    ("clock", Clock),
-    ("world/state", WorldState),
-    ("world/truth", WorldTruth),
-    ("world/events", WorldEvent),
-    ("world/control", WorldControl),
-)
-
-
 class Record:
     """A run directory's record, decoded by key."""
 
@@ -134,41 +104,39 @@ class Record:
         self.directory = Path(directory)
         self.fleet = fleet or _fleet_of(self.directory)
         self.keys = Keys(self.fleet)
-        self._decoders: dict[type[Message], Decoder[Any]] = {}
+        self._decoders: dict[Any, Decoder[Any]] = {}
         self.undecodable = 0
 
     def entries(self) -> Iterator[Entry]:
         return read_entries(self.directory)
 
-    def type_of(self, key: str) -> type[Message] | tuple[type[Message], ...] | None:
-        from alliance_net.keys import key_matches
-
+    def type_of(self, key: str) -> Any | None:
+        """What the schema says ``key`` carries (None: a key outside it or the fleet)."""
         try:
             rel = self.keys.relative(key)
         except ValueError:
             return None
-        if rel == "chaos/transport":
-            return (FaultDirective, HealDirective)
-        if rel == "chaos/world":
-            return (WorldFault, WorldHeal)
-        for pattern, t in KEY_TYPES:
-            if key_matches(pattern, rel):
-                return t
-        return None
+        return carried_on(rel)
 
     def decode(self, entry: Entry) -> Message | None:
-        kinds = self.type_of(entry.key)
-        if kinds is None:
+        type_ = self.type_of(entry.key)
+        if type_ is None:
             return None
-        for k in kinds if isinstance(kinds, tuple) else (kinds,):
-            d = self._decoders.get(k)
-            if d is None:
-                d = self._decoders[k] = Decoder(k)
-            m: Message | None = d.decode(entry.payload)
-            if m is not None:
-                return m
-        self.undecodable += 1
-        return None
+        d = self._decoders.get(type_)
+        if d is None:
+            d = self._decoders[type_] = Decoder(type_)
+        m: Message | None = d.decode(entry.payload)
+        if m is None:
+            self.undecodable += 1
+        return m
+
+    def bus_stats(self) -> dict[tuple[str, str], BusStats]:
+        """The last counters each member published, by (role, id)."""
+        out: dict[tuple[str, str], BusStats] = {}
+        for _e, m in self.messages(BusStats):
+            if isinstance(m, BusStats):
+                out[(m.role, m.id)] = m
+        return out
 
     def messages(self, *types: type[Message]) -> Iterator[tuple[Entry, Message]]:
         """(entry, message) for every decodable message, optionally of the given types.

@@ -285,3 +285,32 @@ def test_delay_and_duplication_through_the_bus(fabric: Fabric) -> None:
     got = received(fabric, b)
     assert sorted(m["msg"]["seq"] for m in got) == sorted(list(range(10)) * 2)
     assert min(m["at"] for m in got) - sent_at >= 0.29
+
+
+def test_directives_and_normal_traffic_are_never_counted_malformed(fabric: Fabric) -> None:
+    """One decoder a key: a fault and its heal on chaos/transport, with activity flowing,
+    leave every member's malformed count at zero (a second decoder on the same key would
+    count each directive as malformed)."""
+    a, b, chaos = fabric.peer("r1"), fabric.peer("r2"), fabric.peer("chaos", role="chaos")
+    key = fabric.keys.activity("r1")
+    b.call(op="subscribe", expr=fabric.keys.key("robot/*/activity"), type="Activity")
+    connected(fabric, a, b, key)
+    d = FaultDirective(id="loss", kind="drop", probability=0.5, scope=Scope(keys="robot/**"))
+    apply_fault(fabric, chaos, b, d)
+    a.call(op="publish_seq", key=key, type="Activity", msg=activity("r1"), count=100)
+    heal = to_dict(HealDirective(ids=("loss",)))
+
+    def healed() -> bool:
+        chaos.call(op="publish", key=fabric.keys.chaos, type="HealDirective", msg=heal)
+        fabric.pump()
+        c = b.call(op="counters")
+        assert isinstance(c, dict)
+        return not c["active"]
+
+    assert wait_for(healed, DEADLINE, interval=0.1)
+    for peer in (a, b):
+        c = peer.call(op="counters")
+        assert isinstance(c, dict)
+        assert c["bus"].get("dropped_malformed", 0) == 0
+        assert sum(c["decode_errors"].values()) == 0
+        assert c["bus"]["received"] >= 2  # it did decode the directives

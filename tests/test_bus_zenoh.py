@@ -23,7 +23,7 @@ def test_two_concurrent_fleets_never_hear_each_other() -> None:
     try:
         peers = [(f, f.peer("r1"), f.peer("r2")) for f in fleets]
         for _f, _a, b in peers:
-            b.call(op="subscribe", expr="alliance/**", type="Activity")  # everything it can hear
+            b.call(op="subscribe", expr="alliance/**", type="raw")  # everything it can hear
         msg = {"robot": "r1", "task": "t", "behavior_set": "t", "seq": 0, "sim_time": 0.0}
         for f, a, b in peers:
 
@@ -39,7 +39,8 @@ def test_two_concurrent_fleets_never_hear_each_other() -> None:
             assert wait_for(lambda b=b: len(b.call(op="received")) >= 50, 20.0)
         for f, _a, b in peers:
             keys = {m["key"] for m in b.call(op="received")}
-            assert keys == {f.keys.activity("r1")}
+            assert f.keys.activity("r1") in keys
+            assert all(k.startswith(f.keys.prefix + "/") for k in keys), keys
         assert fleets[0].keys.prefix != fleets[1].keys.prefix
         assert fleets[0].seed != fleets[1].seed
     finally:

@@ -9,12 +9,14 @@ import msgspec
 import pytest
 
 from alliance_net.codec import MAX_PAYLOAD, Decoder, encode
+from alliance_net.schema import SCHEMA
 from alliance_net.core.trace import EndReason, RateKind, SetTrace, TickTrace
 from alliance_net.messages import (
     ALL_TYPES,
     Activity,
     ActuatorCommand,
     BodyState,
+    BusStats,
     Clock,
     FaultDirective,
     HealDirective,
@@ -92,7 +94,17 @@ SAMPLES: list[Message] = [
     WorldHeal(ids=("blue-ir",)),
     WorldControl(paused=True),
     WorldEvent(sim_time=3.0, event="applied", fault="blue-ir", kind="sensor_off", robot="BLUE"),
+    BusStats(role="agent", id="r1", counters={"received": 4}, malformed={"x/**": 1}),
 ]
+
+
+def _members(type_: object) -> set[type]:
+    return set(getattr(type_, "__args__", None) or (type_,))  # type: ignore[arg-type]
+
+
+def test_every_message_type_has_exactly_one_key_pattern() -> None:
+    placed = [t for _pattern, carried in SCHEMA for t in _members(carried)]
+    assert sorted(t.__name__ for t in placed) == sorted(t.__name__ for t in ALL_TYPES)
 
 
 def test_every_message_type_has_a_sample() -> None:
@@ -160,16 +172,22 @@ def mutations(rng: random.Random, good: bytes) -> bytes:
     return msgspec.msgpack.encode(raw)
 
 
-@pytest.mark.parametrize("message", SAMPLES, ids=lambda m: type(m).__name__)
-def test_fuzzed_payloads_never_raise(message: Message) -> None:
-    rng = random.Random(zlib.crc32(type(message).__name__.encode()))
-    decoder = Decoder(type(message))
-    good = encode(message)
+@pytest.mark.parametrize(("pattern", "carried"), SCHEMA, ids=[p for p, _c in SCHEMA])
+def test_fuzzed_payloads_never_raise(pattern: str, carried: object) -> None:
+    """The decoder of each key (the schema's), fed 10,000 mutations of its messages."""
+    rng = random.Random(zlib.crc32(pattern.encode()))
+    decoder: Decoder[Message] = Decoder(carried)
+    kinds = tuple(_members(carried))
+    goods = [encode(m) for m in SAMPLES if isinstance(m, kinds)]
+    assert goods
+    for good in goods:
+        assert isinstance(decoder.decode(good), kinds)
     accepted = 0
-    for _ in range(10_000):
-        out = decoder.decode(mutations(rng, good))
+    n = 10_000
+    for i in range(n):
+        out = decoder.decode(mutations(rng, goods[i % len(goods)]))
         if out is not None:
-            assert isinstance(out, type(message))
+            assert isinstance(out, kinds)
             accepted += 1
-    assert decoder.dropped_total + accepted == 10_000
-    assert decoder.dropped_total > 5_000  # most mutations are caught, none raised
+    assert decoder.dropped_total + accepted == n
+    assert decoder.dropped_total > n // 2  # most mutations are caught, none raised

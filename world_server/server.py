@@ -29,6 +29,7 @@ from alliance_net.messages import (
     WorldFault,
     WorldHeal,
 )
+from alliance_net.schema import WorldDirective
 from alliance_net.stopflag import StopFlag
 from alliance_net.worlds.spec import WorldSpec
 from world_server.world import World
@@ -61,8 +62,7 @@ class WorldServer:
         self._joining: dict[str, tuple[float, float]] = {}  # robot → (joined, deadline), wall
         keys = bus.keys
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
-        bus.subscribe(keys.chaos_world, WorldFault, self._on_fault)
-        bus.subscribe(keys.chaos_world, WorldHeal, self._on_heal)
+        bus.subscribe(keys.chaos_world, WorldDirective, self._on_directive)
         bus.subscribe(keys.world_control, WorldControl, self._on_control)
         self.paused = False
         bus.declare_alive()
@@ -77,15 +77,14 @@ class WorldServer:
         if self.world.command(cmd):
             self._commanders[cmd.robot] = time.monotonic()
 
-    def _on_fault(self, _key: str, fault: WorldFault, _sender: str) -> None:
+    def _on_directive(self, _key: str, directive: WorldFault | WorldHeal, _sender: str) -> None:
         before = set(self.world.robots)
-        self._publish_event(self.world.apply_fault(fault))
-        self._note_joined(before)
-
-    def _on_heal(self, _key: str, heal: WorldHeal, _sender: str) -> None:
-        before = set(self.world.robots)
-        for ev in self.world.heal(heal.ids):
-            self._publish_event(ev)
+        match directive:
+            case WorldFault():
+                self._publish_event(self.world.apply_fault(directive))
+            case WorldHeal():
+                for ev in self.world.heal(directive.ids):
+                    self._publish_event(ev)
         self._note_joined(before)
 
     def _note_joined(self, before: set[str]) -> None:

@@ -28,11 +28,14 @@ from typing import Any, TypeVar
 from alliance_net.codec import Decoder, encode
 from alliance_net.faults import FaultInjector
 from alliance_net.keys import Keys, check_chunk
-from alliance_net.messages import FaultDirective, HealDirective, Message
+from alliance_net.messages import BusStats, FaultDirective, HealDirective, Message
+from alliance_net.schema import TransportDirective, carried_on, type_name
 
 log = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=Message)
+STATS_EVERY = 5.0
+"""Wall seconds between two :class:`BusStats` of one member (and one when it closes)."""
 Handler = Callable[[str, M, str], None]
 """handler(key, message, sender id)"""
 MemberHandler = Callable[[str, str], None]
@@ -105,9 +108,9 @@ class Bus(ABC):
         self._closed = False
         self._lock = threading.Lock()
         self._sender = member.id.encode()
+        self._last_stats = time.monotonic()
         if self.injector is not None:
-            self.subscribe(keys.chaos, FaultDirective, self._on_fault)
-            self.subscribe(keys.chaos, HealDirective, self._on_heal)
+            self.subscribe(keys.chaos, TransportDirective, self._on_directive)
 
     # -- transport hooks ------------------------------------------------------------
 
@@ -151,12 +154,25 @@ class Bus(ABC):
 
     # -- subscribing ----------------------------------------------------------------
 
-    def subscribe(self, key_expr: str, type_: type[M], handler: Handler[M]) -> Subscription:
-        """Call ``handler(key, message, sender)`` from :meth:`dispatch` for every message of
-        ``type_`` received on ``key_expr``. Payloads that do not decode are counted
-        (``counters['dropped_malformed']`` and the decoder's own counts) and dropped."""
+    def subscribe(self, key_expr: str, type_: type[M] | Any, handler: Handler[M]) -> Subscription:
+        """Call ``handler(key, message, sender)`` from :meth:`dispatch` for every message
+        received on ``key_expr``. ``type_`` must be what the schema
+        (:mod:`alliance_net.schema`) says the key carries: one decoder a subscription.
+        Payloads that do not decode are counted (``counters['dropped_malformed']`` and the
+        decoder's own counts) and dropped."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
+        try:
+            rel = self.keys.relative(key_expr)
+        except ValueError:
+            rel = key_expr
+        carried = carried_on(rel)
+        if carried is None:
+            raise ValueError(f"key {key_expr!r} is not in the schema (alliance_net.schema)")
+        if carried != type_:
+            raise ValueError(
+                f"key {key_expr!r} carries {type_name(carried)}, not {type_name(type_)}"
+            )
         sub_id = next(self._sub_ids)
         sub = _Subscription(sub_id, key_expr, Decoder(type_), handler)
         self._subs[sub_id] = sub
@@ -217,6 +233,8 @@ class Bus(ABC):
         first item (None: wait until something comes). Returns the number handled."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
+        if time.monotonic() - self._last_stats >= STATS_EVERY:
+            self.publish_stats()
         handled = self._release_delayed()
         wait = timeout
         if self._delayed:
@@ -301,24 +319,45 @@ class Bus(ABC):
                 cb(*member)
         return 1
 
+    def stats(self, final: bool = False) -> BusStats:
+        malformed = {k: n for k, n in self.decode_errors().items() if n}
+        return BusStats(
+            role=self.member.role,
+            id=self.member.id,
+            counters=dict(self.counters),
+            malformed=malformed,
+            final=final,
+        )
+
+    def publish_stats(self, final: bool = False) -> None:
+        """Publish this member's counters on ``stats/<role>/<id>`` (for the record)."""
+        self._last_stats = time.monotonic()
+        self.publish(self.keys.stats(self.member.role, self.member.id), self.stats(final))
+
     # -- faults -------------------------------------------------------------------------
 
-    def _on_fault(self, key: str, directive: FaultDirective, sender: str) -> None:
-        assert self.injector is not None
-        if self.injector.apply(directive, time.monotonic()):
-            log.info(
-                "%s: transport fault %s (%s) in force", self.member.id, directive.id, directive.kind
-            )
-
-    def _on_heal(self, key: str, directive: HealDirective, sender: str) -> None:
-        assert self.injector is not None
-        for name in self.injector.heal(directive.ids):
-            log.info(
-                "%s: transport fault %s healed (%s)",
-                self.member.id,
-                name,
-                dict(self.injector.counters),
-            )
+    def _on_directive(
+        self, key: str, directive: FaultDirective | HealDirective, sender: str
+    ) -> None:
+        injector = self.injector
+        assert injector is not None
+        match directive:
+            case FaultDirective():
+                if injector.apply(directive, time.monotonic()):
+                    log.info(
+                        "%s: transport fault %s (%s) in force",
+                        self.member.id,
+                        directive.id,
+                        directive.kind,
+                    )
+            case HealDirective():
+                for name in injector.heal(directive.ids):
+                    log.info(
+                        "%s: transport fault %s healed (%s)",
+                        self.member.id,
+                        name,
+                        dict(injector.counters),
+                    )
 
     # -- closing ------------------------------------------------------------------------
 
@@ -331,6 +370,10 @@ class Bus(ABC):
         with self._lock:
             if self._closed:
                 return
+            try:
+                self.publish_stats(final=True)
+            except Exception:  # the last word is best effort; closing must not fail
+                log.debug("%s: could not publish final stats", self.member.id, exc_info=True)
             self._closed = True
         self._close_transport()
 

@@ -53,6 +53,15 @@ class _Engine:
     def run(self, cmd: dict[str, Any]) -> Any:
         op = cmd["op"]
         bus = self.bus
+        if op == "subscribe" and cmd["type"] == "raw":
+
+            def raw_handler(key: str, payload: bytes, sender: str) -> None:
+                self.inbox.append(
+                    {"key": key, "sender": sender, "msg": payload.hex(), "at": time.monotonic()}
+                )
+
+            bus.subscribe_raw(cmd["expr"], raw_handler)
+            return True
         if op == "subscribe":
             type_ = TYPES[cmd["type"]]
 

@@ -1,0 +1,73 @@
+"""One schema per key: which message type (or tagged union) may appear on each key.
+
+Every part that reads the bus decodes through this table, so a key has exactly one
+decoder: the bus's subscriptions, the recorder's reader and the fuzz tests. A key that
+carries several kinds (fault and heal directives on ``chaos/transport``) carries a
+tagged union, decoded in one pass; the handler tells the kinds apart with ``match``.
+
+Patterns are relative to the fleet prefix (``*`` is one chunk, ``**`` any number).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from alliance_net.keys import key_matches
+from alliance_net.messages import (
+    Activity,
+    ActuatorCommand,
+    BusStats,
+    Clock,
+    FaultDirective,
+    HealDirective,
+    MissionEvent,
+    MotivationTrace,
+    ProcessControl,
+    SensorFrame,
+    WorldControl,
+    WorldEvent,
+    WorldFault,
+    WorldHeal,
+    WorldState,
+    WorldTruth,
+)
+
+TransportDirective = FaultDirective | HealDirective
+"""What ``chaos/transport`` carries."""
+WorldDirective = WorldFault | WorldHeal
+"""What ``chaos/world`` carries."""
+
+SCHEMA: tuple[tuple[str, Any], ...] = (
+    ("robot/*/activity", Activity),
+    ("robot/*/event", MissionEvent),
+    ("robot/*/trace", MotivationTrace),
+    ("robot/*/cmd", ActuatorCommand),
+    ("world/*/sense", SensorFrame),
+    ("clock", Clock),
+    ("world/state", WorldState),
+    ("world/truth", WorldTruth),
+    ("world/events", WorldEvent),
+    ("world/control", WorldControl),
+    ("chaos/transport", TransportDirective),
+    ("chaos/world", WorldDirective),
+    ("host/*/ctl", ProcessControl),
+    ("stats/*/*", BusStats),
+)
+"""(key pattern, the type every message on it has)."""
+
+
+def carried_on(relative_key: str) -> Any | None:
+    """The type of the messages on a key (relative to the fleet prefix), or None for a key
+    outside the schema. A subscription's pattern is looked up the same way: it names the
+    pattern itself (``robot/*/activity``) or one key under it (``robot/r1/activity``)."""
+    for pattern, type_ in SCHEMA:
+        if pattern == relative_key or key_matches(pattern, relative_key):
+            return type_
+    return None
+
+
+def type_name(type_: Any) -> str:
+    args = getattr(type_, "__args__", None)
+    if args:
+        return " | ".join(a.__name__ for a in args)
+    return str(getattr(type_, "__name__", type_))
