@@ -9,7 +9,6 @@ import msgspec
 import pytest
 
 from alliance_net.codec import MAX_PAYLOAD, Decoder, encode
-from alliance_net.schema import SCHEMA
 from alliance_net.core.trace import EndReason, RateKind, SetTrace, TickTrace
 from alliance_net.messages import (
     ALL_TYPES,
@@ -34,6 +33,7 @@ from alliance_net.messages import (
     WorldState,
     WorldTruth,
 )
+from alliance_net.schema import SCHEMA
 
 TRACE = TickTrace(
     robot="r1",
