@@ -36,7 +36,7 @@ class Decoder(Generic[M]):
     def __init__(self, type_: type[M] | Any, max_size: int = MAX_PAYLOAD) -> None:
         self.type = type_
         self.max_size = max_size
-        self._decoder = msgspec.msgpack.Decoder(type_)
+        self._decoder: msgspec.msgpack.Decoder[M] = msgspec.msgpack.Decoder(type_)
         self.dropped: Counter[str] = Counter()
 
     def decode(self, payload: bytes | bytearray | memoryview) -> M | None:
