@@ -1,9 +1,10 @@
-"""Time for ALLIANCE: one interface, simulated or wall-clock.
+"""Wall time, injected: the edges (the agent's silence timeout, the fault layer's delays and
+expiries, the world's pacing) read time only through a :class:`Clock`, so that their tests
+can run on :class:`~alliance_net.testing.fake_clock.FakeClock` and real fleets on
+:class:`WallClock`.
 
-Code above this module takes a :class:`Clock` and never reads the system time for
-ALLIANCE timing, so every τ, φ, ψ, λ and δ is in the clock's seconds: sim seconds in
-simulation (from the world's clock messages or the sensor frames), real seconds on a
-real robot.
+ALLIANCE's own durations (τ, φ, ψ, λ, δ) are not read from any clock: they are in the
+sim seconds of the sensor frames, which the decision core is handed tick by tick.
 """
 
 from __future__ import annotations
@@ -11,48 +12,27 @@ from __future__ import annotations
 import time
 from typing import Protocol
 
-from alliance_net.bus.base import Bus
-from alliance_net.messages import Clock as ClockMessage
-
 
 class Clock(Protocol):
     def now(self) -> float:
-        """Seconds since this clock's epoch; never decreases."""
+        """Seconds since some fixed point; never decreases."""
+        ...
+
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` pass (a fake clock just moves on)."""
         ...
 
 
 class WallClock:
-    """Real time for real deployments: monotonic seconds since the clock was made."""
-
-    def __init__(self) -> None:
-        self._t0 = time.monotonic()
+    """The machine's monotonic clock."""
 
     def now(self) -> float:
-        return time.monotonic() - self._t0
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
 
 
-class SimClock:
-    """Simulated time as last reported by the world (clock messages or sensor frames).
-
-    Reports that go backwards (reordered or duplicated messages) are ignored, so the
-    clock never decreases.
-    """
-
-    def __init__(self) -> None:
-        self._now = 0.0
-        self.steps_seen = 0
-        self.stale = 0
-
-    def now(self) -> float:
-        return self._now
-
-    def observe(self, sim_time: float) -> None:
-        if sim_time >= self._now:
-            self._now = sim_time
-            self.steps_seen += 1
-        else:
-            self.stale += 1
-
-    def attach(self, bus: Bus) -> None:
-        """Follow the fleet's clock messages on ``bus`` (delivered by its dispatch)."""
-        bus.subscribe(bus.keys.clock, ClockMessage, lambda _k, m, _s: self.observe(m.sim_time))
+WALL = WallClock()
+"""The one wall clock a process needs."""

@@ -15,7 +15,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -50,16 +50,25 @@ class Child:
         return self.proc.poll() is None
 
 
-class Fleet:
-    def __init__(self, name: str, out: Path, connect: Sequence[str]) -> None:
+class Processes:
+    """The processes of one fleet that this launcher started.
+
+    ``command`` is how a child process is started (the program and its first arguments,
+    such as ``python -m some_app``); :meth:`argv` appends a child's own arguments.
+    """
+
+    def __init__(
+        self, name: str, out: Path, connect: Sequence[str], command: Sequence[str]
+    ) -> None:
         self.name = name
         self.out = out
         self.connect = list(connect)
+        self.command = list(command)
         self.children: list[Child] = []
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
-    def alliance_argv(self, *args: str) -> list[str]:
-        return [sys.executable, "-m", "alliance_net", *args]
+    def argv(self, *args: str) -> list[str]:
+        return [*self.command, *args]
 
     def start(self, role: str, member: str, argv: list[str]) -> Child:
         log = open(self.out / "logs" / f"{role}-{member}.log", "ab")  # noqa: SIM115
@@ -148,15 +157,3 @@ class Fleet:
         tmp = path.with_suffix(".tmp")
         tmp.write_bytes(msgspec.json.format(msgspec.json.encode(data), indent=2))
         os.replace(tmp, path)
-
-
-def wait_until(
-    condition: Callable[[], bool], timeout: float, poll: Callable[[float], object]
-) -> bool:
-    """Poll ``condition``, calling ``poll(0.05)`` (a bus dispatch) between checks."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() >= deadline:
-            return False
-        poll(0.05)
-    return True

@@ -42,7 +42,7 @@ class Activity(Message, tag="activity", frozen=True, kw_only=True):
 
 
 class MissionEvent(Message, tag="event", frozen=True, kw_only=True):
-    """A mission-level message from a robot: "pushed at left", "baton ready at dock 2"."""
+    """A mission-level message from a robot: "baton ready at dock 2", "spill delivered"."""
 
     robot: Id
     kind: Id
@@ -130,6 +130,11 @@ class WorldTruth(Message, tag="truth", frozen=True, kw_only=True):
 
 FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition"]
 
+Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+Burst = Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
+WireDelay = Annotated[float, msgspec.Meta(ge=0.0, le=60.0)]
+"""A transport delay or jitter, seconds (60 at the most)."""
+
 
 class Scope(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Which messages a fault touches: key pattern (relative to the fleet prefix, with
@@ -139,6 +144,24 @@ class Scope(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     keys: str = "**"
     senders: tuple[str, ...] = ()
     receivers: tuple[str, ...] = ()
+
+
+class TransportSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A transport fault as a scenario writes it: exactly the fields (and limits) of the
+    :class:`FaultDirective` that carries it, which is built from it (:meth:`FaultDirective.of`),
+    so what a scenario file validates is what every receiver accepts."""
+
+    kind: FaultKind
+    scope: Scope = msgspec.field(default_factory=Scope)
+    probability: Probability = 0.0
+    """drop / duplicate / reorder: chance per message."""
+    burst: Burst = 0.0
+    """drop: chance that a drop is followed by another (Gilbert model); 0 = independent."""
+    delay: WireDelay = 0.0
+    """delay: mean added latency (s); reorder: how long a held message waits at most."""
+    jitter: WireDelay = 0.0
+    groups: tuple[tuple[str, ...], ...] = ()
+    """partition: members in different groups cannot hear each other."""
 
 
 class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
@@ -151,18 +174,26 @@ class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
     id: Id
     kind: FaultKind
     scope: Scope = msgspec.field(default_factory=Scope)
-    probability: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
-    """drop / duplicate / reorder: chance per message."""
-    burst: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)] = 0.0
-    """drop: chance that a drop is followed by another (Gilbert model); 0 = independent."""
-    delay: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 0.0
-    """delay: mean added latency (s); reorder: how long a held message waits at most."""
-    jitter: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 0.0
+    probability: Probability = 0.0
+    burst: Burst = 0.0
+    delay: WireDelay = 0.0
+    jitter: WireDelay = 0.0
     groups: tuple[tuple[str, ...], ...] = ()
-    """partition: members in different groups cannot hear each other."""
     seed: int = 0
     issued: float = 0.0
     lifetime: Annotated[float, msgspec.Meta(gt=0.0, le=86400.0)] = 10.0
+
+    @classmethod
+    def of(
+        cls, id: str, spec: TransportSpec, *, seed: int, issued: float, lifetime: float
+    ) -> FaultDirective:
+        return cls(
+            id=id, **msgspec.structs.asdict(spec), seed=seed, issued=issued, lifetime=lifetime
+        )
+
+    def spec(self) -> TransportSpec:
+        fields = {f: getattr(self, f) for f in TransportSpec.__struct_fields__}
+        return TransportSpec(**fields)
 
 
 class HealDirective(Message, tag="heal", frozen=True, kw_only=True):
@@ -184,8 +215,8 @@ class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
 WorldFaultKind = Literal["sensor_off", "sensor_noise", "weaken", "hold", "remove_body", "add_body"]
 
 
-class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
-    """A fault the world server applies to the physical world.
+class WorldFaultSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A world fault as a scenario writes it: the fields of :class:`WorldFault` but its id.
 
     - ``sensor_off``: ``robot``'s ``sensor`` reads nothing (``ir:side`` names all side IRs,
       ``ir:front:left`` one ray, or ``bump``, ``beam``, ``pose``);
@@ -197,6 +228,18 @@ class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
       (a spare robot of the world file when ``body_type`` is empty).
     """
 
+    kind: WorldFaultKind
+    robot: Id
+    sensor: str = ""
+    amount: float = 0.0
+    body_type: str = ""
+    position: tuple[float, float] | None = None
+    heading: float = 0.0
+
+
+class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
+    """A fault the world server applies to the physical world (see :class:`WorldFaultSpec`)."""
+
     id: Id
     kind: WorldFaultKind
     robot: Id
@@ -205,6 +248,10 @@ class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
     body_type: str = ""
     position: tuple[float, float] | None = None
     heading: float = 0.0
+
+    @classmethod
+    def of(cls, id: str, spec: WorldFaultSpec) -> WorldFault:
+        return cls(id=id, **msgspec.structs.asdict(spec))
 
 
 class WorldHeal(Message, tag="world_heal", frozen=True, kw_only=True):

@@ -25,7 +25,7 @@ import msgspec
 
 from alliance_net.codec import Decoder
 from alliance_net.keys import Keys
-from alliance_net.messages import BusStats, Message, MissionEvent
+from alliance_net.messages import BusStats, Message, MissionEvent, MotivationTrace
 from alliance_net.schema import carried_on
 
 RECORD_FILE = "record.bin"
@@ -157,6 +157,16 @@ class Record:
                     continue
                 seen.add(ident)
             yield e, m
+
+    def activations(self) -> list[tuple[float, str, str, str]]:
+        """(sim time, robot, behavior set, task) of every activation, from the traces."""
+        out = []
+        for _e, m in self.messages(MotivationTrace):
+            assert isinstance(m, MotivationTrace)
+            t = m.trace
+            if t.activated is not None and t.active_task is not None:
+                out.append((t.now, m.robot, t.activated, t.active_task))
+        return out
 
     def membership(self) -> Iterator[tuple[float, str, str, str]]:
         """(time, "join"/"leave", role, id)."""

@@ -12,6 +12,7 @@ import logging
 import os
 
 from alliance_net.bus.base import Bus
+from alliance_net.codec import encode
 from alliance_net.record import RecordWriter
 from alliance_net.stopflag import StopFlag
 
@@ -45,6 +46,10 @@ class Recorder:
                 self.bus.dispatch(0.1)
                 self.writer.maybe_flush()
         finally:
+            # its own counters go straight into the record: its bus is closing
+            member = self.bus.member
+            stats = encode(self.bus.stats(final=True))
+            self.writer.append("msg", self.bus.keys.stats(member.role, member.id), member.id, stats)
             self.writer.close()
             log.info("recorded %d entries to %s", self.writer.count, self.writer.path)
 

@@ -1,12 +1,13 @@
 """Run a scenario against a fleet, then judge what the team did.
 
-The controller starts the fleet through the launcher (:class:`~alliance_net.up.FleetRun`),
-injects each fault of the timeline when its time or trigger comes (process faults by
-signal, transport faults as directives on ``chaos/transport`` that it renews while they
-last, world faults on ``chaos/world``), logs every injection, heals everything at the end
-(also when interrupted; directives expire by themselves if the controller itself dies),
-and checks the expectations against the record. ``DIR/verdict.json`` holds every
-expectation with its evidence; the exit status is 0 exactly when all hold.
+The controller is handed a fleet (:class:`chaos.fleet.Fleet`: one the application started,
+or one it attached to) and never builds one. It injects each fault of the timeline when
+its time or trigger comes (process faults through the fleet, transport faults as
+directives on ``chaos/transport`` that it renews while they last, world faults on
+``chaos/world``), logs every injection, heals everything at the end (also when
+interrupted; directives expire by themselves if the controller itself dies), and checks
+the expectations against the record. ``DIR/verdict.json`` holds every expectation with
+its evidence, the injections, and each member's malformed-message count.
 """
 
 from __future__ import annotations
@@ -15,23 +16,29 @@ import json
 import signal
 import time
 from collections.abc import Callable
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import Any
 
 import msgspec
 
-from alliance_net.messages import (
-    FaultDirective,
-    HealDirective,
-    WorldFault,
-    WorldHeal,
-    WorldTruth,
-)
+from alliance_net.messages import FaultDirective, HealDirective, WorldFault, WorldHeal
 from alliance_net.record import Record
-from alliance_net.report_text import summarize
-from alliance_net.up import FleetRun, Plan
 from chaos.expectations import Outcome, RunData, check, stopped_deciding
-from chaos.scenario import Fault, Scenario
+from chaos.fleet import Fleet
+from chaos.scenario import (
+    Fault,
+    Freeze,
+    Heal,
+    Kill,
+    Replace,
+    Restart,
+    Scenario,
+    Seize,
+    Stop,
+    Thaw,
+    Transport,
+    WorldChange,
+)
 
 RENEW_EVERY = 1.0
 """Wall seconds between renewals of the transport directives in force."""
@@ -39,25 +46,40 @@ LIFETIME = 5.0
 """Wall seconds a transport directive lives unless renewed."""
 
 
+@dataclass
+class Verdict:
+    scenario: str
+    passed: bool
+    outcomes: list[Outcome]
+    injections: list[dict[str, Any]]
+    malformed: dict[str, int] = field(default_factory=dict)
+    """Member → payloads it dropped as malformed (from the counters in the record)."""
+    completed: bool = False
+    """Whether the mission completed (by the ground truth in the record)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario,
+            "passed": self.passed,
+            "completed": self.completed,
+            "expectations": [o.__dict__ for o in self.outcomes],
+            "injections": self.injections,
+            "malformed": self.malformed,
+        }
+
+
 class Controller:
     def __init__(
         self,
         scenario: Scenario,
-        out: Path | None = None,
+        fleet: Fleet,
         echo: Callable[[str], None] = print,
-        attach: Path | None = None,
+        mission: str = "",
     ) -> None:
         self.scenario = scenario
-        self.attach = attach
+        self.fleet = fleet
         self.echo = echo
-        self.plan = Plan(
-            mission=scenario.mission,
-            time_scale=scenario.time_scale,
-            seed=scenario.seed,
-            duration=scenario.duration,
-            out=out,
-            knowledge=out / "knowledge" if out is not None else Path("knowledge"),
-        )
+        self.mission = mission or scenario.mission
         self.fault_times: dict[str, float] = {}
         self.faulted: dict[str, str] = {}
         self.injections: list[dict[str, Any]] = []
@@ -67,7 +89,7 @@ class Controller:
 
     # -- faults -------------------------------------------------------------------------
 
-    def _due(self, f: Fault, fr: Any) -> bool:
+    def _due(self, f: Fault, fr: Fleet) -> bool:
         if f.at is not None:
             return bool(fr.sim_time >= f.at)
         trig = f.when
@@ -84,7 +106,7 @@ class Controller:
             and truth.progress.get(trig.reached.key, float("-inf")) >= trig.reached.at_least
         )
 
-    def _inject(self, f: Fault, fr: Any) -> None:
+    def _inject(self, f: Fault, fr: Fleet) -> None:
         self.fault_times[f.id] = fr.sim_time
         self.faulted[f.id] = f.robot
         detail: dict[str, Any] = {
@@ -95,67 +117,46 @@ class Controller:
         }
         if f.robot:
             detail["robot"] = f.robot
-        if f.kind == "kill":
-            fr.kill(f.robot)
-        elif f.kind == "seize":
-            fr.seize(f.robot)
-        elif f.kind == "restart":
-            fr.restart(f.robot)
-        elif f.kind == "replace":
-            fr.replace(f.robot, f.by)
-            detail["by"] = f.by
-        elif f.kind == "freeze":
-            fr.signal("agent", f.robot, signal.SIGSTOP)
-            self._frozen.add(f.robot)
-        elif f.kind == "thaw":
-            fr.signal("agent", f.robot, signal.SIGCONT)
-            self._frozen.discard(f.robot)
-        elif f.kind == "stop":
-            fr.signal("agent", f.robot, signal.SIGTERM)
-        elif f.kind == "transport":
-            t = f.transport
-            assert t is not None
-            d = FaultDirective(
-                id=f.id,
-                kind=t.kind,
-                scope=t.scope,
-                probability=t.probability,
-                burst=t.burst,
-                delay=t.delay,
-                jitter=t.jitter,
-                groups=tuple(tuple(g) for g in t.groups),
-                seed=self.scenario.seed or 0,
-                issued=time.time(),
-                lifetime=LIFETIME,
-            )
-            self._transport[f.id] = d
-            fr.bus.publish(fr.keys.chaos, d)
-            detail["directive"] = msgspec.to_builtins(d)
-            self.echo(f"{fr.at()} fault: {t.kind} on the bus ({f.id})")
-        elif f.kind == "world":
-            w = f.world
-            assert w is not None
-            fr.bus.publish(
-                fr.keys.chaos_world,
-                WorldFault(
-                    id=f.id,
-                    kind=w.kind,
-                    robot=w.robot,
-                    sensor=w.sensor,
-                    amount=w.amount,
-                    body_type=w.body_type,
-                    position=w.position,
-                    heading=w.heading,
-                ),
-            )
-            self._world.add(f.id)
-            detail["world"] = msgspec.to_builtins(w)
-            self.echo(f"{fr.at()} fault: world {w.kind} {w.robot} ({f.id})")
-        else:  # heal
-            self._heal(fr, f.heals)
+        match f:
+            case Kill():
+                fr.kill(f.robot)
+            case Seize():
+                fr.seize(f.robot)
+            case Restart():
+                fr.restart(f.robot)
+            case Replace():
+                fr.replace(f.robot, f.by)
+                detail["by"] = f.by
+            case Freeze():
+                fr.signal("agent", f.robot, signal.SIGSTOP)
+                self._frozen.add(f.robot)
+            case Thaw():
+                fr.signal("agent", f.robot, signal.SIGCONT)
+                self._frozen.discard(f.robot)
+            case Stop():
+                fr.signal("agent", f.robot, signal.SIGTERM)
+            case Transport():
+                d = FaultDirective.of(
+                    f.id,
+                    f.transport,
+                    seed=self.scenario.seed or 0,
+                    issued=time.time(),
+                    lifetime=LIFETIME,
+                )
+                self._transport[f.id] = d
+                fr.bus.publish(fr.keys.chaos, d)
+                detail["directive"] = msgspec.to_builtins(d)
+                self.echo(f"{fr.at()} fault: {f.transport.kind} on the bus ({f.id})")
+            case WorldChange():
+                fr.bus.publish(fr.keys.chaos_world, WorldFault.of(f.id, f.world))
+                self._world.add(f.id)
+                detail["world"] = msgspec.to_builtins(f.world)
+                self.echo(f"{fr.at()} fault: world {f.world.kind} {f.world.robot} ({f.id})")
+            case Heal():
+                self._heal(fr, f.heals)
         self.injections.append(detail)
 
-    def _heal(self, fr: Any, ids: list[str] | None = None) -> None:
+    def _heal(self, fr: Fleet, ids: list[str] | None = None) -> None:
         """Undo the named faults (all of them when ``ids`` is None)."""
         transport = [i for i in self._transport if ids is None or i in ids]
         if transport:
@@ -190,17 +191,11 @@ class Controller:
 
     # -- the run ------------------------------------------------------------------------
 
-    def run(self) -> int:
+    def run(self) -> Verdict:
+        """Drive the fleet through the scenario, judge it, write ``verdict.json``."""
         sc = self.scenario
         self.echo(f"scenario {sc.name}: {sc.description}".rstrip(": "))
-        fleet: Any
-        if self.attach is not None:
-            from chaos.attach import AttachedFleet
-
-            fleet = AttachedFleet(self.attach, self.echo)
-        else:
-            fleet = FleetRun(self.plan, self.echo)
-        with fleet as fr:
+        with self.fleet as fr:
             out = fr.out
             pending = list(sc.faults)
             last_status = last_renew = 0.0
@@ -231,44 +226,24 @@ class Controller:
                 self._heal(fr)
                 fr.extra_meta["scenario"] = sc.name
                 fr.extra_meta["injections"] = self.injections
-        if self.attach is not None:
-            seen = fr.state.truth
-            if seen is not None:
-                _wait_for_record(out, seen.sim_time, 10.0)
         record = Record(out)
-        data = RunData(record, self.fault_times, self.faulted)
+        data = RunData(record, self.fault_times, self.faulted, self.injections, fr.robots)
         self._times_of_effect(data)
-        outcomes = [check(e, data) for e in sc.expect]
-        verdict = {
-            "scenario": sc.name,
-            "passed": all(o.passed for o in outcomes),
-            "expectations": [o.__dict__ for o in outcomes],
-            "injections": self.injections,
+        outcomes = [check(e, data, self.mission) for e in sc.expect]
+        malformed = {
+            f"{role}/{member}": int(s.counters.get("dropped_malformed", 0))
+            for (role, member), s in sorted(record.bus_stats().items())
         }
-        (out / "verdict.json").write_text(json.dumps(verdict, indent=2, default=str))
-        summary = summarize(out, fr.faults)
-        (out / "summary.txt").write_text(summary)
-        self.echo(summary)
-        self.echo(format_verdict(sc.name, outcomes))
-        self.echo(f"verdict: {out / 'verdict.json'}")
-        from chaos.report import draw
-
-        self.echo(f"report: {draw(out)}")
-        return 0 if verdict["passed"] else 1
-
-
-def _wait_for_record(out: Path, sim_time: float, timeout: float) -> bool:
-    """Until the record (written by a fleet's recorder, flushed twice a second) holds the
-    ground truth of ``sim_time``, or ``timeout`` wall seconds pass."""
-    deadline = time.monotonic() + timeout
-    while True:
-        latest = max(
-            (m.sim_time for _e, m in Record(out).messages(WorldTruth) if isinstance(m, WorldTruth)),
-            default=-1.0,
+        verdict = Verdict(
+            scenario=sc.name,
+            passed=all(o.passed for o in outcomes),
+            outcomes=outcomes,
+            injections=self.injections,
+            malformed=malformed,
+            completed=bool(data.truths) and any(t.complete for t in data.truths),
         )
-        if latest >= sim_time or time.monotonic() >= deadline:
-            return latest >= sim_time
-        time.sleep(0.1)
+        (out / "verdict.json").write_text(json.dumps(verdict.to_json(), indent=2, default=str))
+        return verdict
 
 
 def format_verdict(name: str, outcomes: list[Outcome]) -> str:

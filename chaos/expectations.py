@@ -6,14 +6,30 @@ values) a reader needs to see why, without opening the record.
 
 from __future__ import annotations
 
+import importlib
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from alliance_net.messages import Activity, MotivationTrace, WorldTruth
 from alliance_net.record import Record
-from alliance_net.report_text import activations
-from chaos.scenario import Expect
+from chaos.scenario import (
+    Advances,
+    Expect,
+    KeepsTask,
+    MissionComplete,
+    NoDuplicate,
+    OnTask,
+    Predicate,
+    RateRatio,
+    Takeover,
+    Value,
+)
+
+LEGACY_CHECK_MODULES = ("chaos.checks",)
+"""Where scenario files written for earlier versions say a mission's checks are: the name
+after the colon is looked up in the scenario's own mission package."""
 
 
 @dataclass
@@ -25,15 +41,26 @@ class Outcome:
 
 
 class RunData:
-    """What the checks read from a record, decoded once."""
+    """What the checks read from a record, decoded once, and what the controller did."""
 
     def __init__(
-        self, record: Record, fault_times: dict[str, float], faulted: dict[str, str]
+        self,
+        record: Record,
+        fault_times: dict[str, float],
+        faulted: dict[str, str],
+        injections: list[dict[str, Any]] | None = None,
+        robots: list[str] | None = None,
     ) -> None:
         self.fault_times = fault_times
+        """Fault id → the sim time it took effect."""
         self.faulted = faulted
+        """Fault id → the robot it acted on (empty for none)."""
+        self.injections = injections or []
+        """Every fault injected, in order: id, kind, sim_time, robot, and its details."""
+        self.robots = robots or []
+        """The mission's robots."""
         self.truths = [m for _e, m in record.messages(WorldTruth) if isinstance(m, WorldTruth)]
-        self.acts = activations(record)
+        self.acts = record.activations()
         self.activity = [
             (m.sim_time, m.robot, m.task)
             for _e, m in record.messages(Activity)
@@ -66,118 +93,151 @@ def stopped_deciding(
     return None
 
 
-def check(e: Expect, d: RunData) -> Outcome:
-    name = e.name or e.kind
-    if e.kind == "mission_complete":
-        done = next((t.sim_time for t in d.truths if t.complete), None)
-        ok = done is not None and (e.within is None or done <= e.within)
-        return Outcome(name, e.kind, ok, {"completed_at": done, "within": e.within})
-    if e.kind == "takeover":
-        t0 = d.fault_times.get(e.after)
-        victim = d.faulted.get(e.after, "")
-        if t0 is None:
-            return Outcome(name, e.kind, False, {"reason": f"fault {e.after} never happened"})
-        later = [(t, r) for t, r, _bs, task in d.acts if t > t0 and task == e.task and r != victim]
-        if e.robot:
-            later = [(t, r) for t, r in later if r == e.robot]
-        if not later:
+def find_check(function: str, mission: str) -> Callable[..., Any]:
+    """The function a ``predicate`` expectation names: a name in the mission package's
+    checks module, or ``module:function``. A :class:`LookupError` says what is missing."""
+    from alliance_net.missions import package_of
+
+    module, sep, name = function.rpartition(":")
+    if not sep or module in LEGACY_CHECK_MODULES:
+        pkg = package_of(mission)
+        if pkg is None or not pkg.checks:
+            raise LookupError(f"mission {mission!r} has no checks module for {name!r}")
+        module = pkg.checks
+    try:
+        fn = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise LookupError(f"a function {name!r} in module {module!r} ({exc})") from None
+    if not callable(fn):
+        raise LookupError(f"{module}:{name} is not a function")
+    return fn  # type: ignore[no-any-return]
+
+
+def check(e: Expect, d: RunData, mission: str = "") -> Outcome:
+    name = e.title
+    kind = e.kind
+    match e:
+        case MissionComplete():
+            done = next((t.sim_time for t in d.truths if t.complete), None)
+            ok = done is not None and (e.within is None or done <= e.within)
+            return Outcome(name, kind, ok, {"completed_at": done, "within": e.within})
+        case Takeover():
+            t0 = d.fault_times.get(e.after)
+            victim = d.faulted.get(e.after, "")
+            if t0 is None:
+                return Outcome(name, kind, False, {"reason": f"fault {e.after} never happened"})
+            later = [
+                (t, r) for t, r, _bs, task in d.acts if t > t0 and task == e.task and r != victim
+            ]
+            if e.robot:
+                later = [(t, r) for t, r in later if r == e.robot]
+            if not later:
+                return Outcome(
+                    name, kind, False, {"fault_at": t0, "task": e.task, "taken_over": None}
+                )
+            t, r = later[0]
             return Outcome(
-                name, e.kind, False, {"fault_at": t0, "task": e.task, "taken_over": None}
+                name,
+                kind,
+                t - t0 <= e.within,
+                {
+                    "fault_at": t0,
+                    "task": e.task,
+                    "by": r,
+                    "at": t,
+                    "delay": t - t0,
+                    "within": e.within,
+                },
             )
-        t, r = later[0]
-        ok = e.within is None or t - t0 <= e.within
-        return Outcome(
-            name,
-            e.kind,
-            ok,
-            {"fault_at": t0, "task": e.task, "by": r, "at": t, "delay": t - t0, "within": e.within},
-        )
-    if e.kind == "advances":
-        t0 = d.fault_times.get(e.after)
-        if t0 is None or e.within is None:
-            return Outcome(name, e.kind, False, {"reason": f"fault {e.after} never happened"})
-        v0, v1 = d.value(e.key, t0), d.value(e.key, t0 + e.within)
-        if v1 is None and d.truths:
-            v1 = d.truths[-1].progress.get(e.key)
-        ok = v0 is not None and v1 is not None and v1 - v0 >= e.by
-        return Outcome(
-            name,
-            e.kind,
-            ok,
-            {"key": e.key, "from": t0, "value_then": v0, "value_after": v1, "by": e.by},
-        )
-    if e.kind == "value":
-        series = [
-            t.progress[e.key]
-            for t in d.truths
-            if e.key in t.progress and (e.until is None or t.sim_time <= e.until)
-        ]
-        if not series:
-            return Outcome(name, e.kind, False, {"key": e.key, "reason": "never reported"})
-        v = {
-            "end": series[-1],
-            "max_abs": max(abs(x) for x in series),
-            "min": min(series),
-            "max": max(series),
-        }[e.of]
-        ok = (e.min is None or v >= e.min) and (e.max is None or v <= e.max)
-        return Outcome(
-            name, e.kind, ok, {"key": e.key, "of": e.of, "value": v, "min": e.min, "max": e.max}
-        )
-    if e.kind == "keeps_task":
-        sets = sorted({task for _t, r, _bs, task in d.acts if r == e.robot})
-        ok = bool(sets) and set(sets) <= set(e.tasks)
-        return Outcome(name, e.kind, ok, {"robot": e.robot, "activated": sets, "allowed": e.tasks})
-    if e.kind == "on_task":
-        ticks = d.traces.get(e.robot, [])
-        when = e.at if e.at is not None else (ticks[-1][0] if ticks else 0.0)
-        earlier = [task for t, task in ticks if t <= when]
-        doing = earlier[-1] if earlier else None
-        return Outcome(
-            name,
-            e.kind,
-            doing == e.task,
-            {"robot": e.robot, "at": when, "doing": doing, "expected": e.task},
-        )
-    if e.kind == "predicate":
-        import importlib
-
-        module, _, func = e.function.partition(":")
-        try:
-            fn = getattr(importlib.import_module(module), func)
-            passed, evidence = fn(d)
-        except Exception as exc:  # a broken predicate fails its expectation, not the run
-            return Outcome(name, e.kind, False, {"error": f"{type(exc).__name__}: {exc}"})
-        return Outcome(name, e.kind, bool(passed), dict(evidence))
-    if e.kind == "rate_ratio":
-        if e.before is None or e.during is None:
-            return Outcome(name, e.kind, False, {"reason": "needs 'before' and 'during' windows"})
-
-        def rate(w: tuple[float, float]) -> float:
-            n = sum(
-                1
-                for t, r, _bs, task in d.acts
-                if r == e.robot and task == e.task and w[0] <= t < w[1]
+        case Advances():
+            t0 = d.fault_times.get(e.after)
+            if t0 is None:
+                return Outcome(name, kind, False, {"reason": f"fault {e.after} never happened"})
+            v0, v1 = d.value(e.key, t0), d.value(e.key, t0 + e.within)
+            if v1 is None and d.truths:
+                v1 = d.truths[-1].progress.get(e.key)
+            ok = v0 is not None and v1 is not None and v1 - v0 >= e.by
+            return Outcome(
+                name,
+                kind,
+                ok,
+                {"key": e.key, "from": t0, "value_then": v0, "value_after": v1, "by": e.by},
             )
-            return n / (w[1] - w[0])
+        case Value():
+            series = [
+                t.progress[e.key]
+                for t in d.truths
+                if e.key in t.progress and (e.until is None or t.sim_time <= e.until)
+            ]
+            if not series:
+                return Outcome(name, kind, False, {"key": e.key, "reason": "never reported"})
+            v = {
+                "end": series[-1],
+                "max_abs": max(abs(x) for x in series),
+                "min": min(series),
+                "max": max(series),
+            }[e.of]
+            ok = (e.min is None or v >= e.min) and (e.max is None or v <= e.max)
+            return Outcome(
+                name, kind, ok, {"key": e.key, "of": e.of, "value": v, "min": e.min, "max": e.max}
+            )
+        case KeepsTask():
+            sets = sorted({task for _t, r, _bs, task in d.acts if r == e.robot})
+            ok = bool(sets) and set(sets) <= set(e.tasks)
+            return Outcome(
+                name, kind, ok, {"robot": e.robot, "activated": sets, "allowed": e.tasks}
+            )
+        case OnTask():
+            ticks = d.traces.get(e.robot, [])
+            when = e.at if e.at is not None else (ticks[-1][0] if ticks else 0.0)
+            earlier = [task for t, task in ticks if t <= when]
+            doing = earlier[-1] if earlier else None
+            return Outcome(
+                name,
+                kind,
+                doing == e.task,
+                {"robot": e.robot, "at": when, "doing": doing, "expected": e.task},
+            )
+        case Predicate():
+            try:
+                fn = find_check(e.function, mission)
+                passed, evidence = fn(d, **e.args)
+            except Exception as exc:  # a broken predicate fails its expectation, not the run
+                return Outcome(name, kind, False, {"error": f"{type(exc).__name__}: {exc}"})
+            return Outcome(name, kind, bool(passed), dict(evidence))
+        case RateRatio():
+            return _rate_ratio(e, d)
+        case NoDuplicate():
+            return _no_duplicate(e, d)
 
-        before, during = rate(e.before), rate(e.during)
-        ratio = during / before if before > 0 else float("inf")
-        ok = e.max is None or ratio <= e.max
-        return Outcome(
-            name,
-            e.kind,
-            ok,
-            {
-                "robot": e.robot,
-                "task": e.task,
-                "per_min_before": 60 * before,
-                "per_min_during": 60 * during,
-                "ratio": ratio,
-                "max": e.max,
-            },
+
+def _rate_ratio(e: RateRatio, d: RunData) -> Outcome:
+    def rate(w: tuple[float, float]) -> float:
+        n = sum(
+            1 for t, r, _bs, task in d.acts if r == e.robot and task == e.task and w[0] <= t < w[1]
         )
-    # no_duplicate: two robots broadcasting the same task for longer than allowed
+        return n / (w[1] - w[0])
+
+    before, during = rate(e.before), rate(e.during)
+    ratio = during / before if before > 0 else float("inf")
+    ok = e.max is None or ratio <= e.max
+    return Outcome(
+        e.title,
+        e.kind,
+        ok,
+        {
+            "robot": e.robot,
+            "task": e.task,
+            "per_min_before": 60 * before,
+            "per_min_during": 60 * during,
+            "ratio": ratio,
+            "max": e.max,
+        },
+    )
+
+
+def _no_duplicate(e: NoDuplicate, d: RunData) -> Outcome:
+    """Two robots broadcasting the same task for longer than allowed."""
     spans: dict[tuple[str, str], list[list[float]]] = {}
     for t, r, task in d.activity:
         if e.task and task != e.task:
@@ -198,11 +258,10 @@ def check(e: Expect, d: RunData) -> Outcome:
                     overlap = min(a1, b1) - max(a0, b0)
                     if overlap > worst[0]:
                         worst = (overlap, ta, ra, rb, max(a0, b0))
-    ok = worst[0] <= e.longer_than
     return Outcome(
-        name,
+        e.title,
         e.kind,
-        ok,
+        worst[0] <= e.longer_than,
         {
             "longest_overlap": worst[0],
             "task": worst[1],

@@ -1,10 +1,13 @@
 """The robot agent: one process per robot, the decision core attached to a body.
 
-On each sensor frame of its robot the agent computes the sensory feedback of every
-behavior set, ticks the motivation core, runs the active behavior set and the always-on
-competences, and publishes the actuator command (answering that frame), its activity
+On each sensor frame of its robot the agent runs one tick of the behavior-set contract
+(:mod:`robot_agent.behavior`): the mission's blackboard updates its beliefs, every
+behavior set gives its sensory feedback, the motivation core ticks, the active set steps
+(ending at once when it says done or failed) and the always-on competences adjust its
+command. It then publishes the actuator command (answering that frame), its activity
 broadcast at rate ρ and the tick's trace. Teammates' activity broadcasts feed the core;
-their mission events feed the behaviors. Time is the frames' sim time.
+their mission events feed the blackboard. Time is the frames' sim time; only the silence
+timeout is in wall seconds, read from the injected clock.
 
 L-ALLIANCE: the agent observes trials (claims heard, its own activations, completions
 seen through its feedback), saves the learned knowledge every ``save_every`` sim
@@ -16,14 +19,15 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from pathlib import Path
 from typing import Any
 
 from alliance_net.bus.base import Bus
+from alliance_net.clock import WALL, Clock
 from alliance_net.core.broadcast import BroadcastSchedule
 from alliance_net.core.learning import Learner
 from alliance_net.core.motivation import MotivationCore
+from alliance_net.core.trace import EndReason
 from alliance_net.knowledge import load_knowledge, save_knowledge
 from alliance_net.messages import (
     Activity,
@@ -32,37 +36,51 @@ from alliance_net.messages import (
     MotivationTrace,
     SensorFrame,
 )
+from alliance_net.mission import Mission
 from alliance_net.stopflag import StopFlag
-from robot_agent.behavior import BEHAVIORS, COMPETENCES, BehaviorSet, Command, Context
-from robot_agent.mission import Mission
+from robot_agent.behavior import (
+    BEHAVIORS,
+    COMPETENCES,
+    BehaviorSet,
+    Command,
+    Context,
+    Status,
+    blackboard_of,
+)
 
 log = logging.getLogger(__name__)
 
 
 class Agent:
     def __init__(
-        self, mission: Mission, robot: str, bus: Bus, knowledge_dir: Path | None = None
+        self,
+        mission: Mission,
+        robot: str,
+        bus: Bus,
+        knowledge_dir: Path | None = None,
+        clock: Clock = WALL,
     ) -> None:
         self.mission = mission
         self.robot = robot
         self.bus = bus
+        self.clock = clock
         self.params = mission.robot_params(robot)
         self.core = MotivationCore(self.params)
         t = mission.type_of(robot)
         self.sets: dict[str, BehaviorSet] = {}
-        for s, bs in zip(t.behavior_sets, self.params.behavior_sets, strict=True):
+        for s, bs in zip(mission.sets_of(robot), self.params.behavior_sets, strict=True):
             self.sets[s.name] = BEHAVIORS[s.behavior](s.name, bs.task, mission.set_args(s, robot))
+        self.board = blackboard_of(list(self.sets.values()))()
         self.competences = [COMPETENCES[c]({}) for c in t.competences]
-        body = mission.world.body_type(mission.bodies[robot])
-        self.ir_names = [r.name for r in body.sensors.ir]  # the order of SensorFrame.ir
+        self.body = mission.world.body_type(mission.bodies[robot])
+        self.ir_names = [r.name for r in self.body.sensors.ir]  # the order of SensorFrame.ir
         self.schedule = BroadcastSchedule(self.params.rho)
-        self.shared: dict[str, Any] = {}
         self.args = mission.args(robot)
         self.now = 0.0
         self.tick_count = 0
         self.seq = 0
         self.stop_event = StopFlag()
-        self.last_frame_wall = time.monotonic()
+        self.last_frame_wall = clock.now()
         self.waiting = True
         self._events: list[tuple[float, str, str, dict[str, Any]]] = []
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
@@ -155,7 +173,7 @@ class Agent:
             self.counters["stale_frames"] += 1
             return
         self.counters["frames"] += 1
-        self.last_frame_wall = time.monotonic()
+        self.last_frame_wall = self.clock.now()
         if self.waiting:
             log.info("%s: sensor frames arriving (sim time %.2f)", self.robot, frame.sim_time)
             self.waiting = False
@@ -171,22 +189,21 @@ class Agent:
             now=self.now,
             frame=frame,
             ir=ir,
-            shared=self.shared,
+            body=self.body,
+            board=self.board,
             args=self.args,
             emit=self._emit,
             heard=self._heard_on,
             tick=self.tick_count,
             events=events,
         )
+        if self.tick_count == 1:
+            self.board.start(ctx)
+        self.board.update(ctx)  # the beliefs hook: once a tick, before any feedback
         feedback = {name: bool(s.applicable(ctx)) for name, s in self.sets.items()}
-        finished = self.shared.pop("finished", None)
-        if finished in feedback:
-            feedback[finished] = False  # its task was just done
         for name, fb in feedback.items():
             if self._feedback.get(name) and not fb:
-                done = self.learner.completed(self.sets[name].task, self.now)
-                if done and self.mission.spec.learning.apply:
-                    self.core.apply_learned(self.learner.rates())
+                self._completed(self.sets[name].task)
         self._feedback = feedback
 
         trace = self.core.tick(self.now, feedback)
@@ -198,8 +215,20 @@ class Agent:
             self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
 
         active = self.sets.get(trace.active) if trace.active else None
-        command = active.step(ctx) if active is not None else Command.stop()
-        suppressed = active.suppresses if active is not None else ()
+        command = Command.stop()
+        suppressed: tuple[str, ...] = ()
+        if active is not None:
+            step = active.step(ctx)
+            command = step.command
+            suppressed = active.suppresses
+            if step.status is not Status.RUNNING:
+                # the set ends in this tick: done (a completed trial) or failed
+                done = step.status is Status.DONE
+                trace = self.core.finish(EndReason.DONE if done else EndReason.FAILED)
+                active.deactivate(ctx, step.status.value)
+                self._feedback[active.name] = False
+                if done:
+                    self._completed(active.task)
         for c in self.competences:
             if c.registry_name not in suppressed:
                 command = c.adjust(ctx, command)
@@ -237,6 +266,12 @@ class Agent:
             self.save_knowledge()
             self._next_save = self.now + self.mission.spec.learning.save_every
 
+    def _completed(self, task: str) -> None:
+        """The task was seen done: a trial for the learner, and new rates if they apply."""
+        done = self.learner.completed(task, self.now)
+        if done and self.mission.spec.learning.apply:
+            self.core.apply_learned(self.learner.rates())
+
     # -- lifecycle ---------------------------------------------------------------------------
 
     def save_knowledge(self) -> None:
@@ -248,7 +283,7 @@ class Agent:
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
-                if not self.waiting and time.monotonic() - self.last_frame_wall > timeout:
+                if not self.waiting and self.clock.now() - self.last_frame_wall > timeout:
                     log.warning("%s: the world went silent; stopping and waiting", self.robot)
                     self.waiting = True
                     self.bus.publish(

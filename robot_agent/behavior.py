@@ -1,28 +1,53 @@
-"""Behavior sets and always-on competences: the small classes a mission provides.
+"""The behavior-set contract: the one page a mission author reads.
 
-The agent owns the lifecycle; a behavior set fills in hooks:
+The agent (:mod:`robot_agent.agent`) owns the lifecycle and calls a mission's classes in
+this order on every sensor frame (one tick):
 
-- ``applicable(ctx)``: its sensory feedback (the ALLIANCE input), asked every tick;
-- ``activate(ctx)`` when its motivational behavior crosses θ;
-- ``step(ctx) -> Command`` every tick while active;
-- ``deactivate(ctx, reason)`` when it stops (feedback, acquiescence).
+1. ``Blackboard.start(ctx)`` once, on the robot's first tick; then
+   ``Blackboard.update(ctx)`` every tick: the robot's beliefs, built from its own sensors
+   (``ctx.frame``, ``ctx.ir``) and its teammates' mission events (``ctx.events``). This is
+   the only place beliefs change from outside a behavior set; it runs once a tick, before
+   any feedback is asked.
+2. ``BehaviorSet.applicable(ctx) -> bool`` for every set: its sensory feedback, the
+   ALLIANCE input. It reads the blackboard and the sensors and changes nothing.
+3. The motivation core ticks (impatience, acquiescence, cross-inhibition) and may end the
+   active set (``deactivate(ctx, reason)``) or start one (``activate(ctx)``).
+4. ``BehaviorSet.step(ctx) -> Step`` for the active set: a :class:`Status` and a
+   :class:`Command`. ``Status.DONE`` ends the set in this same tick: its task is done (the
+   learner counts a completed trial) and its motivation starts again from zero.
+   ``Status.FAILED`` ends it too, with no completion. ``Status.RUNNING`` goes on.
+5. Every always-on :class:`Competence` not named in the active set's ``suppresses`` may
+   change the command (``adjust``); the agent sends it to the body.
 
-A competence (such as obstacle avoidance) runs below the behavior sets every tick and
-may change the command, unless the active set names it in ``suppresses``. Both are
-registered by name, so a mission file can name them.
+What a behavior sees is a :class:`Context`: its robot's id, the sim time, the frame, the
+IR readings by ray name, its body type (``ctx.body``: footprint, track, sensor layout,
+so a generic behavior works on any body), the mission's blackboard (``ctx.board``), the
+robot's mission arguments, ``emit(kind, data)`` to broadcast a mission event, and
+``heard(task, within)``. Sets share state only through the blackboard: each mission
+declares one :class:`Blackboard` subclass with typed fields, named by its sets'
+``blackboard`` class attribute.
+
+Behaviors and competences are registered by name (``@behavior("name")``,
+``@competence("name")``) in the modules a mission package lists, so its mission file can
+name them.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, ClassVar, TypeVar
 
 from alliance_net.messages import SensorFrame
+from alliance_net.worlds.bodies import BodyType, IrRay
 
 
 @dataclass(frozen=True)
 class Command:
+    """Wheel speeds (m/s) and the gripper."""
+
     left: float = 0.0
     right: float = 0.0
     gripper: str = "hold"
@@ -32,9 +57,50 @@ class Command:
         return Command()
 
     @staticmethod
-    def drive(v: float, omega: float = 0.0, track: float = 0.225) -> Command:
-        """Forward speed v (m/s) and turn rate ω (rad/s, counter-clockwise)."""
+    def drive(v: float, omega: float, track: float) -> Command:
+        """Forward speed v (m/s) and turn rate ω (rad/s, counter-clockwise) for wheels
+        ``track`` metres apart (``ctx.drive`` fills in the robot's own track)."""
         return Command(v - omega * track / 2, v + omega * track / 2)
+
+
+class Status(StrEnum):
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class Step:
+    """What the active set did in one tick."""
+
+    command: Command
+    status: Status = Status.RUNNING
+
+    @staticmethod
+    def running(command: Command) -> Step:
+        return Step(command, Status.RUNNING)
+
+    @staticmethod
+    def done(command: Command | None = None) -> Step:
+        return Step(command or Command.stop(), Status.DONE)
+
+    @staticmethod
+    def failed(command: Command | None = None) -> Step:
+        return Step(command or Command.stop(), Status.FAILED)
+
+
+class Blackboard:
+    """What a robot's behavior sets share: a mission subclasses it with typed fields.
+
+    ``start`` runs on the robot's first tick (when its first frame has come: the pose is
+    known); ``update`` runs at the start of every tick after that one.
+    """
+
+    def start(self, ctx: Context) -> None:
+        """Initial beliefs (from the robot's arguments and first frame)."""
+
+    def update(self, ctx: Context) -> None:
+        """Beliefs from this tick's sensors and teammates' events."""
 
 
 @dataclass
@@ -45,9 +111,11 @@ class Context:
     now: float
     frame: SensorFrame
     ir: Mapping[str, float]
-    """IR readings by ray name (``front:left``...); inf: nothing seen or sensor dead."""
-    shared: dict[str, Any]
-    """State the robot's behaviors share (beliefs built from sensors and messages)."""
+    """IR readings by ray name (as the body type names its rays); inf: nothing seen or the
+    sensor is dead."""
+    body: BodyType
+    board: Any
+    """The mission's :class:`Blackboard` (typed by the mission's own subclass)."""
     args: Mapping[str, Any]
     """The mission's arguments for this robot."""
     emit: Callable[[str, dict[str, Any]], None]
@@ -60,12 +128,38 @@ class Context:
     was sent, robot, kind, data). A message that arrives late (delayed, reordered) can be
     older than one already seen."""
 
+    def drive(self, v: float, omega: float = 0.0) -> Command:
+        """Forward speed v (m/s) and turn rate ω (rad/s) for this robot's wheels."""
+        return Command.drive(v, omega, self.body.track)
+
+    def ahead(self, side: str) -> float:
+        """The nearest reading of the IRs looking ahead on one side (``left``/``right``)."""
+        return min(
+            (self.ir.get(r.name, math.inf) for r in forward_rays(self.body, side)), default=math.inf
+        )
+
+
+def forward_rays(body: BodyType, side: str) -> tuple[IrRay, ...]:
+    """The body's IRs that look ahead (within 60° of the heading) on ``side``: by angle, or
+    for a ray straight ahead by where it sits on the body."""
+
+    def on(r: IrRay) -> bool:
+        if abs(r.angle) > 60.0:
+            return False
+        lean = r.angle if r.angle != 0.0 else r.offset[1]
+        return lean >= 0.0 if side == "left" else lean <= 0.0
+
+    return tuple(r for r in body.sensors.ir if on(r))
+
 
 class BehaviorSet:
-    """Base of every behavior set."""
+    """Base of every behavior set (see the module's docstring for the contract)."""
 
     registry_name: ClassVar[str] = ""
     suppresses: ClassVar[tuple[str, ...]] = ()
+    """Competences switched off while this set is active."""
+    blackboard: ClassVar[type[Blackboard]] = Blackboard
+    """The mission's blackboard class, which the agent makes one of per robot."""
 
     def __init__(self, name: str, task: str, args: Mapping[str, Any]) -> None:
         self.name = name
@@ -78,11 +172,11 @@ class BehaviorSet:
     def activate(self, ctx: Context) -> None:
         """Called once when the set becomes active."""
 
-    def step(self, ctx: Context) -> Command:
-        return Command.stop()
+    def step(self, ctx: Context) -> Step:
+        return Step.running(Command.stop())
 
     def deactivate(self, ctx: Context, reason: str) -> None:
-        """Called once when the set stops being active."""
+        """Called once when the set stops being active (also after DONE or FAILED)."""
 
 
 class Competence:
@@ -106,7 +200,8 @@ C = TypeVar("C", bound=type[Competence])
 
 def behavior(name: str) -> Callable[[B], B]:
     def register(cls: B) -> B:
-        if name in BEHAVIORS:
+        known = BEHAVIORS.get(name)
+        if known is not None and known.__qualname__ != cls.__qualname__:
             raise ValueError(f"behavior {name!r} is registered twice")
         cls.registry_name = name
         BEHAVIORS[name] = cls
@@ -117,13 +212,29 @@ def behavior(name: str) -> Callable[[B], B]:
 
 def competence(name: str) -> Callable[[C], C]:
     def register(cls: C) -> C:
-        if name in COMPETENCES:
+        known = COMPETENCES.get(name)
+        if known is not None and known.__qualname__ != cls.__qualname__:
             raise ValueError(f"competence {name!r} is registered twice")
         cls.registry_name = name
         COMPETENCES[name] = cls
         return cls
 
     return register
+
+
+def blackboard_of(sets: list[BehaviorSet]) -> type[Blackboard]:
+    """The one blackboard class a robot's sets share: the most derived of theirs, which
+    must be a subclass of every other."""
+    best: type[Blackboard] = Blackboard
+    for s in sets:
+        b = s.blackboard
+        if issubclass(b, best):
+            best = b
+        elif not issubclass(best, b):
+            raise ValueError(
+                f"behavior set {s.name!r} shares a {b.__name__}, the others a {best.__name__}"
+            )
+    return best
 
 
 @competence("avoid-obstacles")
@@ -134,12 +245,7 @@ class AvoidObstacles(Competence):
         if command.left <= 0 and command.right <= 0:
             return command  # not moving forward
         near = float(self.args.get("near", 0.15))
-        left = min(
-            (v for k, v in ctx.ir.items() if k.startswith("front:left")), default=float("inf")
-        )
-        right = min(
-            (v for k, v in ctx.ir.items() if k.startswith("front:right")), default=float("inf")
-        )
+        left, right = ctx.ahead("left"), ctx.ahead("right")
         bumped = bool(ctx.frame.bump) and ctx.frame.bump[0]
         if bumped:
             return Command(-0.05, -0.1, command.gripper)
@@ -174,8 +280,8 @@ class Wander(BehaviorSet):
     def activate(self, ctx: Context) -> None:
         self.started = ctx.now
 
-    def step(self, ctx: Context) -> Command:
+    def step(self, ctx: Context) -> Step:
         phase = (ctx.now - self.started) % self.turn_every
         if phase < 1.0:
-            return Command.drive(0.0, 0.8)
-        return Command.drive(self.speed)
+            return Step.running(ctx.drive(0.0, 0.8))
+        return Step.running(ctx.drive(self.speed))

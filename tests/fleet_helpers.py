@@ -10,7 +10,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 
 
 def fleet_name(tag: str) -> str:
@@ -21,7 +21,7 @@ def start_up(out: Path, *args: str) -> subprocess.Popen[str]:
     argv = [
         sys.executable,
         "-m",
-        "alliance_net",
+        "alliance_app",
         "up",
         "--out",
         str(out),
@@ -57,13 +57,13 @@ def running(pid: int) -> bool:
             cmd = f.read()
     except (FileNotFoundError, ProcessLookupError):
         return False
-    return state != "Z" and b"alliance_net" in cmd
+    return state != "Z" and b"alliance_app" in cmd
 
 
 def assert_no_fleet_process_left(out: Path) -> None:
     pids = [p["pid"] for p in meta(out).get("processes", [])]
     assert pids, "fleet.json lists no processes"
-    assert wait_for(lambda: not any(running(p) for p in pids), 30.0), [
+    assert wait_until(lambda: not any(running(p) for p in pids), 30.0), [
         p for p in pids if running(p)
     ]
 

@@ -13,15 +13,18 @@ from dataclasses import dataclass, field
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.memory import MemoryBus, MemoryHub
+from alliance_net.core.trace import TickTrace
 from alliance_net.keys import Keys
 from alliance_net.messages import (
+    Activity,
     ActuatorCommand,
     FaultDirective,
     HealDirective,
     MissionEvent,
+    MotivationTrace,
     Scope,
 )
-from alliance_net.worlds.spec import builtin_world
+from alliance_net.worlds.spec import find_world
 from robot_agent.agent import Agent
 from robot_agent.mission import load_mission
 from world_server.world import World
@@ -37,6 +40,10 @@ class TeamRun:
     max_heading_error: float = 0.0
     pushes: list[tuple[float, str, str]] = field(default_factory=list)  # (time, robot, end)
     activations: list[tuple[float, str, str]] = field(default_factory=list)
+    traces: dict[str, list[TickTrace]] = field(default_factory=dict)
+    """Every decision tick of every robot, as published."""
+    broadcasts: list[tuple[float, str, str, str]] = field(default_factory=list)
+    """(sim time, robot, task, behavior set) of every activity broadcast."""
 
 
 class InProcessTeam:
@@ -44,12 +51,14 @@ class InProcessTeam:
         self.mission = load_mission(mission)
         self.hub = MemoryHub()
         self.keys = Keys(f"inproc-{seed}")
-        self.world = World(builtin_world(self.mission.spec.world), seed)
+        self.world = World(find_world(self.mission.spec.world), seed)
         self.wbus = MemoryBus(self.hub, self.keys, Member("world", "world"))
         self.wbus.subscribe(self.keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
         self.run_info = TeamRun()
         self._events_seen: set[tuple[str, int, float]] = set()
         self.wbus.subscribe(self.keys.key("robot/*/event"), MissionEvent, self._on_event)
+        self.wbus.subscribe(self.keys.key("robot/*/trace"), MotivationTrace, self._on_trace)
+        self.wbus.subscribe(self.keys.key("robot/*/activity"), Activity, self._on_activity)
         self.agents: dict[str, Agent] = {}
         for rid in list(self.world.robots):
             self.start_agent(rid)
@@ -62,6 +71,12 @@ class InProcessTeam:
         if m.kind == "pushed" and ident not in self._events_seen:
             self._events_seen.add(ident)
             self.run_info.pushes.append((m.sim_time, m.robot, str(m.data.get("end"))))
+
+    def _on_trace(self, _key: str, m: MotivationTrace, _sender: str) -> None:
+        self.run_info.traces.setdefault(m.robot, []).append(m.trace)
+
+    def _on_activity(self, _key: str, m: Activity, _sender: str) -> None:
+        self.run_info.broadcasts.append((m.sim_time, m.robot, m.task, m.behavior_set))
 
     def start_agent(self, robot: str) -> Agent:
         bus = MemoryBus(self.hub, self.keys, Member("agent", robot))

@@ -19,7 +19,7 @@ from alliance_net.messages import (
     Pose,
     SensorFrame,
 )
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 from robot_agent.agent import Agent
 from robot_agent.mission import load_mission
 
@@ -108,10 +108,10 @@ def test_a_silent_world_stops_the_body_and_knowledge_is_saved_on_exit(tmp_path: 
     runner.start()
     try:
         stopped = lambda: any(isinstance(c, ActuatorCommand) and c.seq == -1 for c in got["cmd"])  # noqa: E731
-        assert wait_for(lambda: (world.dispatch(0.0), stopped())[1], 20.0)
+        assert wait_until(lambda: (world.dispatch(0.0), stopped())[1], 20.0)
         assert agent.waiting
         world.publish(keys.sense("r2-left"), frame(4, 0.4))  # the world comes back
-        assert wait_for(lambda: not agent.waiting, 20.0)
+        assert wait_until(lambda: not agent.waiting, 20.0)
     finally:
         agent.stop_event.set()
         runner.join(20)
@@ -145,11 +145,11 @@ def test_events_go_out_event_copies_times_and_count_once_and_a_late_one_is_ignor
     world.publish(keys.sense("r2-left"), frame(62, 6.2))
     agent.bus.dispatch(0.0)
     assert agent.counters["event_copies"] == 2
-    assert agent.shared["last_pushed"] == "right"
+    assert agent.board.last_pushed == "right"
     # an older event that arrives late (delayed on the way) does not undo the newer one
     late = MissionEvent(robot="r2-right", kind="pushed", seq=6, sim_time=5.0, data={"end": "left"})
     mate.publish(keys.event("r2-right"), late)
     agent.bus.dispatch(0.0)
     world.publish(keys.sense("r2-left"), frame(63, 6.3))
     agent.bus.dispatch(0.0)
-    assert agent.shared["last_pushed"] == "right"
+    assert agent.board.last_pushed == "right"

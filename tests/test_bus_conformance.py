@@ -10,7 +10,7 @@ import pytest
 
 from alliance_net.codec import encode
 from alliance_net.messages import FaultDirective, HealDirective, Scope
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 from tests.bus_fabric import Fabric, MemoryFabric, Peer, ZenohFabric
 
 DEADLINE = 20.0  # generous: only a hang should hit it on a loaded machine
@@ -43,7 +43,7 @@ def connected(f: Fabric, sender: Peer, receiver: Peer, key: str) -> None:
         sender.call(op="publish", key=key, type="Activity", msg=activity(sender.member.id))
         return bool(received(f, receiver))
 
-    assert wait_for(heard, DEADLINE, interval=0.05), "peers never connected"
+    assert wait_until(heard, DEADLINE, interval=0.05), "peers never connected"
     receiver.call(op="received", clear=True)
 
 
@@ -53,7 +53,7 @@ def test_delivery_with_sender_and_type(fabric: Fabric) -> None:
     b.call(op="subscribe", expr=fabric.keys.key("robot/*/activity"), type="Activity")
     connected(fabric, a, b, key)
     a.call(op="publish_seq", key=key, type="Activity", msg=activity("r1"), count=200)
-    assert wait_for(lambda: len(received(fabric, b)) >= 200, DEADLINE)
+    assert wait_until(lambda: len(received(fabric, b)) >= 200, DEADLINE)
     got = received(fabric, b)
     assert [m["msg"]["seq"] for m in got] == list(range(200))  # reliable and in order
     assert {m["sender"] for m in got} == {"r1"}
@@ -68,7 +68,7 @@ def test_a_malformed_flood_does_not_stop_valid_messages(fabric: Fabric) -> None:
     a.call(op="publish_raw", key=key, hex="c1ff00deadbeef", count=2000)
     a.call(op="publish_raw", key=key, hex=encode(HealDirective()).hex(), count=500)
     a.call(op="publish_seq", key=key, type="Activity", msg=activity("r1"), count=50)
-    assert wait_for(lambda: len(received(fabric, b)) >= 50, DEADLINE)
+    assert wait_until(lambda: len(received(fabric, b)) >= 50, DEADLINE)
     counters = b.call(op="counters")
     assert isinstance(counters, dict)
     assert counters["bus"]["dropped_malformed"] == 2500
@@ -80,9 +80,9 @@ def test_membership_join_and_leave_on_close(fabric: Fabric) -> None:
     watcher.call(op="watch")
     a = fabric.peer("r1")
     a.call(op="alive")
-    assert wait_for(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
+    assert wait_until(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
     a.close()
-    assert wait_for(lambda: ["agent", "r1"] not in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
+    assert wait_until(lambda: ["agent", "r1"] not in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
     kinds = [e[0] for e in watcher.call(op="events")]  # type: ignore[union-attr]
     assert kinds == ["join", "leave"]
 
@@ -92,7 +92,7 @@ def test_members_already_alive_are_reported(fabric: Fabric) -> None:
     a.call(op="alive")
     watcher = fabric.peer("w", role="chaos")
     watcher.call(op="watch")
-    assert wait_for(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
+    assert wait_until(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
 
 
 def test_drop_directive_loses_about_its_fraction(fabric: Fabric) -> None:
@@ -110,7 +110,7 @@ def test_drop_directive_loses_about_its_fraction(fabric: Fabric) -> None:
         assert isinstance(c, dict)
         return c["faults"].get("dropped", 0) + len(received(fabric, b)) >= n
 
-    assert wait_for(settled, DEADLINE)
+    assert wait_until(settled, DEADLINE)
     lost = 1 - len(received(fabric, b)) / n
     assert abs(lost - 0.3) < 4 * (0.3 * 0.7 / n) ** 0.5  # within 4 σ
 
@@ -125,7 +125,7 @@ def apply_fault(f: Fabric, chaos: Peer, target: Peer, directive: FaultDirective)
         assert isinstance(c, dict)
         return directive.id in c["active"]
 
-    assert wait_for(in_force, DEADLINE, interval=0.1)
+    assert wait_until(in_force, DEADLINE, interval=0.1)
 
 
 def to_dict(m: object) -> dict[str, Any]:
@@ -173,7 +173,7 @@ def test_partition_blocks_exactly_its_links_and_heal_restores(fabric: Fabric) ->
                         links.add((m["sender"], n))
             return len(links) >= expected_links
 
-        wait_for(all_in, 3.0)
+        wait_until(all_in, 3.0)
         return links
 
     everyone = {(s, r) for s in peers for r in peers if s != r}
@@ -185,7 +185,7 @@ def test_partition_blocks_exactly_its_links_and_heal_restores(fabric: Fabric) ->
     def healed() -> bool:
         return all("cut" not in p.call(op="counters")["active"] for p in peers.values())  # type: ignore[index]
 
-    assert wait_for(lambda: (fabric.pump(), healed())[1], DEADLINE)
+    assert wait_until(lambda: (fabric.pump(), healed())[1], DEADLINE)
     assert heard_matrix() == everyone
 
 
@@ -204,7 +204,7 @@ def test_a_directive_whose_lifetime_ends_heals_itself(fabric: Fabric) -> None:
         a.call(op="publish", key=key, type="Activity", msg=activity("r1"))
         return bool(received(fabric, b))
 
-    assert wait_for(flows, DEADLINE, interval=0.1)
+    assert wait_until(flows, DEADLINE, interval=0.1)
     counters = b.call(op="counters")
     assert counters["faults"]["expired"] == 1  # type: ignore[index]
 
@@ -233,10 +233,10 @@ def test_a_killed_peer_is_seen_leaving_within_a_second(zfabric: ZenohFabric) -> 
     watcher.call(op="watch")
     victim = zfabric.peer("r1")
     victim.call(op="alive")
-    assert wait_for(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
+    assert wait_until(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
     killed_at = watcher.call(op="now")
     victim.kill()
-    assert wait_for(lambda: leave_time(watcher, "r1") is not None, DEADLINE)
+    assert wait_until(lambda: leave_time(watcher, "r1") is not None, DEADLINE)
     seen = leave_time(watcher, "r1")
     assert seen is not None
     print(f"SIGKILL seen as leave after {1000 * (seen - float(killed_at)):.1f} ms")  # type: ignore[arg-type]
@@ -248,11 +248,11 @@ def test_a_frozen_peer_leaves_after_its_lease_and_rejoins_when_thawed(zfabric: Z
     watcher.call(op="watch")
     victim = zfabric.peer("r1")
     victim.call(op="alive")
-    assert wait_for(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
+    assert wait_until(lambda: ["agent", "r1"] in watcher.call(op="members"), DEADLINE)  # type: ignore[operator]
     frozen_at = float(watcher.call(op="now"))  # type: ignore[arg-type]
     victim.signal(signal.SIGSTOP)  # type: ignore[attr-defined]
     try:
-        assert wait_for(lambda: leave_time(watcher, "r1") is not None, DEADLINE)
+        assert wait_until(lambda: leave_time(watcher, "r1") is not None, DEADLINE)
         seen = leave_time(watcher, "r1")
         assert seen is not None
         after = seen - frozen_at
@@ -261,7 +261,7 @@ def test_a_frozen_peer_leaves_after_its_lease_and_rejoins_when_thawed(zfabric: Z
     finally:
         victim.signal(signal.SIGCONT)  # type: ignore[attr-defined]
     joins = lambda: [e for e in watcher.call(op="events") if e[0] == "join" and e[2] == "r1"]  # type: ignore[union-attr]  # noqa: E731
-    assert wait_for(lambda: len(joins()) >= 2, DEADLINE)
+    assert wait_until(lambda: len(joins()) >= 2, DEADLINE)
 
 
 def test_delay_and_duplication_through_the_bus(fabric: Fabric) -> None:
@@ -281,7 +281,7 @@ def test_delay_and_duplication_through_the_bus(fabric: Fabric) -> None:
     b.call(op="received", clear=True)
     sent_at = float(a.call(op="now"))  # type: ignore[arg-type]
     a.call(op="publish_seq", key=key, type="Activity", msg=activity("r1"), count=10)
-    assert wait_for(lambda: len(received(fabric, b)) >= 20, DEADLINE)
+    assert wait_until(lambda: len(received(fabric, b)) >= 20, DEADLINE)
     got = received(fabric, b)
     assert sorted(m["msg"]["seq"] for m in got) == sorted(list(range(10)) * 2)
     assert min(m["at"] for m in got) - sent_at >= 0.29
@@ -307,7 +307,7 @@ def test_directives_and_normal_traffic_are_never_counted_malformed(fabric: Fabri
         assert isinstance(c, dict)
         return not c["active"]
 
-    assert wait_for(healed, DEADLINE, interval=0.1)
+    assert wait_until(healed, DEADLINE, interval=0.1)
     for peer in (a, b):
         c = peer.call(op="counters")
         assert isinstance(c, dict)

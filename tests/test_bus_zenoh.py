@@ -14,7 +14,7 @@ from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.messages import Activity
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 from tests.bus_fabric import ZenohFabric
 
 
@@ -31,12 +31,12 @@ def test_two_concurrent_fleets_never_hear_each_other() -> None:
                 a.call(op="publish", key=f.keys.activity("r1"), type="Activity", msg=msg)  # type: ignore[attr-defined]
                 return bool(b.call(op="received"))  # type: ignore[attr-defined]
 
-            assert wait_for(heard, 20.0, interval=0.05)
+            assert wait_until(heard, 20.0, interval=0.05)
         # both fleets flow; now each sends a burst and checks it hears only its own prefix
         for f, a, _b in peers:
             a.call(op="publish", key=f.keys.activity("r1"), type="Activity", msg=msg, count=50)
         for _f, _a, b in peers:
-            assert wait_for(lambda b=b: len(b.call(op="received")) >= 50, 20.0)
+            assert wait_until(lambda b=b: len(b.call(op="received")) >= 50, 20.0)
         for f, _a, b in peers:
             keys = {m["key"] for m in b.call(op="received")}
             assert f.keys.activity("r1") in keys
@@ -98,6 +98,6 @@ def test_a_session_is_not_used_across_a_fork() -> None:
         bus.publish(
             bus.keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t", seq=5)
         )
-        assert wait_for(lambda: (bus.dispatch(0.01), got == [5])[1], 10.0)
+        assert wait_until(lambda: (bus.dispatch(0.01), got == [5])[1], 10.0)
     finally:
         bus.close()

@@ -10,14 +10,15 @@ from pathlib import Path
 import pytest
 
 from alliance_net.errors import ConfigError
+from alliance_net.missions import shipped
 from chaos.expectations import stopped_deciding
-from chaos.scenario import load_scenario
+from chaos.scenario import load_checked, load_scenario
 from tests.fleet_helpers import assert_no_fleet_process_left
 
 
 def chaos(*args: str) -> tuple[int, str]:
     out = subprocess.run(
-        [sys.executable, "-m", "alliance_net", "chaos", *args],
+        [sys.executable, "-m", "alliance_app", "chaos", *args],
         capture_output=True,
         text=True,
         timeout=600,
@@ -38,8 +39,16 @@ SHIPPED = [
 
 
 def test_every_shipped_scenario_is_listed_here() -> None:
-    folder = Path(__file__).parent.parent / "chaos" / "scenarios"
+    assert sorted(shipped("scenario")) == sorted(SHIPPED)
+    folder = Path(__file__).parent.parent / "missions" / "box_pushing" / "scenarios"
     assert sorted(p.stem for p in folder.glob("*.toml")) == sorted(SHIPPED)
+
+
+def test_chaos_list_names_every_shipped_scenario() -> None:
+    code, text = chaos("--list")
+    assert code == 0, text
+    listed = {line.split()[0] for line in text.splitlines() if line.strip()}
+    assert listed == set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -69,15 +78,15 @@ def test_a_process_fault_takes_effect_when_its_victim_stops_deciding() -> None:
         (
             'name = "x"\nmission = "m"\nduration = 10\n[[faults]]\nid = "a"\nkind = "explode"\nat = 1\n',
             "faults[0].kind",
-            "Invalid enum value",
+            "one of kill, seize",
         ),
         (
             'name = "x"\nmission = "m"\nduration = 10\n[[faults]]\nid = "a"\nkind = "transport"\nat = 1\n',
             "faults[0].transport",
-            "description",
+            "required",
         ),
         (
-            'name = "x"\nmission = "m"\nduration = 10\n[[expect]]\nkind = "takeover"\nafter = "nope"\nwithin = 3\n',
+            'name = "x"\nmission = "m"\nduration = 10\n[[expect]]\nkind = "takeover"\nafter = "nope"\ntask = "t"\nwithin = 3\n',
             "expect[0].after",
             "the id of a fault",
         ),
@@ -94,6 +103,100 @@ def test_a_malformed_scenario_names_the_field(
     assert expected in info.value.expected
 
 
+HEAD = 'name = "x"\nmission = "box_pushing"\nduration = 100\n'
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "expected"),
+    [
+        (
+            HEAD + '[[faults]]\nid = "a"\nkind = "seize"\nrobot = "r2-nobody"\nat = 5\n',
+            "faults[0].robot",
+            "a robot of mission box_pushing",
+        ),
+        (
+            HEAD + '[[faults]]\nid = "a"\nkind = "kill"\nrobot = "r2-left"\nat = 150\n',
+            "faults[0].at",
+            "within the scenario's duration",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "transport"\nat = 1\n'
+            + 'transport = { kind = "delay", delay = 90 }\n',
+            "faults[0].transport.delay",
+            "<= 60",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "kill"\nrobot = "r2-left"\nat = 5\n'
+            + '[[expect]]\nkind = "takeover"\nafter = "a"\ntask = "push-middle"\nwithin = 9\n',
+            "expect[0].task",
+            "a task of mission box_pushing",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "replace"\nrobot = "r2-left"\nby = "r2-right"\nat = 5\n',
+            "faults[0].by",
+            "a spare not in play",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "world"\nat = 5\n'
+            + 'world = { kind = "add_body", robot = "x9", body_type = "Tank" }\n',
+            "faults[0].world.body_type",
+            "a body type",
+        ),
+        (
+            HEAD + '[[faults]]\nid = "a"\nkind = "restart"\nrobot = "r2-left"\nat = 5\n',
+            "faults[0].robot",
+            "whose agent is not running",
+        ),
+        (
+            HEAD + '[[expect]]\nkind = "value"\nkey = "box.speed"\nmax = 1\n',
+            "expect[0].key",
+            "a ground-truth key",
+        ),
+        (
+            HEAD + '[[expect]]\nkind = "predicate"\nfunction = "no_such_check"\n',
+            "expect[0].function",
+            "no_such_check",
+        ),
+        (
+            'name = "x"\nmission = "no_such_mission"\nduration = 10\n',
+            "mission",
+            "one of the shipped missions",
+        ),
+    ],
+)
+def test_a_scenario_is_checked_against_its_mission(
+    tmp_path: Path, text: str, field: str, expected: str
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_checked(str(path))
+    assert (info.value.source, info.value.field) == (str(path), field)
+    assert expected in info.value.expected
+
+
+def test_a_scenario_that_does_not_fit_its_mission_fails_before_any_process_starts(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(HEAD + '[[faults]]\nid = "a"\nkind = "seize"\nrobot = "r2-nobody"\nat = 5\n')
+    out = tmp_path / "run"
+    code, text = chaos(str(path), "--out", str(out))
+    assert code == 2, text
+    assert f"error: {path}: faults[0].robot: a robot of mission box_pushing" in text
+    assert not out.exists()  # no fleet was started
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_fit_their_mission(name: str) -> None:
+    sc, mission = load_checked(name)
+    assert sc.name == name and mission.name == sc.mission
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
@@ -105,6 +208,12 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
         assert verdict["passed"] is True
         assert all(e["passed"] for e in verdict["expectations"])
         assert f"verdict of {name}: PASSED" in text
+        # one decoder a key: nobody dropped a message as malformed in the whole run
+        assert verdict["malformed"], "no member's counters reached the record"
+        members = set(verdict["malformed"])  # a member killed early may have sent none
+        assert {"world/world", "launcher/launcher", "recorder/recorder"} <= members, members
+        assert any(m.startswith("agent/") for m in members), members
+        assert sum(verdict["malformed"].values()) == 0, verdict["malformed"]
         page = out / "report.html"
         assert f"report: {page}" in text
         body = page.read_text()
@@ -166,13 +275,13 @@ def test_a_random_schedule_is_seeded_and_expanded(tmp_path: Path) -> None:
 def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path) -> None:
     import signal
 
-    from alliance_net.testing.peer import wait_for
+    from alliance_net.waiting import wait_until
     from tests.fleet_helpers import finish, meta, running, start_up
 
     fleet_dir = tmp_path / "fleet"
     up = start_up(fleet_dir, "--time-scale", "2")
     try:
-        assert wait_for(lambda: meta(fleet_dir).get("state") == "running", 120.0)
+        assert wait_until(lambda: meta(fleet_dir).get("state") == "running", 120.0)
         scenario = tmp_path / "attached.toml"
         scenario.write_text(
             'name = "attached"\nmission = "box_pushing"\nduration = 40.0\n'

@@ -9,7 +9,7 @@ import sys
 
 def alliance(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "alliance_net", *args],
+        [sys.executable, "-m", "alliance_app", *args],
         capture_output=True,
         text=True,
         timeout=300,
@@ -17,17 +17,22 @@ def alliance(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_demo_reports_the_takeover_and_passes() -> None:
-    out = alliance("demo")
+def test_missions_lists_each_mission_with_its_robot_types_and_scenarios() -> None:
+    out = alliance("missions")
     assert out.returncode == 0, out.stderr
-    assert "as predicted" in out.stdout
-    assert out.stdout.rstrip().endswith("result: PASS")
+    text = out.stdout
+    assert text.startswith("box_pushing:")
+    assert "robot type R-2: robots r2-left, r2-right" in text
+    assert "robot type Genghis-II: robots genghis" in text
+    assert "box_seize" in text and "box_partition" in text
 
 
-def test_demo_rejects_an_impossible_timeline() -> None:
-    out = alliance("demo", "--kill-at", "50", "--revive-at", "20")
+def test_an_unknown_world_is_one_line_naming_the_shipped_ones() -> None:
+    out = alliance("world", "no_such_world", "--fleet", "t-cli-world")
     assert out.returncode == 2
-    assert "--kill-at" in out.stderr
+    assert out.stderr.strip().splitlines() == [
+        "error: world 'no_such_world': $: one of the shipped worlds ['box_pushing']"
+    ]
 
 
 def test_bench_decision_prints_the_figure_last() -> None:

@@ -1,28 +1,11 @@
-"""Clocks: simulated time follows the world and never goes back; wall time is monotonic."""
+"""Clocks: wall time is monotonic; the fake one moves only forward, and only when told."""
 
 from __future__ import annotations
 
 import pytest
 
-from alliance_net.bus.base import Member
-from alliance_net.bus.memory import MemoryBus, MemoryHub
-from alliance_net.clock import SimClock, WallClock
-from alliance_net.keys import Keys
-from alliance_net.messages import Clock
+from alliance_net.clock import Clock, WallClock
 from alliance_net.testing.fake_clock import FakeClock
-
-
-def test_sim_clock_follows_clock_messages_and_ignores_stale_ones() -> None:
-    hub, keys = MemoryHub(), Keys("clk")
-    world = MemoryBus(hub, keys, Member("world", "world"))
-    robot = MemoryBus(hub, keys, Member("agent", "r1"))
-    clock = SimClock()
-    clock.attach(robot)
-    for t in (0.1, 0.2, 0.15, 0.3):
-        world.publish(keys.clock, Clock(sim_time=t))
-    robot.dispatch(0.0)
-    assert clock.now() == 0.3
-    assert (clock.steps_seen, clock.stale) == (3, 1)
 
 
 def test_wall_clock_is_monotonic() -> None:
@@ -40,3 +23,11 @@ def test_fake_clock_moves_only_forward() -> None:
         c.set(1.0)
     with pytest.raises(ValueError):
         c.advance(-1.0)
+
+
+def test_both_clocks_satisfy_the_protocol() -> None:
+    clocks: list[Clock] = [WallClock(), FakeClock()]
+    for c in clocks:
+        before = c.now()
+        c.sleep(0.001)
+        assert c.now() >= before + 0.001 - 1e-9

@@ -15,8 +15,7 @@ from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.messages import Clock, MissionEvent, MotivationTrace, WorldTruth
 from alliance_net.record import Record
-from alliance_net.report_text import activations
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 from robot_agent.mission import load_mission
 from tests.fleet_helpers import assert_no_fleet_process_left, finish, meta, running, start_up
 
@@ -51,7 +50,7 @@ def test_two_r2s_push_the_box_across_each_keeping_one_end(tmp_path: Path) -> Non
             for robot in ("r2-left", "r2-right")
         }
         assert ends == {"r2-left": {"left"}, "r2-right": {"right"}}
-        sets = {(r, bs) for _t, r, bs, _task in activations(rec)}
+        sets = {(r, bs) for _t, r, bs, _task in rec.activations()}
         assert sets == {("r2-left", "push-left"), ("r2-right", "push-right")}
         for robot in ("r2-left", "r2-right"):  # learned knowledge saved on the clean exit
             assert (out / "knowledge" / f"box_pushing-{robot}.json").exists()
@@ -68,7 +67,7 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
     out = tmp_path / "kill"
     proc = start_up(out, "--time-scale", "0", "--duration", "300", "--restart", "r2-right@110")
     try:
-        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
         info = meta(out)
         keys = Keys(info["fleet"])
         bus = ZenohBus(keys, Member("test", "killer"), BusConfig(connect=tuple(info["connect"])))
@@ -77,7 +76,7 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
             keys.clock, Clock, lambda _k, c, _s: sim.__setitem__(0, max(sim[0], c.sim_time))
         )
         try:
-            assert wait_for(lambda: (bus.dispatch(0.02), sim[0] >= 20.0)[1], 120.0, interval=0.0)
+            assert wait_until(lambda: (bus.dispatch(0.02), sim[0] >= 20.0)[1], 120.0, interval=0.0)
             victim = next(p["pid"] for p in info["processes"] if p["id"] == "r2-right")
             os.kill(victim, signal.SIGKILL)
             seen_at = sim[0]
@@ -94,7 +93,7 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
             if isinstance(m, MotivationTrace) and m.robot == "r2-right" and m.trace.now < 110.0
         )
         assert killed_at >= seen_at - 0.5, (killed_at, seen_at)
-        acts = activations(rec)
+        acts = rec.activations()
         params = load_mission("box_pushing").robot_params("r2-left")
         # The survivor takes the other end, through the behavior set for pushing an end it
         # must first cross to. Its push-right is needed from the moment its own push at the
@@ -159,7 +158,7 @@ def test_the_launcher_stops_every_child_on_sigterm(tmp_path: Path) -> None:
     out = tmp_path / "term"
     proc = start_up(out, "--time-scale", "1")
     try:
-        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
         pids = [p["pid"] for p in meta(out)["processes"]]
         assert all(running(p) for p in pids)
         proc.send_signal(signal.SIGTERM)
@@ -177,7 +176,7 @@ def test_children_die_with_a_launcher_killed_by_sigkill(tmp_path: Path) -> None:
     out = tmp_path / "orphans"
     proc = start_up(out, "--time-scale", "1")
     try:
-        assert wait_for(lambda: meta(out).get("state") == "running", 120.0)
+        assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
         pids = [p["pid"] for p in meta(out)["processes"]]
         assert all(running(p) for p in pids)
         os.kill(proc.pid, signal.SIGKILL)
@@ -188,6 +187,6 @@ def test_children_die_with_a_launcher_killed_by_sigkill(tmp_path: Path) -> None:
             proc.wait()
         assert proc.stdout is not None
         proc.stdout.close()
-    assert wait_for(lambda: not any(running(p) for p in pids), 60.0), [
+    assert wait_until(lambda: not any(running(p) for p in pids), 60.0), [
         p for p in pids if running(p)
     ]

@@ -15,7 +15,7 @@ from alliance_net.codec import encode
 from alliance_net.keys import Keys
 from alliance_net.messages import Activity, Clock, MissionEvent
 from alliance_net.record import Record, RecordWriter, read_entries
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 
 
 def activity(seq: int, t: float = 1.0, robot: str = "r1") -> Activity:
@@ -58,7 +58,7 @@ def test_a_recorder_killed_with_sigkill_leaves_a_record_that_reads_cleanly(tmp_p
         [
             sys.executable,
             "-m",
-            "alliance_net",
+            "alliance_app",
             "record",
             "--out",
             str(tmp_path),
@@ -74,7 +74,7 @@ def test_a_recorder_killed_with_sigkill_leaves_a_record_that_reads_cleanly(tmp_p
     try:
         bus.watch_members()
         bus.declare_alive()
-        assert wait_for(
+        assert wait_until(
             lambda: (bus.dispatch(0.02), ("recorder", "recorder") in bus.members())[1], 60.0
         )
         n = 3000
@@ -86,7 +86,7 @@ def test_a_recorder_killed_with_sigkill_leaves_a_record_that_reads_cleanly(tmp_p
                 return 0
             return sum(1 for e in read_entries(tmp_path) if e.kind == "msg")
 
-        assert wait_for(lambda: recorded() >= n, 60.0)  # flushed to disk while running
+        assert wait_until(lambda: recorded() >= n, 60.0)  # flushed to disk while running
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
@@ -115,7 +115,7 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
 
     def log(*args: str) -> list[str]:
         out = subprocess.run(
-            [sys.executable, "-m", "alliance_net", "log", str(tmp_path), *args],
+            [sys.executable, "-m", "alliance_app", "log", str(tmp_path), *args],
             capture_output=True,
             text=True,
             timeout=120,

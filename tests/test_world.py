@@ -11,7 +11,7 @@ import pytest
 
 from alliance_net.errors import ConfigError
 from alliance_net.messages import ActuatorCommand, WorldFault
-from alliance_net.worlds.spec import builtin_world, load_world, world_from_data
+from alliance_net.worlds.spec import find_world, load_world, world_from_data
 from world_server.world import World
 
 
@@ -57,7 +57,7 @@ def test_a_robot_turns_as_its_wheel_speeds_imply() -> None:
 
 def push_box(pattern: str, seconds: float = 40.0) -> tuple[float, float]:
     """Push the box of the box pushing world in short pushes; (displacement, max |heading error|)."""
-    w = World(builtin_world("box_pushing"))
+    w = World(find_world("box_pushing"))
     worst = 0.0
     while w.sim_time < seconds:
         phase = int(w.sim_time // 1.5)
@@ -86,7 +86,7 @@ def test_a_box_pushed_at_one_end_only_turns() -> None:
 
 
 def test_one_robot_cannot_move_the_long_box_from_its_middle() -> None:
-    spec = builtin_world("box_pushing")
+    spec = find_world("box_pushing")
     w = World(spec)
     w.remove_robot("r2-right")
     r = w.robots["r2-left"]
@@ -98,7 +98,7 @@ def test_one_robot_cannot_move_the_long_box_from_its_middle() -> None:
 
 def test_same_seed_and_commands_give_the_same_run() -> None:
     def run(seed: int) -> tuple[Any, ...]:
-        w = World(builtin_world("box_pushing"), seed=seed)
+        w = World(find_world("box_pushing"), seed=seed)
         frames = []
         for i in range(200):
             for rid in w.robots:
@@ -254,7 +254,7 @@ def test_noise_fault_adds_noise_and_heals() -> None:
 
 
 def test_remove_and_add_bodies() -> None:
-    w = World(builtin_world("box_pushing"))
+    w = World(find_world("box_pushing"))
     assert "genghis" not in w.robots  # a spare
     ev = w.apply_fault(WorldFault(id="out", kind="remove_body", robot="r2-right"))
     assert ev.event == "applied" and "r2-right" not in w.robots
@@ -272,7 +272,7 @@ def test_remove_and_add_bodies() -> None:
 
 
 def test_truth_reports_box_progress_and_completion() -> None:
-    w = World(builtin_world("box_pushing"))
+    w = World(find_world("box_pushing"))
     t = w.truth()
     assert t.progress["box.displacement"] == 0.0 and not t.complete
     box = w.objects["box"].body
@@ -327,7 +327,7 @@ def test_a_malformed_world_file_fails_with_file_field_and_expectation(
 
 def test_unknown_shipped_world_lists_the_shipped_ones() -> None:
     with pytest.raises(ConfigError, match="box_pushing"):
-        builtin_world("no-such-world")
+        find_world("no-such-world")
 
 
 def test_the_fast_ray_cast_agrees_with_pymunks_public_query() -> None:
@@ -337,7 +337,7 @@ def test_the_fast_ray_cast_agrees_with_pymunks_public_query() -> None:
 
     from world_server.raycast import make_caster
 
-    w = World(builtin_world("box_pushing"))
+    w = World(find_world("box_pushing"))
     cast = make_caster(w.space)
     rng = random.Random(5)
     hits = 0

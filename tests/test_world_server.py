@@ -23,7 +23,7 @@ from alliance_net.messages import (
     WorldHeal,
     WorldTruth,
 )
-from alliance_net.testing.peer import wait_for
+from alliance_net.waiting import wait_until
 
 
 @pytest.fixture
@@ -34,7 +34,7 @@ def server() -> Iterator[tuple[subprocess.Popen[str], Keys, str]]:
         [
             sys.executable,
             "-m",
-            "alliance_net",
+            "alliance_app",
             "world",
             "box_pushing",
             "--fleet",
@@ -76,7 +76,7 @@ def test_a_client_gets_its_frames_commands_its_body_and_sees_it_move(
         )
         bus.subscribe(keys.clock, Clock, lambda _k, c, _s: clocks.append(c.sim_time))
         bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: truths.append(t))
-        assert wait_for(lambda: (bus.dispatch(0.05), len(frames) >= 3)[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), len(frames) >= 3)[1], 30.0)
         assert all(f.robot == "r2-left" for f in frames)
         assert {"r2-left", "r2-right"} <= set(others)
         start = frames[-1].pose
@@ -93,7 +93,7 @@ def test_a_client_gets_its_frames_commands_its_body_and_sees_it_move(
             )
             return f.sim_time >= t_end
 
-        assert wait_for(drive, 30.0, interval=0.0)
+        assert wait_until(drive, 30.0, interval=0.0)
         end = frames[-1].pose
         assert end is not None
         assert start.x - end.x == pytest.approx(0.4, abs=0.12)  # 0.2 m/s for 2 s, noisy pose
@@ -115,21 +115,21 @@ def test_world_faults_over_the_bus_are_applied_healed_and_recorded(
         frames: list[SensorFrame] = []
         bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: events.append(e))
         bus.subscribe(keys.sense("r2-left"), SensorFrame, lambda _k, f, _s: frames.append(f))
-        assert wait_for(lambda: (bus.dispatch(0.05), bool(frames))[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), bool(frames))[1], 30.0)
         bus.publish(
             keys.chaos_world,
             WorldFault(id="dead-ir", kind="sensor_off", robot="r2-left", sensor="ir"),
         )
-        assert wait_for(lambda: (bus.dispatch(0.05), bool(events))[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), bool(events))[1], 30.0)
         assert (events[0].event, events[0].fault) == ("applied", "dead-ir")
         n = len(frames)
-        assert wait_for(lambda: (bus.dispatch(0.05), len(frames) > n + 2)[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), len(frames) > n + 2)[1], 30.0)
         assert all(x == float("inf") for x in frames[-1].ir)
         bus.publish(keys.chaos_world, WorldHeal(ids=("dead-ir",)))
-        assert wait_for(lambda: (bus.dispatch(0.05), len(events) >= 2)[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), len(events) >= 2)[1], 30.0)
         assert (events[1].event, events[1].fault) == ("healed", "dead-ir")
         bus.publish(keys.chaos_world, WorldFault(id="x", kind="hold", robot="nobody"))
-        assert wait_for(lambda: (bus.dispatch(0.05), len(events) >= 3)[1], 30.0)
+        assert wait_until(lambda: (bus.dispatch(0.05), len(events) >= 3)[1], 30.0)
         assert events[2].event == "rejected"
     finally:
         bus.close()
@@ -142,7 +142,7 @@ def test_in_lockstep_time_waits_for_the_agent_of_a_robot_added_mid_run() -> None
     endpoint = free_tcp_endpoint()
     argv = ["world", "box_pushing", "--fleet", keys.fleet, "--listen", endpoint]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "alliance_net", *argv, "--time-scale", "0", "--start-timeout", "60"],
+        [sys.executable, "-m", "alliance_app", *argv, "--time-scale", "0", "--start-timeout", "60"],
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
@@ -163,18 +163,18 @@ def test_in_lockstep_time_waits_for_the_agent_of_a_robot_added_mid_run() -> None
                 bus.publish(keys.cmd(robot), ActuatorCommand(robot=robot, seq=f.seq))
             return max((f.sim_time for f in latest.values()), default=0.0)
 
-        assert wait_for(lambda: answer() > 3.0, 60.0, interval=0.0)  # lockstep time runs
+        assert wait_until(lambda: answer() > 3.0, 60.0, interval=0.0)  # lockstep time runs
         bus.publish(
             keys.chaos_world,
             WorldFault(id="add", kind="add_body", robot="genghis", position=(1.0, 1.0)),
         )
-        assert wait_for(lambda: (answer(), any(e.fault == "add" for e in events))[1], 60.0)
-        assert wait_for(lambda: (answer(), "genghis" in latest)[1], 60.0)
+        assert wait_until(lambda: (answer(), any(e.fault == "add" for e in events))[1], 60.0)
+        assert wait_until(lambda: (answer(), "genghis" in latest)[1], 60.0)
         held = answer()
         for _ in range(100):  # a while of wall time (2 s or more) without genghis answering
             assert answer() - held < 0.5  # (without the wait: about 20 sim s a wall second)
         answering.add("genghis")
-        assert wait_for(lambda: answer() > held + 3.0, 60.0, interval=0.0)  # on again
+        assert wait_until(lambda: answer() > held + 3.0, 60.0, interval=0.0)  # on again
     finally:
         bus.close()
         proc.kill()
@@ -190,7 +190,7 @@ def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
         [
             sys.executable,
             "-m",
-            "alliance_net",
+            "alliance_app",
             "world",
             str(path),
             "--fleet",

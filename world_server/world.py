@@ -2,10 +2,10 @@
 
 Top-down physics: no gravity; the floor's friction is modelled by velocity-only pivot
 joints to the static body (the usual pymunk top-down technique), at one or more points
-of an object, so that a long box pushed at one end pivots about its far end. A robot
+of an object, so that a long object shoved at one end pivots about its far end. A robot
 is a dynamic body dragged by a kinematic control body through a pivot joint whose
-maximum force is the robot's push force, and a gear joint for turning: a robot cannot
-push harder than its drive, and a blocked robot stops.
+maximum force is the robot's drive force, and a gear joint for turning: a robot cannot
+shove harder than its drive, and a blocked robot stops.
 
 This module does no I/O: :class:`World` takes commands and faults and returns frames,
 snapshots, truth and fault events; :mod:`world_server.server` moves them over the bus.
@@ -37,6 +37,17 @@ from world_server.raycast import make_caster
 
 CAT_STATIC, CAT_OBJECT, CAT_ROBOT = 1, 2, 4
 BUMP_SECTORS = ("front", "left", "rear", "right")
+
+
+def _rect(length: float, width: float) -> list[tuple[float, float]]:
+    """The corners of a length x width rectangle centred on its body (x along the length)."""
+    hl, hw = length / 2, width / 2
+    return [(hl, -hw), (hl, hw), (-hl, hw), (-hl, -hw)]  # as pymunk orders a rectangle
+
+
+def _rect_moment(mass: float, length: float, width: float) -> float:
+    """Moment of inertia of a uniform rectangle about its centre."""
+    return mass * (length * length + width * width) / 12.0
 
 
 def _wrap(angle: float) -> float:
@@ -170,11 +181,11 @@ class World:
             ]
             shape = pymunk.Poly(body, corners)
         else:
-            moment = pymunk.moment_for_box(o.mass, (length, width))
+            moment = _rect_moment(o.mass, length, width)
             body = pymunk.Body(o.mass, moment)
             body.position = o.position
             body.angle = math.radians(o.heading)
-            shape = pymunk.Poly.create_box(body, (length, width))
+            shape = pymunk.Poly(body, _rect(length, width))
         shape.friction = 0.6
         shape.filter = pymunk.ShapeFilter(categories=CAT_OBJECT)
         self.space.add(*(() if o.static else (body,)), shape)
@@ -216,11 +227,11 @@ class World:
         bt = self.spec.body_type(body_type)
         self._groups += 1
         group = self._groups
-        moment = pymunk.moment_for_box(bt.mass, (bt.length, bt.width))
+        moment = _rect_moment(bt.mass, bt.length, bt.width)
         body = pymunk.Body(bt.mass, moment)
         body.position = position
         body.angle = math.radians(heading_deg)
-        shape = pymunk.Poly.create_box(body, (bt.length, bt.width), 0.01)
+        shape = pymunk.Poly(body, _rect(bt.length, bt.width), radius=0.01)
         shape.friction = 0.7
         shape.filter = pymunk.ShapeFilter(group=group, categories=CAT_ROBOT)
         control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -228,7 +239,7 @@ class World:
         control.angle = body.angle
         pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
         pivot.max_bias = 0.0
-        pivot.max_force = bt.push_force
+        pivot.max_force = bt.drive_force
         gear = pymunk.GearJoint(control, body, 0.0, 1.0)
         gear.max_bias = 0.0
         gear.max_force = bt.turn_torque
@@ -298,7 +309,7 @@ class World:
                 idle = self.spec.physics.idle_brake * r.type.mass * self.spec.physics.gravity
                 limits = (idle, idle * r.type.width)
             else:
-                limits = (r.type.push_force * r.weak, r.type.turn_torque * r.weak)
+                limits = (r.type.drive_force * r.weak, r.type.turn_torque * r.weak)
             if limits != r.limits:
                 r.pivot.max_force, r.gear.max_force = limits
                 r.limits = limits
@@ -473,7 +484,7 @@ class World:
         progress: dict[str, float] = {}
         done = []
         for ob in self.spec.objectives:
-            if ob.kind == "push_box":
+            if ob.kind == "displace":
                 o = self.objects[ob.object]
                 norm = math.hypot(*ob.direction)
                 ux, uy = ob.direction[0] / norm, ob.direction[1] / norm

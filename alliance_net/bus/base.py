@@ -34,7 +34,7 @@ from alliance_net.schema import TransportDirective, carried_on, type_name
 log = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=Message)
-STATS_EVERY = 5.0
+STATS_EVERY = 1.0
 """Wall seconds between two :class:`BusStats` of one member (and one when it closes)."""
 Handler = Callable[[str, M, str], None]
 """handler(key, message, sender id)"""

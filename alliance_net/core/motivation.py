@@ -116,6 +116,7 @@ class MotivationCore:
             self._by_task.setdefault(s.params.task, []).append(s)
         self._active: _SetState | None = None
         self._last_now: float | None = None
+        self._last_trace: TickTrace | None = None
 
     # -- inspection ---------------------------------------------------------------
 
@@ -310,7 +311,7 @@ class MotivationCore:
                 ]
 
         active = self._active
-        return TickTrace(
+        self._last_trace = TickTrace(
             robot=p.robot,
             now=now,
             dt=dt,
@@ -322,6 +323,37 @@ class MotivationCore:
             end_reason=ended,
             sets=tuple(t for t in traces if t is not None),
         )
+        return self._last_trace
+
+    def finish(self, reason: EndReason) -> TickTrace:
+        """End the active behavior set in the tick just computed, because it said so (its
+        step returned done or failed): its motivation drops to 0 as if its feedback had
+        fallen, so it may activate again only from zero, in a new need cycle. Returns that
+        tick's trace amended."""
+        s, last = self._active, self._last_trace
+        if s is None or last is None:
+            raise ValueError("finish() needs an active behavior set and a tick before it")
+        if reason not in (EndReason.DONE, EndReason.FAILED):
+            raise ValueError(f"finish() takes done or failed, not {reason}")
+        s.m = 0.0
+        s.active_since = None
+        s.feedback = False
+        self._active = None
+        sets = tuple(
+            msgspec.structs.replace(t, motivation=0.0, active=False, active_for=0.0)
+            if t.name == s.params.name
+            else t
+            for t in last.sets
+        )
+        self._last_trace = msgspec.structs.replace(
+            last,
+            active=None,
+            active_task=None,
+            deactivated=s.params.name,
+            end_reason=reason,
+            sets=sets,
+        )
+        return self._last_trace
 
     # -- the inputs of section 3 ----------------------------------------------------
 

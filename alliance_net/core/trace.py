@@ -32,6 +32,10 @@ class EndReason(StrEnum):
     """Active longer than λ."""
     TIE_BREAK = "tie_break"
     """Extension R4: a teammate activated the same task earlier."""
+    DONE = "done"
+    """The set said its task is done (its step's status)."""
+    FAILED = "failed"
+    """The set said it failed (its step's status)."""
 
 
 class SetTrace(msgspec.Struct, frozen=True):

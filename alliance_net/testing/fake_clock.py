@@ -1,4 +1,4 @@
-"""A clock that moves only when a test moves it."""
+"""A clock that moves only when a test moves it (it satisfies :class:`alliance_net.clock.Clock`)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ class FakeClock:
 
     def now(self) -> float:
         return self._now
+
+    def sleep(self, seconds: float) -> None:
+        self.advance(max(0.0, seconds))
 
     def advance(self, seconds: float) -> None:
         if seconds < 0:

@@ -17,7 +17,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
 from typing import Any
 
 import msgspec
@@ -29,17 +28,6 @@ from alliance_net.keys import Keys
 from alliance_net.messages import ALL_TYPES, Message
 
 TYPES: dict[str, type[Message]] = {t.__name__: t for t in ALL_TYPES}
-
-
-def wait_for(condition: Callable[[], bool], timeout: float, interval: float = 0.02) -> bool:
-    """Poll ``condition`` until it holds or ``timeout`` seconds pass; returns whether it held."""
-    deadline = time.monotonic() + timeout
-    while True:
-        if condition():
-            return True
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(interval)
 
 
 class _Engine:

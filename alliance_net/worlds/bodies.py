@@ -1,14 +1,13 @@
 """Robot body types: footprint, drive, gripper and sensor suite.
 
-The built-in types follow the robots of the papers: the IS Robotics R-2 (differential
-drive, parallel-jaw gripper with break-beam, front, finger and side IRs, bump sensors;
-seeds 000 and 001), the legged Genghis-II (slow, a weak pusher, whiskers, no gripper;
-seed 001) and the Nomad (larger, faster, a ring of IRs; seed 002). Figures not given in
-the papers are plausible values, marked as such in the README.
+The built-in types, the robots of the papers, are data: ``bodies.toml`` beside this
+module. A world file adds its own in its ``body_types`` table.
 """
 
 from __future__ import annotations
 
+import tomllib
+from importlib import resources
 from typing import Annotated
 
 import msgspec
@@ -49,8 +48,8 @@ class BodyType(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     mass: Positive
     max_speed: Positive
     """Wheel (or leg) speed limit, m/s."""
-    push_force: Positive
-    """Largest force the drive exerts, N (what it can push against)."""
+    drive_force: Positive
+    """Largest force the drive exerts, N (what the robot can shove against)."""
     turn_torque: Positive = 5.0
     gripper: bool = False
     sensors: Sensors = msgspec.field(default_factory=Sensors)
@@ -70,62 +69,14 @@ class BodyType(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         return names
 
 
-def _r2() -> BodyType:
-    half_l, half_w = 0.175, 0.125
-    rays = (
-        IrRay("front:left", 15.0, (half_l, 0.06), 0.5),
-        IrRay("front:right", -15.0, (half_l, -0.06), 0.5),
-        IrRay("finger:left", 0.0, (half_l + 0.05, 0.05), 0.2),
-        IrRay("finger:right", 0.0, (half_l + 0.05, -0.05), 0.2),
-        IrRay("side:left:front", 90.0, (0.1, half_w), 0.5),
-        IrRay("side:left:rear", 90.0, (-0.1, half_w), 0.5),
-        IrRay("side:right:front", -90.0, (0.1, -half_w), 0.5),
-        IrRay("side:right:rear", -90.0, (-0.1, -half_w), 0.5),
-    )
-    return BodyType(
-        name="R-2",
-        length=0.35,
-        width=0.25,
-        mass=3.0,
-        max_speed=0.3,
-        push_force=30.0,
-        turn_torque=6.0,
-        gripper=True,
-        sensors=Sensors(rate=10.0, ir=rays, bump=True, beam=True),
-    )
+def _catalog() -> dict[str, BodyType]:
+    text = resources.files("alliance_net.worlds").joinpath("bodies.toml").read_text("utf-8")
+    data = tomllib.loads(text)
+    try:
+        return {name: msgspec.convert({"name": name, **d}, BodyType) for name, d in data.items()}
+    except msgspec.ValidationError as exc:  # a broken install, not a user's error
+        raise RuntimeError(f"alliance_net/worlds/bodies.toml: {exc}") from None
 
 
-def _genghis() -> BodyType:
-    rays = (
-        IrRay("whisker:left", 20.0, (0.175, 0.08), 0.12, 0.05),
-        IrRay("whisker:right", -20.0, (0.175, -0.08), 0.12, 0.05),
-    )
-    return BodyType(
-        name="Genghis-II",
-        length=0.35,
-        width=0.25,
-        mass=1.0,
-        max_speed=0.06,
-        push_force=26.0,
-        turn_torque=2.0,
-        gripper=False,
-        sensors=Sensors(rate=5.0, ir=rays, bump=True, beam=False, position_noise=0.05),
-    )
-
-
-def _nomad() -> BodyType:
-    rays = tuple(IrRay(f"ring:{i}", i * 360.0 / 16, (0.0, 0.0), 0.8) for i in range(16))
-    return BodyType(
-        name="Nomad",
-        length=0.5,
-        width=0.5,
-        mass=20.0,
-        max_speed=0.6,
-        push_force=120.0,
-        turn_torque=30.0,
-        gripper=True,
-        sensors=Sensors(rate=10.0, ir=rays, bump=True, beam=True),
-    )
-
-
-BUILTIN_BODY_TYPES: dict[str, BodyType] = {b.name: b for b in (_r2(), _genghis(), _nomad())}
+BUILTIN_BODY_TYPES: dict[str, BodyType] = _catalog()
+"""The body types every world knows (``bodies.toml`` beside this module)."""

@@ -11,8 +11,6 @@ expected.
 from __future__ import annotations
 
 import math
-import tomllib
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -62,7 +60,9 @@ class Zone(Strict, frozen=True, forbid_unknown_fields=True):
 
 class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
     name: Name
-    kind: Literal["box", "spill", "baton", "bin"]
+    kind: Name
+    """What the object is, in the mission's words (an objective may name its objects by
+    kind); the physics goes by the fields below."""
     position: Vec
     size: Vec
     """Length (along its heading) and width."""
@@ -72,7 +72,7 @@ class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
     """Floor friction coefficient μ."""
     friction_points: Annotated[int, msgspec.Meta(ge=1, le=9)] = 1
     """Where the floor holds it: 1 at the centre; 3 at both ends and the centre (a long
-    box then pivots about its far end when pushed at one end)."""
+    object then pivots about its far end when shoved at one end)."""
     graspable: bool = False
     static: bool = False
 
@@ -80,7 +80,7 @@ class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
 class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
     id: Name
     body: Name
-    """A body type: built in (``R-2``, ``Genghis-II``, ``Nomad``) or in ``body_types``."""
+    """A body type: built in (``alliance_net/worlds/bodies.toml``) or in ``body_types``."""
     position: Vec
     heading: float = 0.0
     disabled_sensors: list[str] = msgspec.field(default_factory=list)
@@ -90,13 +90,15 @@ class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
 
 
 class Objective(Strict, frozen=True, forbid_unknown_fields=True):
-    kind: Literal["push_box", "deliver", "coverage"]
+    kind: Literal["displace", "deliver", "coverage"]
+    """displace: move one object a distance along a direction, keeping its heading;
+    deliver: bring objects into a zone; coverage: visit a fraction of a zone's cells."""
     name: Name = "objective"
     object: str = ""
-    """push_box: the box."""
+    """displace: the object."""
     direction: Vec = (1.0, 0.0)
     distance: NonNegative = 0.0
-    """push_box: how far along ``direction`` the box must go."""
+    """displace: how far along ``direction`` the object must go."""
     max_heading_error: NonNegative = 180.0
     objects: str = ""
     """deliver: the object kind (``spill``, ``baton``) or a name prefix."""
@@ -134,6 +136,15 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
     def body_type(self, name: str) -> BodyType:
         return self.body_types.get(name) or BUILTIN_BODY_TYPES[name]
 
+    def truth_keys(self) -> set[str]:
+        """Every ground-truth key the world reports for its objectives."""
+        per_kind = {
+            "displace": ("displacement", "heading_error", "x", "y", "progress"),
+            "deliver": ("delivered", "total", "progress"),
+            "coverage": ("progress",),
+        }
+        return {f"{ob.name}.{k}" for ob in self.objectives for k in per_kind[ob.kind]}
+
     def robot(self, robot_id: str) -> RobotSpec:
         for r in self.robots:
             if r.id == robot_id:
@@ -141,7 +152,35 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
         raise KeyError(robot_id)
 
 
+LEGACY_OBJECTIVE_KINDS = {"push_box": "displace"}  # legacy spelling, still accepted
+LEGACY_BODY_FIELDS = {"push_force": "drive_force"}  # legacy spelling, still accepted
+
+
+def _upgrade(data: dict[str, Any]) -> dict[str, Any]:
+    """World files written for earlier versions still load: old names, new meaning."""
+    objectives = data.get("objectives")
+    if isinstance(objectives, list):
+        data = dict(data)
+        data["objectives"] = [
+            {**o, "kind": LEGACY_OBJECTIVE_KINDS.get(str(o["kind"]), o["kind"])}
+            if isinstance(o, dict) and "kind" in o
+            else o
+            for o in objectives
+        ]
+    bodies = data.get("body_types")
+    if isinstance(bodies, dict):
+        data = dict(data)
+        data["body_types"] = {
+            name: {LEGACY_BODY_FIELDS.get(k, k): v for k, v in b.items()}
+            if isinstance(b, dict)
+            else b
+            for name, b in bodies.items()
+        }
+    return data
+
+
 def world_from_data(data: dict[str, Any], source: str) -> WorldSpec:
+    data = _upgrade(data)
     try:
         spec = msgspec.convert(data, WorldSpec)
     except msgspec.ValidationError as exc:
@@ -157,24 +196,11 @@ def load_world(path: str | Path) -> WorldSpec:
     return world_from_data(data, str(p))
 
 
-def builtin_world(name: str) -> WorldSpec:
-    """A world shipped with the package, by name (``box_pushing``)."""
-    here = resources.files("alliance_net.worlds")
-    ref = here.joinpath(f"{name}.toml")
-    if not ref.is_file():
-        shipped = sorted(
-            p.name.removesuffix(".toml") for p in here.iterdir() if p.name.endswith(".toml")
-        )
-        raise ConfigError(f"world {name!r}", "$", f"one of the shipped worlds {shipped}")
-    data = tomllib.loads(ref.read_text(encoding="utf-8"))
-    return world_from_data(data, f"alliance_net/worlds/{name}.toml")
-
-
 def find_world(name_or_path: str) -> WorldSpec:
-    """A path to a world file, or the name of a shipped world."""
-    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
-        return load_world(name_or_path)
-    return builtin_world(name_or_path)
+    """A path to a world file, or the name of a world an installed mission ships."""
+    from alliance_net.missions import resolve
+
+    return load_world(resolve(name_or_path, "world"))
 
 
 def _check(w: WorldSpec, source: str) -> None:
@@ -237,7 +263,7 @@ def _check(w: WorldSpec, source: str) -> None:
                 )
     for i, ob in enumerate(w.objectives):
         at = f"objectives[{i}]"
-        if ob.kind == "push_box":
+        if ob.kind == "displace":
             if ob.object not in names:
                 fail(f"{at}.object", f"the name of one of the objects {sorted(names)}")
             if math.hypot(*ob.direction) == 0:

@@ -6,24 +6,13 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
-from alliance_net.messages import MissionEvent, MotivationTrace, WorldTruth
+from alliance_net.messages import MissionEvent, WorldTruth
 from alliance_net.record import Record
-
-
-def activations(record: Record) -> list[tuple[float, str, str, str]]:
-    """(sim time, robot, behavior set, task) of every activation, from the traces."""
-    out = []
-    for _e, m in record.messages(MotivationTrace):
-        assert isinstance(m, MotivationTrace)
-        t = m.trace
-        if t.activated is not None and t.active_task is not None:
-            out.append((t.now, m.robot, t.activated, t.active_task))
-    return out
 
 
 def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> str:
     record = Record(directory)
-    acts = activations(record)
+    acts = record.activations()
     per_robot: dict[str, Counter[str]] = defaultdict(Counter)
     for _t, robot, bs, _task in acts:
         per_robot[robot][bs] += 1

@@ -35,7 +35,7 @@ THROUGHPUT_MESSAGES = 100_000
 
 def _message(seq: int, sent: float) -> Activity:
     return Activity(
-        robot="r1", task="push-left", behavior_set="push-left", seq=seq, sim_time=sent, since=1.0
+        robot="r1", task="task-a", behavior_set="task-a", seq=seq, sim_time=sent, since=1.0
     )
 
 

@@ -15,18 +15,31 @@ import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
-from alliance_net.messages import WorldFault
+from alliance_net.messages import WorldFault, WorldTruth
+from alliance_net.mission import Mission
+from alliance_net.missions import package_of
+from alliance_net.record import Record
 from alliance_net.stopflag import StopFlag
-from alliance_net.up import _Watch
+from alliance_net.waiting import wait_until
+from alliance_net.watch import FleetWatch
+
+RECORD_WAIT = 10.0
+"""Wall seconds an attached controller waits, after the run, for the fleet's recorder to
+have written what the controller last saw."""
 
 
 class AttachedFleet:
-    def __init__(self, directory: Path, echo: Callable[[str], None] = print) -> None:
+    """A :class:`chaos.fleet.Fleet` that ``alliance up`` started and runs."""
+
+    def __init__(
+        self, directory: Path, mission: Mission, echo: Callable[[str], None] = print
+    ) -> None:
         meta_path = directory / "fleet.json"
         try:
             meta = json.loads(meta_path.read_text())
@@ -41,16 +54,23 @@ class AttachedFleet:
         self.pids = {
             (p["role"], p["id"]): int(p["pid"]) for p in meta["processes"] if p.get("exit") is None
         }
+        if meta.get("mission") not in (None, mission.name):
+            raise ValueError(
+                f"{meta_path}: the fleet runs mission {meta.get('mission')!r}, "
+                f"the scenario is for {mission.name!r}"
+            )
         self.bus = bus = ZenohBus(
             keys, Member("chaos", f"chaos-{os.getpid()}"), BusConfig(connect=tuple(meta["connect"]))
         )
-        self.state = state = _Watch()
+        self.robots = mission.robots
+        pkg = package_of(mission.name)
+        self.state = state = FleetWatch(pkg.status_keys if pkg is not None else ())
         state.follow(bus)
         bus.watch_members()
         bus.declare_alive()
         self.stop = StopFlag()
-        self.faults: list[dict[str, object]] = []
-        self.extra_meta: dict[str, object] = {}
+        self.faults: list[dict[str, Any]] = []
+        self.extra_meta: dict[str, Any] = {}
         self._restore: Callable[[], None] = lambda: None
 
     def __enter__(self) -> AttachedFleet:
@@ -62,6 +82,9 @@ class AttachedFleet:
         self._restore()
         data = {"fleet": self.name, "faults": self.faults, **self.extra_meta}
         (self.out / "chaos.json").write_text(json.dumps(data, indent=2, default=str))
+        seen = self.state.truth
+        if seen is not None:  # the record is the fleet's: let it catch up with what we saw
+            wait_until(lambda: _recorded_until(self.out) >= seen.sim_time, RECORD_WAIT)
 
     @property
     def sim_time(self) -> float:
@@ -72,13 +95,13 @@ class AttachedFleet:
 
     def start(self) -> bool:
         """Wait until the fleet's clock is heard."""
-        deadline = time.monotonic() + 60.0
-        while self.state.sim_time <= 0.0:
-            if self.stop.is_set():
-                return False
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"no clock from fleet {self.name} within 60 s")
-            self.bus.dispatch(0.05)
+        heard = wait_until(
+            lambda: self.state.sim_time > 0.0 or self.stop.is_set(), 60.0, self.bus.dispatch
+        )
+        if self.stop.is_set():
+            return False
+        if not heard:
+            raise RuntimeError(f"no clock from fleet {self.name} within 60 s")
         self.echo(f"attached to fleet {self.name} at sim time {self.sim_time:.2f} s")
         return True
 
@@ -132,3 +155,9 @@ class AttachedFleet:
         raise ValueError(
             "replace needs the launcher; a scenario run with --attach cannot start processes"
         )
+
+
+def _recorded_until(out: Path) -> float:
+    """The sim time of the last ground truth in a record (-1 when none)."""
+    truths = (m.sim_time for _e, m in Record(out).messages(WorldTruth) if isinstance(m, WorldTruth))
+    return max(truths, default=-1.0)

@@ -1,6 +1,7 @@
 """A whole fleet on this machine: N agent processes, the world and the recorder.
 
-The mission is generated: N R-2 robots in a square arena, four patrol tasks that every
+The mission is generated: N robots of the first built-in body type in a square arena,
+four patrol tasks that every
 robot can do (a ``wander`` behavior set each), so the decision cores, the broadcasts and
 the world's sensors all work as in a mission. The fleet runs through ``alliance up`` at
 time scale 1 (the world keeps real time if it can); while it runs, the CPU time and
@@ -24,8 +25,11 @@ from pathlib import Path
 
 from alliance_net.messages import Clock
 from alliance_net.record import Record
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 
 TASKS = ("patrol-a", "patrol-b", "patrol-c", "patrol-d")
+BODY = next(iter(BUILTIN_BODY_TYPES))
+"""The robots' body: the first of the built-in catalog (alliance_net/worlds/bodies.toml)."""
 
 
 def write_mission(directory: Path, robots: int) -> Path:
@@ -43,7 +47,7 @@ def write_mission(directory: Path, robots: int) -> Path:
         lines += [
             "[[robots]]",
             f'id = "r{i}"',
-            'body = "R-2"',
+            f'body = "{BODY}"',
             f"position = [{0.6 + col * side / per_row:.3f}, {0.6 + row * side / per_row:.3f}]",
             f"heading = {(i * 37) % 360}",
         ]
@@ -60,14 +64,14 @@ def write_mission(directory: Path, robots: int) -> Path:
         'name = "bench_fleet"',
         f'world = "{world}"',
         "theta = 10.0",
-        '[robot_types."R-2"]',
+        f'[robot_types."{BODY}"]',
         "rho = 1.0",
         "tau = 3.0",
         'competences = ["avoid-obstacles"]',
     ]
     for task in TASKS:
         m += [
-            '[[robot_types."R-2".behavior_sets]]',
+            f'[[robot_types."{BODY}".behavior_sets]]',
             f'name = "{task}"',
             f'task = "{task}"',
             'behavior = "wander"',

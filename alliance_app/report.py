@@ -4,7 +4,7 @@
   axis, sim time on the horizontal), with the fault times marked;
 - ``motivation-<robot>.png``: the motivation of each behavior set over time, the
   threshold θ dashed, resets and acquiescence marked;
-- ``progress.png``: the ground truth (box displacement and heading) over time;
+- ``progress.png``: the ground truth (the objectives' progress values) over time;
 - ``report.html``: the figures, the fault log, the verdict and the summary on one page
   that opens in a browser without a server.
 """

@@ -1,14 +1,15 @@
-"""``alliance up``: a whole fleet on this machine, from one command, to a report.
+"""``alliance up`` and ``alliance chaos``: a whole fleet on this machine, from one command.
 
-Starts the recorder, one agent per robot of the mission, then the world server, each a
-fresh OS process connected to this launcher's Zenoh endpoint; waits until all are
-alive; shows progress once a second; optionally kills and restarts agents at given sim
-times (the simplest faults; the chaos controller does the rest); stops when the mission
-completes, at the duration, or on Ctrl-C / SIGTERM; always stops every child; prints and
-writes a summary. Exit status 0 exactly when the mission completed.
+:class:`FleetRun` starts the recorder, one agent per robot of the mission, then the world
+server, each a fresh OS process connected to this launcher's Zenoh endpoint; waits until
+all are alive; carries out process faults (kill, seize, restart, replace, signals); always
+stops every child and writes ``fleet.json``. It is the :class:`chaos.fleet.Fleet` that the
+chaos controller drives.
 
-This is the application layer: it composes the packages (the mission comes from
-``robot_agent``) without any of them depending on another.
+``alliance up`` is a scenario too: its ``--kill/--seize/--restart`` become faults, it stops
+when the mission completes or at its duration, and it runs through the same controller
+loop as ``alliance chaos`` (:func:`up_scenario`). Exit status 0 exactly when the mission
+completed.
 """
 
 from __future__ import annotations
@@ -16,28 +17,28 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from alliance_net.bus.base import Bus, Member
+from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
-from alliance_net.launcher import Fleet, wait_until
-from alliance_net.messages import (
-    Activity,
-    Clock,
-    WorldControl,
-    WorldEvent,
-    WorldFault,
-    WorldHeal,
-    WorldState,
-    WorldTruth,
-)
-from alliance_net.report_text import summarize
+from alliance_net.launcher import Processes
+from alliance_net.messages import WorldControl, WorldFault, WorldHeal
+from alliance_net.mission import Mission
+from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
+from alliance_net.waiting import wait_until
+from alliance_net.watch import FleetWatch
+from chaos.scenario import Kill, MissionComplete, Restart, Scenario, Seize
+
+APP_COMMAND = (sys.executable, "-m", "alliance_app")
+"""How the launcher starts a fleet's processes: this command line's own entry point."""
 
 
 @dataclass
@@ -67,7 +68,7 @@ def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
             out.append((robot, float(when)))
         except ValueError:
             raise ValueError(
-                f"{option} {v!r}: expected ROBOT@SIM_SECONDS, such as r2-right@40"
+                f"{option} {v!r}: expected ROBOT@SIM_SECONDS, such as robot-1@40"
             ) from None
     return out
 
@@ -75,17 +76,15 @@ def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
 class FleetRun:
     """A running fleet this process started: its processes, its bus, what it has seen.
 
-    ``alliance up`` drives it with a schedule of kills and restarts; the chaos controller
-    drives it with a scenario. Signals (SIGINT, SIGTERM) set :attr:`stop`; leaving the
-    ``with`` block always stops every child and writes ``fleet.json``.
+    The chaos controller drives it (for ``alliance chaos`` and ``alliance up`` alike).
+    Signals (SIGINT, SIGTERM) set :attr:`stop`; leaving the ``with`` block always stops
+    every child and writes ``fleet.json``.
     """
 
-    def __init__(self, plan: Plan, echo: Callable[[str], None] = print) -> None:
-        from robot_agent.mission import load_mission
-
+    def __init__(self, plan: Plan, mission: Mission, echo: Callable[[str], None] = print) -> None:
         self.plan = plan
         self.echo = echo
-        self.mission = mission = load_mission(plan.mission)
+        self.mission = mission
         self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
         self.out = plan.out or Path("runs") / self.name
         self.out.mkdir(parents=True, exist_ok=True)
@@ -96,23 +95,28 @@ class FleetRun:
         self.bus = bus = ZenohBus(
             keys, Member("launcher", "launcher"), BusConfig(listen=(self.endpoint,))
         )
-        self.fleet = Fleet(self.name, self.out, [self.endpoint])
+        self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
         self.stop = StopFlag()
-        self.state = state = _Watch()
+        pkg = package_of(mission.name)
+        self.state = state = FleetWatch(pkg.status_keys if pkg is not None else ())
         state.follow(bus)
         bus.watch_members()
-        self.faults: list[dict[str, object]] = []
-        self.extra_meta: dict[str, object] = {"mission": mission.spec.name}
+        self.faults: list[dict[str, Any]] = []
+        self.extra_meta: dict[str, Any] = {"mission": mission.spec.name}
         common = ["--fleet", self.name, "--connect", self.endpoint]
         self.common = common
         self.agent_argv = {
-            r: self.fleet.alliance_argv(
+            r: self.fleet.argv(
                 "agent", plan.mission, "--robot", r, *common, "--knowledge", str(plan.knowledge)
             )
             for r in mission.robots
         }
         self._seized: set[str] = set()
         self._restore: Callable[[], None] = lambda: None
+
+    @property
+    def robots(self) -> list[str]:
+        return self.mission.robots
 
     def check_robot(self, robot: str) -> None:
         if robot not in self.mission.robots:
@@ -125,6 +129,7 @@ class FleetRun:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self.bus.publish_stats(final=True)  # while the recorder still runs
         self.fleet.stop_all()
         self.bus.close()
         self._restore()
@@ -147,7 +152,7 @@ class FleetRun:
             fleet.start(
                 "recorder",
                 "recorder",
-                fleet.alliance_argv("record", *self.common, "--out", str(self.out)),
+                fleet.argv("record", *self.common, "--out", str(self.out)),
             )
             self.wait_alive([("recorder", "recorder")])
             for r in mission.starting_robots:
@@ -162,7 +167,7 @@ class FleetRun:
             ]
             if plan.seed is not None:
                 world_argv += ["--seed", str(plan.seed)]
-            fleet.start("world", "world", fleet.alliance_argv(*world_argv))
+            fleet.start("world", "world", fleet.argv(*world_argv))
             self.wait_alive([("world", "world")])
         except _Stopped:
             return False
@@ -256,50 +261,38 @@ class FleetRun:
         return None
 
 
-def run(plan: Plan, echo: Callable[[str], None] = print) -> int:
-    completed = False
-    with FleetRun(plan, echo) as fr:
-        if fr.start():
-            pending = sorted(
-                [(t, "kill", r) for r, t in plan.kill]
-                + [(t, "seize", r) for r, t in plan.seize]
-                + [(t, "restart", r) for r, t in plan.restart]
-            )
-            last_status = 0.0
-            while True:
-                why = fr.poll(0.1)
-                if why:
-                    echo(why)
-                    break
-                while pending and fr.sim_time >= pending[0][0]:
-                    _t, what, robot = pending.pop(0)
-                    {"kill": fr.kill, "seize": fr.seize, "restart": fr.restart}[what](robot)
-                if time.monotonic() - last_status >= 1.0:
-                    last_status = time.monotonic()
-                    echo(fr.state.status())
-                if fr.state.complete:
-                    completed = True
-                    echo(f"{fr.at()} mission complete")
-                    break
-                if plan.duration is not None and fr.sim_time >= plan.duration:
-                    echo(f"{fr.at()} duration reached; mission not complete")
-                    break
-        elif fr.stop.is_set():
-            echo(f"stopping on {fr.stop.reason}")
-        fr.extra_meta["completed"] = completed
-    text = summarize(fr.out, fr.faults)
-    (fr.out / "summary.txt").write_text(text)
-    echo(text)
-    return 0 if completed else 1
+def up_scenario(plan: Plan, mission: Mission) -> Scenario:
+    """``alliance up`` as a scenario: its kills, seizes and restarts at their sim times,
+    stopping when the mission completes (or at the duration), judged by completion alone."""
+    faults: list[Kill | Seize | Restart] = []
+    for i, (robot, t) in enumerate(sorted(plan.kill, key=lambda x: x[1])):
+        faults.append(Kill(id=f"kill-{i + 1}-{robot}", robot=robot, at=t))
+    for i, (robot, t) in enumerate(sorted(plan.seize, key=lambda x: x[1])):
+        faults.append(Seize(id=f"seize-{i + 1}-{robot}", robot=robot, at=t))
+    for i, (robot, t) in enumerate(sorted(plan.restart, key=lambda x: x[1])):
+        faults.append(Restart(id=f"restart-{i + 1}-{robot}", robot=robot, at=t))
+    faults.sort(key=lambda f: f.at or 0.0)
+    return Scenario(
+        name=f"up-{mission.name}",
+        mission=mission.name,
+        duration=plan.duration if plan.duration is not None else math.inf,
+        seed=plan.seed,
+        time_scale=plan.time_scale,
+        stop_on_complete=True,
+        faults=list(faults),
+        expect=[MissionComplete(name="the mission completes")],
+    )
 
 
 def _wait_alive(
     bus: ZenohBus,
-    fleet: Fleet,
+    fleet: Processes,
     members: list[tuple[str, str]],
     timeout: float,
     stop: StopFlag,
 ) -> None:
+    """Until every member is alive on the bus; a child that exits, or a stop, ends it."""
+
     def ready() -> bool:
         if stop.is_set():
             raise _Stopped
@@ -318,57 +311,3 @@ def _wait_alive(
 
 class _Stopped(Exception):
     """A stop signal arrived while the fleet was starting."""
-
-
-class _Watch:
-    def __init__(self) -> None:
-        self.sim_time = 0.0
-        self.truth: WorldTruth | None = None
-        self.active: dict[str, tuple[str, float]] = {}
-        self.events: list[WorldEvent] = []
-        self.bodies: dict[str, tuple[float, float, float]] = {}
-
-    @property
-    def complete(self) -> bool:
-        return self.truth is not None and self.truth.complete
-
-    def on_truth(self, t: WorldTruth) -> None:
-        self.truth = t
-        self.sim_time = max(self.sim_time, t.sim_time)
-
-    def on_clock(self, c: Clock) -> None:
-        self.sim_time = max(self.sim_time, c.sim_time)
-
-    def follow(self, bus: Bus) -> None:
-        """Keep this up to date from the fleet's clock, truth, activity, world state and
-        events (delivered by the bus's dispatch)."""
-        keys = bus.keys
-        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: self.on_truth(t))
-        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: self.on_clock(c))
-        bus.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, a, _s: self.on_activity(a))
-        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: self.events.append(e))
-        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
-
-    def on_state(self, w: WorldState) -> None:
-        self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}
-
-    def on_activity(self, a: Activity) -> None:
-        self.active[a.robot] = (a.task, a.sim_time)
-
-    def status(self) -> str:
-        robots = []
-        for r, (task, at) in sorted(self.active.items()):
-            robots.append(f"{r}: {task if self.sim_time - at < 1.0 else 'idle'}")
-        progress = ""
-        if self.truth is not None:
-            items = [
-                f"{k} {v:.2f}"
-                for k, v in sorted(self.truth.progress.items())
-                if k.endswith(("displacement", "heading_error", "progress"))
-            ]
-            progress = ", ".join(items)
-        return (
-            f"[sim {self.sim_time:7.2f} s] "
-            + " | ".join(robots or ["(no activity yet)"])
-            + (f" | {progress}" if progress else "")
-        )

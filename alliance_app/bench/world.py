@@ -1,6 +1,7 @@
 """Speed of the world simulation with N robots driving and sensing at their default rates.
 
-N R-2 robots in a grid in a square arena sized to the team, each commanded every sensor
+N robots (of the first built-in body type) in a grid in a square arena sized to the team,
+each commanded every sensor
 frame: forward, turning away when a front IR sees something near (a crude wanderer, so
 the robots collide with walls and each other and every sensor does real work). Frames
 are encoded to msgpack as the server would send them; nothing is published. Reported:
@@ -17,8 +18,12 @@ from collections.abc import Callable
 
 from alliance_net.codec import encode
 from alliance_net.messages import ActuatorCommand
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 from alliance_net.worlds.spec import world_from_data
 from world_server.world import World
+
+BODY = next(iter(BUILTIN_BODY_TYPES))
+"""The robots' body: the first of the built-in catalog (alliance_net/worlds/bodies.toml)."""
 
 
 def make_world(robots: int, seed: int = 1) -> World:
@@ -30,7 +35,7 @@ def make_world(robots: int, seed: int = 1) -> World:
         rs.append(
             {
                 "id": f"r{i}",
-                "body": "R-2",
+                "body": BODY,
                 "position": [0.6 + col * side / per_row, 0.6 + row * side / per_row],
                 "heading": (i * 37) % 360,
             }
@@ -83,7 +88,7 @@ def run(
 ) -> float:
     sim = sim_seconds if sim_seconds is not None else (20.0 if robots <= 100 else 5.0)
     r = measure(robots, sim)
-    echo(f"world: {robots} R-2 robots, physics step 0.02 s, frames at 10 Hz, {sim:.0f} sim s")
+    echo(f"world: {robots} {BODY} robots, physics step 0.02 s, frames at 10 Hz, {sim:.0f} sim s")
     echo(
         f"  {r['steps_per_s']:.0f} physics steps/s,"
         f" {r['frames_per_s']:.0f} frames/s built and encoded;"

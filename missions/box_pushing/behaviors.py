@@ -19,7 +19,7 @@ import random
 import zlib
 from typing import Any
 
-from robot_agent.behavior import BehaviorSet, Command, Context, behavior
+from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
 
 LEFT, RIGHT = "left", "right"
 
@@ -32,37 +32,55 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def _beliefs(ctx: Context) -> dict[str, Any]:
-    """The robot's beliefs about the box, updated from its teammates' push events."""
-    s = ctx.shared
-    if "last_pushed" not in s:
+class Beliefs(Blackboard):
+    """What an R-2 (or Genghis-II) believes about the box, shared by its behavior sets."""
+
+    def __init__(self) -> None:
+        self.last_pushed = LEFT
+        """The end pushed last, as far as the robot knows."""
+        self.last_pushed_at = -math.inf
+        self.at: str | None = None
+        """The end the robot stands at (None while it travels)."""
+        self.last_opposite_push = 0.0
+        """When the end opposite to the robot's was last pushed (Genghis-II's go-home)."""
+        self.push_heading = 0.0
+        """The direction across the room (radians)."""
+        self.ends: dict[str, tuple[float, float]] = {}
+        """Where an R-2 stood at the end of the last push at each end (positioning system)."""
+        self.start_pose: tuple[str, float, float] | None = None
+        """(end, x, y) where the robot started: it faced into that end of the box."""
+        self.pushes = 0
+
+    def start(self, ctx: Context) -> None:
         start = str(ctx.args.get("end", LEFT))
-        s["last_pushed"] = other(start)  # "thinks the opposite end has just been pushed"
-        s["at"] = start
-        s["last_opposite_push"] = ctx.now
+        self.last_pushed = other(start)  # "thinks the opposite end has just been pushed"
+        self.at = start
+        self.last_opposite_push = ctx.now
         pose = ctx.frame.pose
         if "push_heading" in ctx.args:  # the direction across the room, degrees
-            s["push_heading"] = math.radians(float(ctx.args["push_heading"]))
+            self.push_heading = math.radians(float(ctx.args["push_heading"]))
         else:  # or the one it faces at the start (one noisy reading)
-            s["push_heading"] = pose.heading if pose is not None else 0.0
+            self.push_heading = pose.heading if pose is not None else 0.0
         # "an implicit assumption ... that at the beginning of the mission, the R-2 is facing
         # into a known end of the box": that end's place is where it stands
-        s["ends"] = {} if pose is None else {start: (pose.x, pose.y)}
-        s["start"] = None if pose is None else (start, pose.x, pose.y)
-    if s.get("events_tick") != ctx.tick:
-        s["events_tick"] = ctx.tick
+        self.ends = {} if pose is None else {start: (pose.x, pose.y)}
+        self.start_pose = None if pose is None else (start, pose.x, pose.y)
+
+    def update(self, ctx: Context) -> None:
+        """Teammates' ``pushed`` events: which end was pushed last, and where it is."""
         for t, _robot, kind, data in ctx.events:
             if kind == "pushed" and data.get("end") in (LEFT, RIGHT):
-                if t < s.get("last_pushed_at", -math.inf):
+                if t < self.last_pushed_at:
                     continue  # older than the push it knows of (a late message)
-                s["last_pushed"] = data["end"]
-                s["last_pushed_at"] = t
-                if data["end"] != s["at"]:
-                    s["last_opposite_push"] = ctx.now
-                if isinstance(data.get("x"), float) and isinstance(data.get("y"), float):
+                end = str(data["end"])
+                self.last_pushed = end
+                self.last_pushed_at = t
+                if end != self.at:
+                    self.last_opposite_push = ctx.now
+                x, y = data.get("x"), data.get("y")
+                if isinstance(x, float) and isinstance(y, float):
                     # where the teammate stood to push that end (positioning system)
-                    s.setdefault("ends", {})[data["end"]] = (data["x"], data["y"])
-    return s
+                    self.ends[end] = (x, y)
 
 
 def _touching(ctx: Context) -> bool:
@@ -75,9 +93,11 @@ class _Push(BehaviorSet):
     """Push a little at one end: drive into the box for ``push_time`` seconds."""
 
     suppresses = ("avoid-obstacles",)
+    blackboard = Beliefs
 
     def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
         super().__init__(name, task, args)
+        self.finished = False
         self.end = str(args["end"])
         self.push_time = float(args.get("push_time", 2.0))
         # Real pushes never last exactly as long; the spread lets teammates fall out of step
@@ -92,8 +112,8 @@ class _Push(BehaviorSet):
         self.touched = False
 
     def applicable(self, ctx: Context) -> bool:
-        s = _beliefs(ctx)
-        return bool(s["last_pushed"] == other(self.end))
+        b: Beliefs = ctx.board
+        return b.last_pushed == other(self.end)
 
     def _enter(self, ctx: Context, phase: str) -> None:
         pose = ctx.frame.pose
@@ -105,6 +125,16 @@ class _Push(BehaviorSet):
         self.phase_start = ctx.now
         if pose is not None:
             self.mark = (pose.x, pose.y)
+
+    def step(self, ctx: Context) -> Step:
+        command = self._command(ctx)
+        if self.finished:  # a push is one trial of the task: done when it ends
+            self.finished = False
+            return Step.done(command)
+        return Step.running(command)
+
+    def _command(self, ctx: Context) -> Command:
+        raise NotImplementedError
 
     def _push_scale(self, ctx: Context) -> float:
         """How much longer (or shorter) than ``push_time`` this push lasts: 1 here."""
@@ -118,18 +148,18 @@ class _Push(BehaviorSet):
         if _touching(ctx):
             self.touched = True
         if ctx.now - self.phase_start < self.this_push:
-            return Command.drive(self.push_speed)
-        s = ctx.shared
-        s["last_pushed"] = self.end
-        s["last_pushed_at"] = ctx.now
-        s["finished"] = self.name  # the push is done: feedback falls for one tick
-        s["pushes"] = s.get("pushes", 0) + 1
+            return ctx.drive(self.push_speed)
+        b: Beliefs = ctx.board
+        b.last_pushed = self.end
+        b.last_pushed_at = ctx.now
+        b.pushes += 1
+        self.finished = True  # the push is done: step() says so, and the set ends
         data: dict[str, Any] = {"end": self.end}
         pose = ctx.frame.pose
         if pose is not None and self.touched:
             # where it stands against the box at the end of its push: the end's place now
             # (a push that never touched the box says nothing of where the end is)
-            s.setdefault("ends", {})[self.end] = (pose.x, pose.y)
+            b.ends[self.end] = (pose.x, pose.y)
             data["x"], data["y"] = pose.x, pose.y
         ctx.emit("pushed", data)
         self._enter(ctx, "done")
@@ -177,13 +207,16 @@ class R2Push(_Push):
         self.best_dist, self.best_at = math.inf, 0.0  # progress toward the route's next point
         self.retried = False
         self.lost_since: float | None = None
+        self._near_seen: tuple[int, bool] | None = None
+        """(tick, answer) of the last :meth:`_near`."""
 
     def applicable(self, ctx: Context) -> bool:
+        near = self._near(ctx)  # every tick, so that its hysteresis sees every frame
         if not super().applicable(ctx):
             return False
         if self.where == "any" or self.active:
             return True
-        return self._near(ctx) == (self.where == "here")
+        return near == (self.where == "here")
 
     def deactivate(self, ctx: Context, reason: str) -> None:
         self.active = False
@@ -196,7 +229,8 @@ class R2Push(_Push):
             # at its end it closes in on the box (which may have moved since), squaring up
             # to its face on the way; it turns to face the box first if it does not
             pose = ctx.frame.pose
-            off = math.pi if pose is None else abs(_wrap(pose.heading - ctx.shared["push_heading"]))
+            heading = ctx.board.push_heading
+            off = math.pi if pose is None else abs(_wrap(pose.heading - heading))
             self._enter(ctx, "approach" if off < 0.3 else "turn-in")
         else:
             self._plan(ctx)
@@ -205,7 +239,7 @@ class R2Push(_Push):
 
     def _axes(self, ctx: Context) -> tuple[tuple[float, float], tuple[float, float]]:
         """The push direction and the direction from the right end to the left end."""
-        h = ctx.shared["push_heading"]
+        h = ctx.board.push_heading
         return (math.cos(h), math.sin(h)), (-math.sin(h), math.cos(h))
 
     def _end_position(self, ctx: Context) -> tuple[float, float] | None:
@@ -216,8 +250,7 @@ class R2Push(_Push):
         end to be at the start, a robot's half width in from the end of the box (pushes at
         an angle and a turning box must not walk the pushing spot toward the middle).
         """
-        s = ctx.shared
-        ends: dict[str, tuple[float, float]] = s.get("ends", {})
+        ends = ctx.board.ends
         lateral = self._lateral(ctx)
         known = ends.get(self.end, ends.get(other(self.end)))
         if known is None or self.end not in lateral:
@@ -229,7 +262,7 @@ class R2Push(_Push):
 
     def _lateral(self, ctx: Context) -> dict[str, float]:
         """Each end's pushing spot along the box, from the end the robot started at."""
-        start = ctx.shared.get("start")
+        start = ctx.board.start_pose
         if start is None:
             return {}
         end, x, y = start
@@ -247,7 +280,7 @@ class R2Push(_Push):
         Without it, small differences between pushes add up and the box turns.
         """
         pose = ctx.frame.pose
-        mate = ctx.shared.get("ends", {}).get(other(self.end))
+        mate = ctx.board.ends.get(other(self.end))
         if pose is None or mate is None or self.align_gain <= 0.0:
             return 1.0
         (hx, hy), _along = self._axes(ctx)
@@ -262,30 +295,30 @@ class R2Push(_Push):
         an end ask the same question, and a robot standing on the edge of the spot would
         otherwise see the answer flip with the noise of its positioning system, each flip
         zeroing both sets' motivation through their sensory feedback, so that neither ever
-        reached the threshold. Computed once a tick for each end.
+        reached the threshold. Each set keeps its own last answer (the here and far sets of
+        an end see the same frames, so they answer alike); computed once a tick.
         """
-        s = ctx.shared
-        cache: dict[str, tuple[int, bool]] = s.setdefault("near", {})
-        seen = cache.get(self.end)
+        b: Beliefs = ctx.board
+        seen = self._near_seen
         if seen is not None and seen[0] == ctx.tick:
             return seen[1]
         was = seen is not None and seen[1] and seen[0] == ctx.tick - 1  # near a tick ago
         pose, spot = ctx.frame.pose, self._end_position(ctx)
         if pose is None or spot is None:
-            near = bool(s.get("at") == self.end)
+            near = b.at == self.end
         else:
             (hx, hy), (ax, ay) = self._axes(ctx)
             sideways = (pose.x - spot[0]) * ax + (pose.y - spot[1]) * ay
             behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
             m = self.margin if was else 0.0
             near = abs(sideways) < self.slack + m and -0.4 - m < behind < 0.9 + m
-        cache[self.end] = (ctx.tick, near)
+        self._near_seen = (ctx.tick, near)
         return near
 
     def _plan(self, ctx: Context) -> None:
         """The route from where the robot stands to a point behind this end."""
-        s = ctx.shared
-        s["at"] = None
+        b: Beliefs = ctx.board
+        b.at = None
         pose = ctx.frame.pose
         target = self._end_position(ctx)
         if pose is None or target is None:
@@ -293,7 +326,7 @@ class R2Push(_Push):
             self._enter(ctx, "turn-in")  # nothing to go by: face the box and drive in
             return
         (hx, hy), _along = self._axes(ctx)
-        ends: dict[str, tuple[float, float]] = s.get("ends", {})
+        ends = b.ends
         depth = min([target[0] * hx + target[1] * hy] + [x * hx + y * hy for x, y in ends.values()])
         lane = depth - self.lane
 
@@ -322,7 +355,7 @@ class R2Push(_Push):
         if abs(err) < 0.05:
             self._enter(ctx, then)
             return Command.stop()
-        return Command.drive(0.0, max(-1.2, min(1.2, 2.5 * err)))
+        return ctx.drive(0.0, max(-1.2, min(1.2, 2.5 * err)))
 
     def _follow_route(self, ctx: Context) -> Command:
         pose = ctx.frame.pose
@@ -377,7 +410,7 @@ class R2Push(_Push):
                 self.blocked_since = None
             return Command.stop()
         self.blocked_since = None
-        return Command.drive(sign * v, max(-1.2, min(1.2, 2.5 * err)))
+        return ctx.drive(sign * v, max(-1.2, min(1.2, 2.5 * err)))
 
     def _detour(self, ctx: Context) -> None:
         """Move the rest of the route (but its last point) 0.4 m further from the box."""
@@ -391,33 +424,33 @@ class R2Push(_Push):
         self.route = [(pose.x - d * hx, pose.y - d * hy), *moved, last]
         self.best_dist, self.best_at = math.inf, ctx.now
 
-    def step(self, ctx: Context) -> Command:
-        s = ctx.shared
+    def _command(self, ctx: Context) -> Command:
+        b: Beliefs = ctx.board
         if self.phase == "route":
             return self._follow_route(ctx)
         if self.phase == "turn-in":
-            return self._turn_to(ctx, s["push_heading"], "approach")
+            return self._turn_to(ctx, b.push_heading, "approach")
         if self.phase == "approach":
             if _touching(ctx):
-                s["at"] = self.end
+                b.at = self.end
                 self.lost_since = None
                 self._enter(ctx, "push")
                 return Command.stop()
             # a robot that has not pushed yet (just started, or started again somewhere
             # behind the box) walks on until it finds the box
-            first = not ctx.shared.get("pushes")
+            first = not b.pushes
             reach, patience = (self.first_reach, 30.0) if first else (self.reach, 12.0)
             if self._moved(ctx) > reach or ctx.now - self.phase_start > patience:
                 if not self.retried and self._end_position(ctx) is not None:
                     self.retried = True  # no box where it should be: go round again, once
                     self._plan(ctx)
                     return Command.stop()
-                s["at"] = self.end  # push where it is; the push ends at once without contact
+                b.at = self.end  # push where it is; the push ends at once without contact
                 self._enter(ctx, "push")
                 return Command.stop()
             ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
             v = self.travel_speed if ahead > 0.3 else self.speed  # slow once it sees the box
-            return self._square(ctx, Command.drive(v))
+            return self._square(ctx, ctx.drive(v))
         if self.phase == "push":
             if not _touching(ctx):
                 if self.lost_since is None:
@@ -439,11 +472,11 @@ class R2Push(_Push):
         omega = max(-0.3, min(0.3, 3.0 * (left - right)))
         pose = ctx.frame.pose
         if pose is not None:  # square up, but never more than ~17 degrees off the push line
-            off = _wrap(pose.heading - ctx.shared["push_heading"])
+            off = _wrap(pose.heading - ctx.board.push_heading)
             if (off > 0.3 and omega > 0) or (off < -0.3 and omega < 0):
                 omega = 0.0
         v = (cmd.left + cmd.right) / 2
-        return Command.drive(v, omega)
+        return ctx.drive(v, omega)
 
 
 @behavior("genghis-push")
@@ -453,19 +486,21 @@ class GenghisPush(_Push):
     def activate(self, ctx: Context) -> None:
         self._enter(ctx, "push" if _touching(ctx) else "approach")
 
-    def step(self, ctx: Context) -> Command:
+    def _command(self, ctx: Context) -> Command:
         if self.phase == "approach":
             # walk into the box first (it may have moved since the last push)
             if _touching(ctx) or self._moved(ctx) > 1.0 or ctx.now - self.phase_start > 30.0:
                 self._enter(ctx, "push")
                 return Command.stop()
-            return Command.drive(self.push_speed)
+            return ctx.drive(self.push_speed)
         return self._push(ctx) if self.phase == "push" else Command.stop()
 
 
 @behavior("go-home")
 class GoHome(BehaviorSet):
     """Walk away from the box when nobody pushes the opposite end."""
+
+    blackboard = Beliefs
 
     def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
         super().__init__(name, task, args)
@@ -474,14 +509,14 @@ class GoHome(BehaviorSet):
         self.started = 0.0
 
     def applicable(self, ctx: Context) -> bool:
-        s = _beliefs(ctx)
-        return bool(ctx.now - s["last_opposite_push"] > self.lonely_after)
+        b: Beliefs = ctx.board
+        return ctx.now - b.last_opposite_push > self.lonely_after
 
     def activate(self, ctx: Context) -> None:
         self.started = ctx.now
 
-    def step(self, ctx: Context) -> Command:
+    def step(self, ctx: Context) -> Step:
         # Back away from the box (it cannot turn round safely next to it), then stay.
         if ctx.now - self.started < 40.0:
-            return Command.drive(-self.speed)
-        return Command.stop()
+            return Step.running(ctx.drive(-self.speed))
+        return Step.running(Command.stop())

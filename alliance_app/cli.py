@@ -19,21 +19,6 @@ bench_app = typer.Typer(help="Benchmarks that print figures.", no_args_is_help=T
 app.add_typer(bench_app, name="bench")
 
 
-@app.command()
-def demo(
-    kill_at: float = typer.Option(45.0, help="sim time (s) at which robot B is seized"),
-    revive_at: float = typer.Option(120.0, help="sim time (s) at which B is added back"),
-    until: float = typer.Option(200.0, help="length of the run (sim s)"),
-) -> None:
-    """Box pushing decisions of two R-2s in one process, with B seized and added back."""
-    from alliance_net import demo as demo_mod
-
-    if not 0.0 < kill_at < revive_at < until:
-        raise typer.BadParameter("need 0 < --kill-at < --revive-at < --until")
-    ok = demo_mod.run(kill_at=kill_at, revive_at=revive_at, until=until, echo=typer.echo)
-    raise typer.Exit(0 if ok else 1)
-
-
 def _bus_config(
     listen: list[str], connect: list[str], lease_ms: int, faults: bool = True
 ) -> BusConfig:
@@ -49,7 +34,7 @@ def _bus_config(
 
 @app.command()
 def world(
-    world_file: str = typer.Argument("box_pushing", help="a world file, or a shipped world's name"),
+    world_file: str = typer.Argument(..., help="a world file, or the name of a shipped world"),
     fleet: str = typer.Option("default", help="fleet name (the key prefix is alliance/<fleet>)"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
@@ -96,9 +81,7 @@ def _fail(exc: Exception) -> None:
 
 @app.command()
 def agent(
-    mission: str = typer.Argument(
-        "box_pushing", help="a mission file, or a shipped mission's name"
-    ),
+    mission: str = typer.Argument(..., help="a mission file, or an installed mission's name"),
     robot: str = typer.Option(..., help="this agent's robot id"),
     fleet: str = typer.Option("default", help="fleet name"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
@@ -161,8 +144,8 @@ def record(
 
 @app.command()
 def up(
-    mission: str = typer.Argument(
-        "box_pushing", help="a mission file, or a shipped mission's name"
+    mission: str | None = typer.Argument(
+        None, help="a mission file, or an installed mission's name (default: the default one)"
     ),
     fleet: str | None = typer.Option(None, help="fleet name (default: <mission>-<pid>)"),
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
@@ -176,12 +159,21 @@ def up(
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
 ) -> None:
-    """Start a whole fleet on this machine, run the mission, stop everything, report."""
-    from alliance_net import up as up_mod
+    """Start a whole fleet on this machine, run the mission, stop everything, report.
+
+    Exit status 0 exactly when the mission completed."""
+    from alliance_app import runs
+    from alliance_app.up import Plan, parse_at, up_scenario
     from alliance_net.errors import ConfigError
+    from alliance_net.missions import default_package
+    from chaos.scenario import check_against
+    from robot_agent.mission import load_mission
 
     try:
-        plan = up_mod.Plan(
+        if mission is None:
+            mission = default_package().name
+        m = load_mission(mission)
+        plan = Plan(
             mission=mission,
             fleet=fleet,
             time_scale=time_scale,
@@ -189,43 +181,99 @@ def up(
             duration=duration,
             out=out,
             knowledge=knowledge,
-            kill=up_mod.parse_at(kill, "--kill"),
-            seize=up_mod.parse_at(seize, "--seize"),
-            restart=up_mod.parse_at(restart, "--restart"),
+            kill=parse_at(kill, "--kill"),
+            seize=parse_at(seize, "--seize"),
+            restart=parse_at(restart, "--restart"),
         )
-        code = up_mod.run(plan, echo=typer.echo)
+        sc = up_scenario(plan, m)
+        check_against(sc, m, "alliance up")
+        fr = runs.started_fleet(plan, m, typer.echo)
+        verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
-    raise typer.Exit(code)
+    done = "complete" if verdict.completed else "not complete"
+    typer.echo(f"mission {m.name}: {done}")
+    raise typer.Exit(0 if verdict.completed else 1)
 
 
 @app.command()
 def chaos(
-    scenario: str = typer.Argument(
-        "box_seize", help="a scenario file, or a shipped scenario's name"
+    scenario: str | None = typer.Argument(
+        None,
+        help="a scenario file, or the name of one an installed mission ships "
+        "(default: the default mission's main scenario)",
     ),
     out: Path | None = typer.Option(None, help="run directory (default: runs/<fleet>)"),
     attach: Path | None = typer.Option(
         None, help="a running fleet's run directory (from alliance up) to act on instead"
     ),
+    list_: bool = typer.Option(False, "--list", help="list the shipped scenarios and exit"),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it (exit 0: all hold)."""
     from alliance_net.errors import ConfigError
-    from chaos.controller import Controller
-    from chaos.scenario import load_scenario
+
+    if list_:
+        _list_scenarios()
+        return
+    from alliance_app import runs
+    from alliance_app.attach import AttachedFleet
+    from alliance_net.missions import default_package
+    from chaos.fleet import Fleet
+    from chaos.scenario import load_checked
+    from robot_agent.mission import check_names, load_mission
 
     try:
-        sc = load_scenario(scenario)
-        code = Controller(sc, out, echo=typer.echo, attach=attach).run()
+        if scenario is None:
+            scenario = default_package().default_scenario
+        sc, m = load_checked(scenario)
+        check_names(load_mission(sc.mission))
+        fleet: Fleet
+        if attach is not None:
+            fleet = AttachedFleet(attach, m, typer.echo)
+        else:
+            fleet = runs.started_fleet(runs.plan_for(sc, out), m, typer.echo)
+        verdict = runs.execute(sc, fleet, typer.echo, m)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
-    raise typer.Exit(code)
+    raise typer.Exit(0 if verdict.passed else 1)
+
+
+def _list_scenarios() -> None:
+    from alliance_net.errors import load_toml
+    from alliance_net.missions import installed
+
+    for pkg in installed().values():
+        for name, path in pkg.scenario_paths().items():
+            description = str(load_toml(path, "scenario").get("description", ""))
+            typer.echo(f"{name:20s} {pkg.name:16s} {description}")
+
+
+@app.command()
+def missions() -> None:
+    """List the installed missions: their robot types, robots and scenarios."""
+    from alliance_net.errors import ConfigError
+    from alliance_net.missions import installed
+    from robot_agent.mission import load_mission
+
+    try:
+        packages = installed()
+        for name, pkg in packages.items():
+            m = load_mission(name)
+            typer.echo(f"{name}: {pkg.description}".rstrip(": "))
+            for body in sorted({m.bodies[r] for r in m.robots}):
+                ids = [r for r in m.robots if m.bodies[r] == body]
+                sets = ", ".join(s.name for s in m.sets[body])
+                typer.echo(f"  robot type {body}: robots {', '.join(ids)}; behavior sets {sets}")
+            scenarios = ", ".join(pkg.scenario_paths()) or "none"
+            typer.echo(f"  scenarios: {scenarios}")
+    except ConfigError as exc:
+        _fail(exc)
 
 
 @app.command()
 def report(directory: Path = typer.Argument(..., help="a run directory")) -> None:
     """Draw a run's figures (PNG) and one HTML page from its record; print the page's path."""
-    from chaos.report import draw
+    from alliance_app.report import draw
 
     try:
         typer.echo(str(draw(directory)))
@@ -286,7 +334,7 @@ def log_cmd(
 @bench_app.command("decision")
 def bench_decision() -> None:
     """Cost of one decision tick per robot, for several fleet sizes."""
-    from alliance_net.bench import decision
+    from alliance_app.bench import decision
 
     decision.run(echo=typer.echo)
 
@@ -296,7 +344,7 @@ def bench_bus(
     repeats: int = typer.Option(3, min=1, help="alternating runs per mode (median reported)"),
 ) -> None:
     """Latency and throughput of the Zenoh bus between two processes, fault layer on and off."""
-    from alliance_net.bench import bus
+    from alliance_app.bench import bus
 
     bus.run(echo=typer.echo, repeats=repeats)
 
@@ -309,7 +357,7 @@ def bench_world(
     ),
 ) -> None:
     """Physics steps per second and real-time factor of the world with N robots."""
-    from world_server import bench as world
+    from alliance_app.bench import world
 
     world.run(robots, sim_seconds, echo=typer.echo)
 
@@ -320,7 +368,7 @@ def bench_fleet(
     duration: float = typer.Option(30.0, help="sim seconds to run"),
 ) -> None:
     """Real-time factor, CPU and memory per agent, bus traffic of a fleet of N robots."""
-    from alliance_net.bench import fleet
+    from alliance_app.bench import fleet
 
     fleet.run(robots, duration, echo=typer.echo)
 

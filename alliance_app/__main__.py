@@ -1,0 +1,3 @@
+from alliance_app.cli import app
+
+app(prog_name="alliance")

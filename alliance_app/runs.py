@@ -1,0 +1,55 @@
+"""What ``alliance up`` and ``alliance chaos`` have in common: a scenario, a fleet to run it
+on, the one controller loop, then the summary, the verdict and the report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from alliance_app.report import draw
+from alliance_app.report_text import summarize
+from alliance_app.up import FleetRun, Plan
+from alliance_net.mission import Mission
+from chaos.controller import Controller, Verdict, format_verdict
+from chaos.fleet import Fleet
+from chaos.scenario import Scenario
+
+
+def execute(
+    scenario: Scenario,
+    fleet: Fleet,
+    echo: Callable[[str], None],
+    mission: Mission,
+    *,
+    show_verdict: bool = True,
+) -> Verdict:
+    """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report."""
+    verdict = Controller(scenario, fleet, echo, mission.name).run()
+    out = fleet.out
+    summary = summarize(out, fleet.faults)
+    (out / "summary.txt").write_text(summary)
+    echo(summary)
+    bad = {m: n for m, n in verdict.malformed.items() if n}
+    if bad:
+        echo(f"malformed messages dropped: {bad}")
+    if show_verdict:
+        echo(format_verdict(scenario.name, verdict.outcomes))
+        echo(f"verdict: {out / 'verdict.json'}")
+    echo(f"report: {draw(out)}")
+    return verdict
+
+
+def plan_for(scenario: Scenario, out: Path | None) -> Plan:
+    """The fleet a scenario runs on when the command line starts it."""
+    return Plan(
+        mission=scenario.mission,
+        time_scale=scenario.time_scale,
+        seed=scenario.seed,
+        duration=scenario.duration,
+        out=out,
+        knowledge=out / "knowledge" if out is not None else Path("knowledge"),
+    )
+
+
+def started_fleet(plan: Plan, mission: Mission, echo: Callable[[str], None]) -> FleetRun:
+    return FleetRun(plan, mission, echo)

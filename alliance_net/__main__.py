@@ -1,3 +1,0 @@
-from alliance_net.cli import app
-
-app(prog_name="alliance")

@@ -1,0 +1,64 @@
+"""What a fleet's observer follows: sim time, ground truth, who works on what, bodies, world
+events. The launcher, an attached chaos controller and viewers keep one each."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from alliance_net.bus.base import Bus
+from alliance_net.messages import Activity, Clock, WorldEvent, WorldState, WorldTruth
+
+
+class FleetWatch:
+    def __init__(self, status_keys: Sequence[str] = ()) -> None:
+        self.status_keys = tuple(status_keys)
+        """Ground-truth keys the status line shows (empty: every key)."""
+        self.sim_time = 0.0
+        self.truth: WorldTruth | None = None
+        self.active: dict[str, tuple[str, float]] = {}
+        """robot → (task, sim time of its last broadcast about it)."""
+        self.events: list[WorldEvent] = []
+        self.bodies: dict[str, tuple[float, float, float]] = {}
+
+    @property
+    def complete(self) -> bool:
+        return self.truth is not None and self.truth.complete
+
+    def follow(self, bus: Bus) -> None:
+        """Keep this up to date from the fleet's clock, truth, activity, world state and
+        events (delivered by the bus's dispatch)."""
+        keys = bus.keys
+        bus.subscribe(keys.world_truth, WorldTruth, lambda _k, t, _s: self.on_truth(t))
+        bus.subscribe(keys.clock, Clock, lambda _k, c, _s: self.on_clock(c))
+        bus.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, a, _s: self.on_activity(a))
+        bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: self.events.append(e))
+        bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
+
+    def on_truth(self, t: WorldTruth) -> None:
+        self.truth = t
+        self.sim_time = max(self.sim_time, t.sim_time)
+
+    def on_clock(self, c: Clock) -> None:
+        self.sim_time = max(self.sim_time, c.sim_time)
+
+    def on_state(self, w: WorldState) -> None:
+        self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}
+
+    def on_activity(self, a: Activity) -> None:
+        self.active[a.robot] = (a.task, a.sim_time)
+
+    def status(self) -> str:
+        """One line: sim time, each robot's task (or idle), the mission's progress."""
+        robots = []
+        for r, (task, at) in sorted(self.active.items()):
+            robots.append(f"{r}: {task if self.sim_time - at < 1.0 else 'idle'}")
+        progress = ""
+        if self.truth is not None:
+            shown = self.status_keys or tuple(sorted(self.truth.progress))
+            items = [f"{k} {self.truth.progress[k]:.2f}" for k in shown if k in self.truth.progress]
+            progress = ", ".join(items)
+        return (
+            f"[sim {self.sim_time:7.2f} s] "
+            + " | ".join(robots or ["(no activity yet)"])
+            + (f" | {progress}" if progress else "")
+        )

@@ -1,0 +1,148 @@
+"""The box pushing behavior sets' sensory feedback, tick by tick, from hand-made contexts.
+
+Each context is made as the agent makes it: the mission's blackboard (:class:`Beliefs`)
+starts on the first tick and updates once a tick, before any feedback is asked.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from alliance_net.messages import Pose, SensorFrame
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
+from missions.box_pushing.behaviors import Beliefs, GenghisPush, GoHome, R2Push
+from robot_agent.behavior import Context, Status
+
+
+def tick(
+    board: Beliefs,
+    now: float,
+    tick: int,
+    *,
+    args: dict[str, Any],
+    pose: Pose,
+    ir: dict[str, float] | None = None,
+    events: list[Any] | None = None,
+    body: str = "R-2",
+    bump: tuple[bool, ...] = (),
+) -> Context:
+    frame = SensorFrame(robot="r", seq=tick, sim_time=now, pose=pose, bump=bump)
+    c = Context(
+        robot="r",
+        now=now,
+        frame=frame,
+        ir=ir or {},
+        body=BUILTIN_BODY_TYPES[body],
+        board=board,
+        args=args,
+        emit=lambda _k, _d: None,
+        heard=lambda _t, _w: [],
+        tick=tick,
+        events=events or [],
+    )
+    if tick == 1:
+        board.start(c)
+    board.update(c)
+    return c
+
+
+def genghis(board: Beliefs, now: float, n: int, events: list[Any] | None = None) -> Context:
+    return tick(
+        board,
+        now,
+        n,
+        args={"end": "right"},
+        pose=Pose(1.6, 2.0, 0.0),
+        ir={"whisker:left": 0.02, "whisker:right": 0.02},
+        events=events,
+        body="Genghis-II",
+        bump=(True, False, False, False),
+    )
+
+
+def test_r2_sets_follow_the_last_pushed_end() -> None:
+    board = Beliefs()
+    left = R2Push("push-left", "push-left", {"end": "left"})
+    right = R2Push("push-right", "push-right", {"end": "right"})
+    at = {"args": {"end": "left"}, "pose": Pose(1.6, 3.0, 0.0)}
+    c = tick(board, 0.0, 1, **at)  # type: ignore[arg-type]
+    assert (left.applicable(c), right.applicable(c)) == (True, False)  # "right was just pushed"
+    c = tick(board, 1.0, 2, events=[(1.0, "r2-right", "pushed", {"end": "left"})], **at)  # type: ignore[arg-type]
+    assert (left.applicable(c), right.applicable(c)) == (False, True)
+    # a late copy of an older push changes nothing
+    c = tick(board, 1.1, 3, events=[(0.5, "r2-right", "pushed", {"end": "right"})], **at)  # type: ignore[arg-type]
+    assert (left.applicable(c), right.applicable(c)) == (False, True)
+
+
+def test_feedback_does_not_change_the_beliefs() -> None:
+    """applicable() is the sensory feedback and nothing else: asking it twice, or not at
+    all, leaves the blackboard as the update left it."""
+    board = Beliefs()
+    left = R2Push("push-left", "push-left", {"end": "left"})
+    c = tick(board, 0.0, 1, args={"end": "left"}, pose=Pose(1.6, 3.0, 0.0))
+    before = dict(vars(board))
+    for _ in range(3):
+        left.applicable(c)
+    assert vars(board) == before
+
+
+def test_genghis_pushes_while_a_teammate_pushes_the_other_end_and_goes_home_when_alone() -> None:
+    board = Beliefs()
+    push = GenghisPush("push", "push-right", {"end": "right", "push_time": 4.0})
+    home = GoHome("go-home", "go-home", {"lonely_after": 20.0})
+    c = genghis(board, 0.0, 1)
+    assert (push.applicable(c), home.applicable(c)) == (True, False)
+    # Genghis-II pushes its end; at t = 10 a teammate pushes the left end: push again
+    board.last_pushed = "right"
+    c = genghis(board, 10.0, 2, events=[(10.0, "r2-left", "pushed", {"end": "left"})])
+    assert (push.applicable(c), home.applicable(c)) == (True, False)
+    # nobody pushes the other end for longer than lonely_after: go home
+    board.last_pushed = "right"
+    c = genghis(board, 31.0, 3)
+    assert (push.applicable(c), home.applicable(c)) == (False, True)
+    home.activate(c)
+    step = home.step(genghis(board, 32.0, 4))
+    assert step.status is Status.RUNNING
+    assert step.command.left < 0  # backs away from the box
+
+
+def test_a_push_says_done_when_it_ends_and_its_set_ends_in_that_tick() -> None:
+    board = Beliefs()
+    push = GenghisPush("push", "push-right", {"end": "right", "push_time": 1.0})
+    c = genghis(board, 0.0, 1)
+    push.activate(c)
+    statuses = [push.step(genghis(board, 0.1 * n, n)).status for n in range(2, 16)]
+    assert Status.DONE in statuses
+    first = statuses.index(Status.DONE)
+    assert set(statuses[:first]) == {Status.RUNNING}
+    assert 0.9 <= 0.1 * (first + 2) <= 1.3  # after push_time, give or take the jitter
+    assert board.last_pushed == "right" and board.pushes == 1
+
+
+def _at(board: Beliefs, now: float, x: float, y: float, n: int) -> Context:
+    return tick(board, now, n, args={"end": "left", "push_heading": 0.0}, pose=Pose(x, y, 0.0))
+
+
+def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot() -> None:
+    """A robot standing on the edge of its pushing spot, its position noisy: once it has
+    been at the spot, the push-here set stays applicable and the push-far set does not (each
+    flip would zero both motivations). Coming from outside it needs to be clearly in."""
+    board = Beliefs()
+    here = R2Push("push-left", "push-left", {"end": "left", "where": "here", "slack": 0.22})
+    far = R2Push("push-left-far", "push-left", {"end": "left", "where": "far", "slack": 0.22})
+    # the start: at the left end's spot, the right end "just pushed", so left is needed
+    c = _at(board, 0.0, 2.3, 3.0, 1)
+    assert (here.applicable(c), far.applicable(c)) == (True, False)
+    answers = set()
+    for n in range(2, 40):  # 0.20 to 0.24 m to the side of the spot: over the edge
+        side = 0.22 + (0.02 if n % 2 else -0.02)
+        c = _at(board, n * 0.1, 2.3, 3.0 - side, n)
+        answers.add((here.applicable(c), far.applicable(c)))
+    assert answers == {(True, False)}
+    # clearly away: far; back to the edge (just outside): still far
+    c = _at(board, 5.0, 2.3, 3.0 - 0.5, 50)
+    assert (here.applicable(c), far.applicable(c)) == (False, True)
+    c = _at(board, 5.1, 2.3, 3.0 - 0.24, 51)
+    assert (here.applicable(c), far.applicable(c)) == (False, True)
+    c = _at(board, 5.2, 2.3, 3.0 - 0.1, 52)
+    assert (here.applicable(c), far.applicable(c)) == (True, False)
