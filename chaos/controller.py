@@ -154,6 +154,7 @@ class Controller:
                 self.echo(f"{fr.at()} fault: world {f.world.kind} {f.world.robot} ({f.id})")
             case Heal():
                 self._heal(fr, f.heals)
+                detail["heals"] = list(f.heals)
         self.injections.append(detail)
 
     def _heal(self, fr: Fleet, ids: list[str] | None = None) -> None:

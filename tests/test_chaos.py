@@ -303,3 +303,38 @@ def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path) -> None:
             up.send_signal(signal.SIGTERM)
         finish(up, 120.0)
     assert_no_fleet_process_left(fleet_dir)
+
+
+def test_a_check_named_as_earlier_versions_did_is_the_missions_own(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(
+        HEAD + '[[expect]]\nkind = "predicate"\nfunction = "chaos.checks:returns_to_one_end"\n'
+    )
+    sc, _mission = load_checked(str(path))
+    from chaos.expectations import find_check
+
+    fn = find_check(sc.expect[0].function, "box_pushing")  # type: ignore[union-attr]
+    assert fn.__module__ == "missions.box_pushing.checks"
+
+
+@pytest.mark.slow
+def test_the_missions_checks_find_their_faults_whatever_their_ids(tmp_path: Path) -> None:
+    """box_readd with other fault ids and another victim: its check finds the seize and the
+    restart by their kind and robot, not by name."""
+    text = (Path(shipped("scenario")["box_readd"])).read_text()
+    text = text.replace('"seize-right"', '"out"').replace('"back"', '"in-again"')
+    text = text.replace('robot = "r2-right"', 'robot = "r2-left"')
+    text = text.replace('task = "push-right"', 'task = "push-left"')
+    text = text.replace('robot = "r2-left"\nwithin', 'robot = "r2-right"\nwithin')
+    path = tmp_path / "readd_left.toml"
+    path.write_text(text)
+    out = tmp_path / "run"
+    code, report = chaos(str(path), "--out", str(out))
+    try:
+        assert code == 0, report
+        verdict = json.loads((out / "verdict.json").read_text())
+        check = verdict["expectations"][-1]
+        assert check["evidence"]["lost"] == "r2-left"
+        assert set(check["evidence"]["alternation_alone"]) == {"r2-right"}
+    finally:
+        assert_no_fleet_process_left(out)

@@ -1,4 +1,9 @@
-"""Checks for scenario expectations that the built-in kinds do not cover (``predicate``)."""
+"""The box pushing mission's own scenario checks (``predicate`` expectations).
+
+Each finds what it needs in the run itself: the robots are the mission's R-2s that pushed,
+and the faults are found by their kind in the scenario's injections (a check may also be
+told which fault ids to use, through the expectation's ``args``).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +13,9 @@ from typing import Any
 from alliance_net.messages import MissionEvent
 from chaos.expectations import RunData
 
+SETTLE = 40.0
+"""Sim seconds after a teammate comes back before its pushes count as settled."""
+
 
 def _alternation(ends: list[str]) -> float | None:
     if len(ends) < 4:
@@ -15,54 +23,136 @@ def _alternation(ends: list[str]) -> float | None:
     return sum(1 for a, b in itertools.pairwise(ends) if a != b) / (len(ends) - 1)
 
 
-def returns_to_one_end(d: RunData) -> tuple[bool, dict[str, Any]]:
-    """Box pushing: the survivor alternates ends while alone, and mostly keeps to one end
-    once the seized teammate is back (mean end alternation of both robots at most 0.7,
-    against 1.0 for a robot pushing both ends), unless the box reached the goal first."""
-    seized = d.fault_times.get("seize-right")
-    back = d.fault_times.get("back")
-    if seized is None or back is None:
-        return False, {"reason": "the scenario needs faults 'seize-right' and 'back'"}
-    pushes = [
+def _pushes(d: RunData) -> list[tuple[float, str, str]]:
+    return [
         (m.sim_time, m.robot, str(m.data.get("end")))
         for _e, m in d.record.messages(MissionEvent)
         if isinstance(m, MissionEvent) and m.kind == "pushed"
     ]
-    alone = _alternation([e for t, r, e in pushes if r == "r2-left" and seized < t < back])
-    settle = back + 40.0
-    after = {
-        r: _alternation([e for t, r2, e in pushes if r2 == r and t > settle])
-        for r in ("r2-left", "r2-right")
-    }
+
+
+def _first(d: RunData, kinds: tuple[str, ...], after: float = -1.0) -> dict[str, Any] | None:
+    for inj in d.injections:
+        if inj["kind"] in kinds and d.fault_times.get(inj["id"], inj["sim_time"]) > after:
+            return inj
+    return None
+
+
+def _fault(d: RunData, fault_id: str) -> dict[str, Any] | None:
+    return next((i for i in d.injections if i["id"] == fault_id), None)
+
+
+def _settled(after: dict[str, float | None], complete: bool) -> bool:
+    """Both robots mostly keep to one end (mean alternation at most 0.7, against 1.0 for a
+    robot pushing both ends), unless the box reached the goal before there was enough to
+    tell."""
     shares = [v for v in after.values() if v is not None]
+    if len(shares) >= 2:
+        return sum(shares) / len(shares) <= 0.7
+    return complete
+
+
+def returns_to_one_end(d: RunData, lost: str = "", back: str = "") -> tuple[bool, dict[str, Any]]:
+    """A survivor alternates ends while its teammate is gone, and the two mostly keep to
+    one end each once the teammate is back (mean end alternation at most 0.7).
+
+    ``lost``: the fault that takes a robot out (default: the first kill, seize or stop);
+    ``back``: the one that brings it back (default: the first restart of that robot after).
+    """
+    out = _fault(d, lost) if lost else _first(d, ("seize", "kill", "stop"))
+    if out is None:
+        return False, {"reason": "no fault takes a robot out"}
+    victim = str(out.get("robot", ""))
+    t_out = d.fault_times.get(out["id"], out["sim_time"])
+    ret = (
+        _fault(d, back)
+        if back
+        else next(
+            (
+                i
+                for i in d.injections
+                if i["kind"] == "restart"
+                and i.get("robot") == victim
+                and d.fault_times.get(i["id"], i["sim_time"]) > t_out
+            ),
+            None,
+        )
+    )
+    if ret is None:
+        return False, {"reason": f"no fault brings {victim} back"}
+    t_back = d.fault_times.get(ret["id"], ret["sim_time"])
+    pushes = _pushes(d)
+    survivors = sorted({r for _t, r, _e in pushes if r != victim})
+    alone = {
+        r: _alternation([e for t, r2, e in pushes if r2 == r and t_out < t < t_back])
+        for r in survivors
+    }
+    settle = t_back + SETTLE
+    pushers = sorted({r for _t, r, _e in pushes})
+    after = {r: _alternation([e for t, r2, e in pushes if r2 == r and t > settle]) for r in pushers}
     complete = bool(d.truths) and d.truths[-1].complete
-    shared_ok = (len(shares) == 2 and sum(shares) / 2 <= 0.7) or (len(shares) < 2 and complete)
-    ok = alone is not None and alone >= 0.75 and shared_ok
-    return ok, {"alternation_alone": alone, "alternation_after": after, "settle_from": settle}
+    # someone covered the missing end: a survivor pushed both ends, alternately
+    alone_ok = any(v is not None and v >= 0.75 for v in alone.values())
+    ok = alone_ok and _settled(after, complete)
+    return ok, {
+        "lost": victim,
+        "from": t_out,
+        "back_at": t_back,
+        "alternation_alone": alone,
+        "alternation_after": after,
+        "settle_from": settle,
+    }
 
 
-def partition_then_one_end(d: RunData) -> tuple[bool, dict[str, Any]]:
-    """Box pushing under a partition: while split, each R-2 activates both push tasks;
-    some time after the heal, they mostly keep to one end each (mean alternation <= 0.7)."""
-    split, joined = d.fault_times.get("split"), d.fault_times.get("join")
-    if split is None or joined is None:
-        return False, {"reason": "the scenario needs faults 'split' and 'join'"}
+def partition_then_one_end(
+    d: RunData, split: str = "", join: str = ""
+) -> tuple[bool, dict[str, Any]]:
+    """Under a partition each R-2 in it activates both push tasks; some time after the heal,
+    they mostly keep to one end each (mean alternation at most 0.7).
+
+    ``split``: the partition fault (default: the first transport partition); ``join``: the
+    heal that ends it (default: the first heal naming it).
+    """
+    part = (
+        _fault(d, split)
+        if split
+        else next(
+            (
+                i
+                for i in d.injections
+                if i["kind"] == "transport" and i.get("directive", {}).get("kind") == "partition"
+            ),
+            None,
+        )
+    )
+    if part is None:
+        return False, {"reason": "no partition in the run"}
+    heal = (
+        _fault(d, join)
+        if join
+        else next(
+            (i for i in d.injections if i["kind"] == "heal" and part["id"] in i.get("heals", [])),
+            None,
+        )
+    )
+    if heal is None:
+        return False, {"reason": f"no heal of {part['id']} in the run"}
+    t0 = d.fault_times.get(part["id"], part["sim_time"])
+    t1 = d.fault_times.get(heal["id"], heal["sim_time"])
+    groups = part.get("directive", {}).get("groups", [])
+    split_robots = sorted({r for g in groups for r in g if r in d.robots})
+    push_tasks = {"push-left", "push-right"}
     during = {
-        r: sorted({task for t, rr, _bs, task in d.acts if rr == r and split < t < joined})
-        for r in ("r2-left", "r2-right")
+        r: sorted({task for t, rr, _bs, task in d.acts if rr == r and t0 < t < t1})
+        for r in split_robots
     }
-    both = all(set(v) == {"push-left", "push-right"} for v in during.values())
-    pushes = [
-        (m.sim_time, m.robot, str(m.data.get("end")))
-        for _e, m in d.record.messages(MissionEvent)
-        if isinstance(m, MissionEvent) and m.kind == "pushed"
-    ]
-    settle = joined + 40.0
-    after = {
-        r: _alternation([e for t, r2, e in pushes if r2 == r and t > settle])
-        for r in ("r2-left", "r2-right")
-    }
-    shares = [v for v in after.values() if v is not None]
+    both = bool(during) and all(push_tasks <= set(v) for v in during.values())
+    settle = t1 + SETTLE
+    pushes = _pushes(d)
+    pushers = sorted({r for _t, r, _e in pushes})
+    after = {r: _alternation([e for t, r2, e in pushes if r2 == r and t > settle]) for r in pushers}
     complete = bool(d.truths) and d.truths[-1].complete
-    shared_ok = (len(shares) == 2 and sum(shares) / 2 <= 0.7) or (len(shares) < 2 and complete)
-    return both and shared_ok, {"tasks_while_split": during, "alternation_after": after}
+    return both and _settled(after, complete), {
+        "tasks_while_split": during,
+        "alternation_after": after,
+    }
