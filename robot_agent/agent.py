@@ -278,18 +278,27 @@ class Agent:
         if self.knowledge_path is not None:
             save_knowledge(self.knowledge_path, self.learner.knowledge())
 
+    def check_silence(self) -> bool:
+        """After ``silence_timeout`` wall seconds without a frame, stop the body and wait
+        (once). Returns whether it went into waiting now."""
+        if (
+            self.waiting
+            or self.clock.now() - self.last_frame_wall <= self.mission.spec.silence_timeout
+        ):
+            return False
+        log.warning("%s: the world went silent; stopping and waiting", self.robot)
+        self.waiting = True
+        self.bus.publish(
+            self.bus.keys.cmd(self.robot),
+            ActuatorCommand(robot=self.robot, seq=-1, sim_time=self.now),
+        )
+        return True
+
     def run(self) -> None:
-        timeout = self.mission.spec.silence_timeout
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
-                if not self.waiting and self.clock.now() - self.last_frame_wall > timeout:
-                    log.warning("%s: the world went silent; stopping and waiting", self.robot)
-                    self.waiting = True
-                    self.bus.publish(
-                        self.bus.keys.cmd(self.robot),
-                        ActuatorCommand(robot=self.robot, seq=-1, sim_time=self.now),
-                    )
+                self.check_silence()
         finally:
             self.save_knowledge()
 

@@ -153,3 +153,29 @@ def test_events_go_out_event_copies_times_and_count_once_and_a_late_one_is_ignor
     world.publish(keys.sense("r2-left"), frame(63, 6.3))
     agent.bus.dispatch(0.0)
     assert agent.board.last_pushed == "right"
+
+
+def test_a_silent_world_stops_the_body_after_the_timeout_on_the_agents_clock(
+    tmp_path: Path,
+) -> None:
+    from alliance_net.testing.fake_clock import FakeClock
+
+    hub, keys = MemoryHub(), Keys("agent-silence")
+    world = MemoryBus(hub, keys, Member("world", "world"))
+    clock = FakeClock(100.0)
+    bus = MemoryBus(hub, keys, Member("agent", "r2-left"), clock=clock)
+    agent = Agent(load_mission("box_pushing"), "r2-left", bus, tmp_path, clock=clock)
+    cmds: list[ActuatorCommand] = []
+    world.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, lambda _k, m, _s: cmds.append(m))
+    world.publish(keys.sense("r2-left"), frame(1, 0.1))
+    bus.dispatch(0.0)
+    world.dispatch(0.0)
+    assert [c.seq for c in cmds] == [1] and not agent.waiting
+    timeout = agent.mission.spec.silence_timeout
+    clock.advance(timeout * 0.9)
+    assert not agent.check_silence()
+    clock.advance(timeout * 0.2)
+    assert agent.check_silence()
+    assert not agent.check_silence()  # once
+    world.dispatch(0.0)
+    assert cmds[-1].seq == -1 and (cmds[-1].left, cmds[-1].right) == (0.0, 0.0)

@@ -142,3 +142,30 @@ def test_faults_compose() -> None:
     inj.apply(FaultDirective(id="dup", kind="duplicate", probability=1.0), now=0.0)
     inj.apply(FaultDirective(id="d", kind="delay", delay=0.1), now=0.0)
     assert inj.route(ACT, "r2", 0.0) == (0.1, 0.1)
+
+
+def test_a_delay_on_the_bus_follows_the_buss_own_clock() -> None:
+    """The fault layer reads time from the clock it is given: a 2 s delay holds a message
+    until that clock has moved 2 s, however long the test itself takes."""
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.keys import Keys
+    from alliance_net.messages import Activity, FaultDirective
+    from alliance_net.testing.fake_clock import FakeClock
+
+    hub, keys, clock = MemoryHub(), Keys("fake-delay"), FakeClock()
+    a = MemoryBus(hub, keys, Member("agent", "r1"), clock=clock)
+    b = MemoryBus(hub, keys, Member("agent", "r2"), clock=clock)
+    got: list[int] = []
+    b.subscribe(keys.activity("r1"), Activity, lambda _k, m, _s: got.append(m.seq))
+    a.publish(keys.chaos, FaultDirective(id="slow", kind="delay", delay=2.0, lifetime=100.0))
+    b.dispatch(0.0)
+    a.publish(keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t", seq=7))
+    b.dispatch(0.0)
+    assert got == []
+    clock.advance(1.9)
+    b.dispatch(0.0)
+    assert got == []
+    clock.advance(0.2)
+    b.dispatch(0.0)
+    assert got == [7]

@@ -83,9 +83,17 @@ def test_a_type_default_fills_every_set_and_a_sets_own_value_wins() -> None:
     ("change", "field", "expected"),
     [
         (lambda d: _r2_set(d).update(psi=-1.0), 'robot_types."R-2".behavior_sets[0].psi', "> 0"),
-        (lambda d: _r2_set(d).update(colour="red"), 'robot_types."R-2".behavior_sets[0].colour', "no such field"),
+        (
+            lambda d: _r2_set(d).update(colour="red"),
+            'robot_types."R-2".behavior_sets[0].colour',
+            "no such field",
+        ),
         (lambda d: d["robot_types"]["R-2"].pop("rho"), 'robot_types."R-2".rho', "required"),
-        (lambda d: _r2_set(d)["slow_by_type"].update(Tank=1.0), 'robot_types."R-2".behavior_sets[0].slow_by_type', "'Tank'"),
+        (
+            lambda d: _r2_set(d)["slow_by_type"].update(Tank=1.0),
+            'robot_types."R-2".behavior_sets[0].slow_by_type',
+            "'Tank'",
+        ),
     ],
 )
 def test_errors_name_the_field_as_written(change: Any, field: str, expected: str) -> None:

@@ -24,6 +24,8 @@ from alliance_net.messages import (
     WorldTruth,
 )
 from alliance_net.waiting import wait_until
+from alliance_net.worlds.spec import find_world
+from world_server.server import WorldServer
 
 
 @pytest.fixture
@@ -205,3 +207,19 @@ def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
     )
     assert out.returncode == 2
     assert f"{path}: arena.width: Expected `float` > 0.0" in out.stderr
+
+
+def test_real_time_pacing_follows_the_servers_clock() -> None:
+    """At time scale 2, one sim second takes half a second of the clock the server is
+    given (a fake one here, which moves only when the server sleeps on it)."""
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.testing.fake_clock import FakeClock
+
+    clock = FakeClock(50.0)
+    bus = MemoryBus(MemoryHub(), Keys("pace"), Member("world", "world"), clock=clock)
+    server = WorldServer(
+        find_world("box_pushing"), bus, time_scale=2.0, start_timeout=0.0, clock=clock
+    )
+    server.run(duration=1.0)
+    assert server.world.sim_time == pytest.approx(1.0, abs=0.03)
+    assert clock.now() - 50.0 == pytest.approx(0.5, abs=0.02)

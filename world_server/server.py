@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 
 from alliance_net.bus.base import Bus
+from alliance_net.clock import WALL
+from alliance_net.clock import Clock as TimeSource
 from alliance_net.messages import (
     ActuatorCommand,
     Clock,
@@ -47,7 +48,10 @@ class WorldServer:
         seed: int | None = None,
         lockstep_timeout: float = 1.0,
         start_timeout: float = 10.0,
+        clock: TimeSource = WALL,
     ) -> None:
+        self.clock = clock
+        """Wall time: real-time pacing and the lockstep and start waits."""
         if time_scale < 0:
             raise ValueError("time_scale must be >= 0 (0: as fast as the robots keep up)")
         self.world = World(spec, seed)
@@ -75,7 +79,7 @@ class WorldServer:
             self.bus.counters["cmd_key_mismatch"] += 1
             return
         if self.world.command(cmd):
-            self._commanders[cmd.robot] = time.monotonic()
+            self._commanders[cmd.robot] = self.clock.now()
 
     def _on_directive(self, _key: str, directive: WorldFault | WorldHeal, _sender: str) -> None:
         before = set(self.world.robots)
@@ -90,7 +94,7 @@ class WorldServer:
     def _note_joined(self, before: set[str]) -> None:
         """Bodies that came into the world (added, or put back by a heal): in lockstep, time
         waits for their agents' first answer as it does at the start."""
-        now = time.monotonic()
+        now = self.clock.now()
         for rid in set(self.world.robots) - before:
             self._joining[rid] = (now, now + self.start_timeout)
 
@@ -110,7 +114,7 @@ class WorldServer:
         """Before time starts: send the first frames again and again until every robot in
         the world has answered one (its agent's subscription has reached this process),
         or ``timeout`` wall seconds pass. Returns the robots that never answered."""
-        now = time.monotonic()
+        now = self.clock.now()
         for rid in self.world.robots:
             self._joining[rid] = (now - 1e-9, now + timeout)
         return self._wait_for_joining()
@@ -123,7 +127,7 @@ class WorldServer:
         if silent:
             log.warning("starting without an answer from %s", ", ".join(silent))
         next_clock = next_state = next_truth = 0.0
-        wall0 = time.monotonic()
+        wall0 = self.clock.now()
         sim0 = w.sim_time
         while not self.stop_event.is_set():
             if duration is not None and w.sim_time >= duration - 1e-9:
@@ -131,7 +135,7 @@ class WorldServer:
             self.bus.dispatch(0.0)
             if self.paused:
                 self.bus.dispatch(0.05)
-                wall0 = time.monotonic()  # real-time pacing restarts after a pause
+                wall0 = self.clock.now()  # real-time pacing restarts after a pause
                 sim0 = w.sim_time
                 continue
             w.step()
@@ -158,10 +162,11 @@ class WorldServer:
             if self.time_scale > 0:
                 target = wall0 + (w.sim_time - sim0) / self.time_scale
                 while not self.stop_event.is_set():
-                    left = target - time.monotonic()
+                    left = target - self.clock.now()
                     if left <= 0:
                         break
-                    self.bus.dispatch(min(left, 0.05))
+                    self.bus.dispatch(0.0)
+                    self.clock.sleep(min(left, 0.05))
             else:
                 for rid in self._wait_for_joining():
                     log.warning("%s joined the world but its agent never answered", rid)
@@ -177,7 +182,7 @@ class WorldServer:
         w = self.world
         silent: list[str] = []
         while self._joining and not self.stop_event.is_set():
-            now = time.monotonic()
+            now = self.clock.now()
             for rid, (joined, deadline) in list(self._joining.items()):
                 if rid not in w.robots or self._commanders.get(rid, -math.inf) > joined:
                     del self._joining[rid]
@@ -194,9 +199,9 @@ class WorldServer:
         return silent
 
     def _wait_for_robots(self) -> None:
-        deadline = time.monotonic() + self.lockstep_timeout
+        deadline = self.clock.now() + self.lockstep_timeout
         while not self.stop_event.is_set():
-            now = time.monotonic()
+            now = self.clock.now()
             waiting = [
                 r
                 for r, seq in self._last_frame.items()

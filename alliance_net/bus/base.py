@@ -18,13 +18,13 @@ import itertools
 import logging
 import queue
 import threading
-import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from alliance_net.clock import WALL, Clock
 from alliance_net.codec import Decoder, encode
 from alliance_net.faults import FaultInjector
 from alliance_net.keys import Keys, check_chunk
@@ -89,7 +89,11 @@ _Item = tuple[Any, ...]
 class Bus(ABC):
     """Typed publish/subscribe and membership for one member of one fleet."""
 
-    def __init__(self, keys: Keys, member: Member, *, faults: bool = True) -> None:
+    def __init__(
+        self, keys: Keys, member: Member, *, faults: bool = True, clock: Clock = WALL
+    ) -> None:
+        self.clock = clock
+        """Wall time for the fault layer (delays, expiries) and the stats' period."""
         self.keys = keys
         self.member = member
         self.counters: Counter[str] = Counter()
@@ -108,7 +112,7 @@ class Bus(ABC):
         self._closed = False
         self._lock = threading.Lock()
         self._sender = member.id.encode()
-        self._last_stats = time.monotonic()
+        self._last_stats = self.clock.now()
         if self.injector is not None:
             self.subscribe(keys.chaos, TransportDirective, self._on_directive)
 
@@ -233,12 +237,12 @@ class Bus(ABC):
         first item (None: wait until something comes). Returns the number handled."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
-        if time.monotonic() - self._last_stats >= STATS_EVERY:
+        if self.clock.now() - self._last_stats >= STATS_EVERY:
             self.publish_stats()
         handled = self._release_delayed()
         wait = timeout
         if self._delayed:
-            due = self._delayed[0][0] - time.monotonic()
+            due = self._delayed[0][0] - self.clock.now()
             wait = max(0.0, due) if wait is None else min(wait, max(0.0, due))
         if handled:
             wait = 0.0
@@ -256,7 +260,7 @@ class Bus(ABC):
 
     def _release_delayed(self) -> int:
         handled = 0
-        now = time.monotonic()
+        now = self.clock.now()
         while self._delayed and self._delayed[0][0] <= now:
             _, _, item = heapq.heappop(self._delayed)
             handled += self._deliver(item)
@@ -273,12 +277,12 @@ class Bus(ABC):
             rel = self.keys.relative(key)
         except ValueError:
             rel = key
-        delays = injector.route(rel, sender, time.monotonic())
+        delays = injector.route(rel, sender, self.clock.now())
         if not delays:
             self.counters["lost_to_faults"] += 1
             return 0
         handled = 0
-        now = time.monotonic()
+        now = self.clock.now()
         for d in delays:
             if d <= 0.0:
                 handled += self._deliver(item)
@@ -331,7 +335,7 @@ class Bus(ABC):
 
     def publish_stats(self, final: bool = False) -> None:
         """Publish this member's counters on ``stats/<role>/<id>`` (for the record)."""
-        self._last_stats = time.monotonic()
+        self._last_stats = self.clock.now()
         self.publish(self.keys.stats(self.member.role, self.member.id), self.stats(final))
 
     # -- faults -------------------------------------------------------------------------
@@ -343,7 +347,7 @@ class Bus(ABC):
         assert injector is not None
         match directive:
             case FaultDirective():
-                if injector.apply(directive, time.monotonic()):
+                if injector.apply(directive, self.clock.now()):
                     log.info(
                         "%s: transport fault %s (%s) in force",
                         self.member.id,

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Callable
 
 from alliance_net.bus.base import Bus, Member
+from alliance_net.clock import WALL, Clock
 from alliance_net.keys import Keys, key_matches
 
 
@@ -78,10 +79,18 @@ class MemoryHub:
 
 
 class MemoryBus(Bus):
-    def __init__(self, hub: MemoryHub, keys: Keys, member: Member, *, faults: bool = True) -> None:
+    def __init__(
+        self,
+        hub: MemoryHub,
+        keys: Keys,
+        member: Member,
+        *,
+        faults: bool = True,
+        clock: Clock = WALL,
+    ) -> None:
         self._hub = hub
         self._handles: list[int] = []
-        super().__init__(keys, member, faults=faults)
+        super().__init__(keys, member, faults=faults, clock=clock)
 
     def _put(self, key: str, payload: bytes, sender: bytes) -> None:
         self._hub.put(key, payload, sender)

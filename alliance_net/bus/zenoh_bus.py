@@ -16,6 +16,7 @@ import zenoh
 
 from alliance_net.bus.base import Bus, BusClosed, Member
 from alliance_net.bus.config import BusConfig
+from alliance_net.clock import WALL, Clock
 from alliance_net.keys import Keys
 
 
@@ -27,13 +28,19 @@ def open_session(config: BusConfig) -> zenoh.Session:
 
 
 class ZenohBus(Bus):
-    def __init__(self, keys: Keys, member: Member, config: BusConfig | None = None) -> None:
+    def __init__(
+        self,
+        keys: Keys,
+        member: Member,
+        config: BusConfig | None = None,
+        clock: Clock = WALL,
+    ) -> None:
         self.config = config or BusConfig()
         self._pid = os.getpid()
         self._session = open_session(self.config)
         self._publishers: dict[str, Any] = {}
         self._handles: list[Any] = []
-        super().__init__(keys, member, faults=self.config.faults)
+        super().__init__(keys, member, faults=self.config.faults, clock=clock)
 
     @property
     def session(self) -> zenoh.Session:
