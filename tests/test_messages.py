@@ -26,9 +26,11 @@ from alliance_net.messages import (
     ProcessControl,
     Scope,
     SensorFrame,
+    TransportSpec,
     WorldControl,
     WorldEvent,
     WorldFault,
+    WorldFaultSpec,
     WorldHeal,
     WorldState,
     WorldTruth,
@@ -191,3 +193,25 @@ def test_fuzzed_payloads_never_raise(pattern: str, carried: object) -> None:
             accepted += 1
     assert decoder.dropped_total + accepted == n
     assert decoder.dropped_total > n // 2  # most mutations are caught, none raised
+
+
+@pytest.mark.parametrize(
+    ("spec", "wire"), [(TransportSpec, FaultDirective), (WorldFaultSpec, WorldFault)]
+)
+def test_a_scenarios_fault_and_its_wire_message_share_one_set_of_limits(
+    spec: type[msgspec.Struct], wire: type[msgspec.Struct]
+) -> None:
+    """Every field a scenario writes has the very type (with its limits) of the wire
+    message built from it, so what a scenario validates, every receiver accepts."""
+    wire_fields = {f.name: f for f in msgspec.structs.fields(wire)}
+    for f in msgspec.structs.fields(spec):
+        assert f.name in wire_fields, f.name
+        assert f.type == wire_fields[f.name].type, f.name
+        assert f.default == wire_fields[f.name].default, f.name
+
+
+def test_a_directive_built_from_a_spec_carries_it_whole() -> None:
+    spec = TransportSpec(kind="delay", delay=0.1, jitter=0.05, scope=Scope(keys="robot/**"))
+    d = FaultDirective.of("slow", spec, seed=3, issued=1.0, lifetime=5.0)
+    assert d.spec() == spec and (d.id, d.seed, d.lifetime) == ("slow", 3, 5.0)
+    assert Decoder(FaultDirective).decode(encode(d)) == d
