@@ -17,10 +17,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
+from alliance_net.launcher import read_meta
 from alliance_net.messages import WorldFault, WorldTruth
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
@@ -42,8 +45,8 @@ class AttachedFleet:
     ) -> None:
         meta_path = directory / "fleet.json"
         try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+            meta = read_meta(directory)
+        except (OSError, msgspec.DecodeError) as exc:
             raise ValueError(f"{meta_path}: cannot read the fleet's description ({exc})") from None
         if meta.get("state") != "running":
             raise ValueError(f"{meta_path}: the fleet is not running (state {meta.get('state')!r})")
@@ -63,6 +66,7 @@ class AttachedFleet:
             keys, Member("chaos", f"chaos-{os.getpid()}"), BusConfig(connect=tuple(meta["connect"]))
         )
         self.robots = mission.robots
+        self.seed = int(meta.get("seed", 0))
         pkg = package_of(mission.name)
         self.state = state = FleetWatch(pkg.status_keys if pkg is not None else ())
         state.follow(bus)
@@ -85,6 +89,14 @@ class AttachedFleet:
         seen = self.state.truth
         if seen is not None:  # the record is the fleet's: let it catch up with what we saw
             wait_until(lambda: _recorded_until(self.out) >= seen.sim_time, RECORD_WAIT)
+
+    @property
+    def holds(self) -> bool:
+        return False  # the fleet's own launcher drives its world, if anything does
+
+    @property
+    def interrupted(self) -> bool:
+        return self.stop.is_set()
 
     @property
     def sim_time(self) -> float:

@@ -45,6 +45,12 @@ def world(
     start_timeout: float = typer.Option(
         10.0, help="wall seconds to wait for every robot's agent to answer before time starts"
     ),
+    hold: bool = typer.Option(
+        False, help="lockstep: hold at sim 0 until a controller sets a hold time (world/control)"
+    ),
+    peer_barrier: bool = typer.Option(
+        True, help="lockstep: wait for the robots' messages to each other too, not only answers"
+    ),
 ) -> None:
     """Run the world server process of a fleet."""
     import logging
@@ -66,7 +72,13 @@ def world(
     bus = ZenohBus(Keys(fleet), Member("world", "world"), config)
     try:
         server = WorldServer(
-            spec, bus, time_scale=time_scale, seed=seed, start_timeout=start_timeout
+            spec,
+            bus,
+            time_scale=time_scale,
+            seed=seed,
+            start_timeout=start_timeout,
+            peer_barrier=peer_barrier,
+            hold_at=0.0 if hold else None,
         )
         server.install_signal_handlers()
         server.run(duration)
@@ -88,6 +100,7 @@ def agent(
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     knowledge: Path | None = typer.Option(None, help="directory of learned L-ALLIANCE knowledge"),
+    seed: int = typer.Option(0, help="the run's seed (each behavior set draws its own stream)"),
 ) -> None:
     """Run one robot's agent process."""
     import logging
@@ -108,7 +121,7 @@ def agent(
     config = _bus_config(listen, connect, lease_ms)
     bus = ZenohBus(Keys(fleet), Member("agent", robot), config)
     try:
-        a = Agent(m, robot, bus, knowledge)
+        a = Agent(m, robot, bus, knowledge, seed=seed)
         a.install_signal_handlers()
         a.run()
     finally:
@@ -208,8 +221,20 @@ def chaos(
         None, help="a running fleet's run directory (from alliance up) to act on instead"
     ),
     list_: bool = typer.Option(False, "--list", help="list the shipped scenarios and exit"),
+    seed: int | None = typer.Option(
+        None, help="the run's one seed (default: the scenario's, else the world file's)"
+    ),
+    restart_recorder: bool = typer.Option(
+        False, help="start the recorder again if it dies (else the run stops, exit status 4)"
+    ),
+    peer_barrier: bool = typer.Option(
+        True, hidden=True, help="lockstep barrier on the robots' messages (off: to measure it)"
+    ),
 ) -> None:
-    """Run a fault-injection scenario against a fleet and judge it (exit 0: all hold)."""
+    """Run a fault-injection scenario against a fleet and judge it.
+
+    Exit status: 0 every expectation holds, 1 one does not, 2 a bad input, 3 interrupted
+    (SIGINT, SIGTERM), 4 the recorder died."""
     from alliance_net.errors import ConfigError
 
     if list_:
@@ -225,17 +250,21 @@ def chaos(
     try:
         if scenario is None:
             scenario = default_package().default_scenario
-        sc, m = load_checked(scenario)
+        sc, m = load_checked(scenario, seed)
         check_names(load_mission(sc.mission))
         fleet: Fleet
         if attach is not None:
             fleet = AttachedFleet(attach, m, typer.echo)
         else:
-            fleet = runs.started_fleet(runs.plan_for(sc, out), m, typer.echo)
-        verdict = runs.execute(sc, fleet, typer.echo, m)
+            plan = runs.plan_for(
+                sc, out, peer_barrier=peer_barrier, restart_recorder=restart_recorder
+            )
+            fleet = runs.started_fleet(plan, m, typer.echo)
+        rerun = f"alliance chaos {scenario} --seed {{seed}}"
+        verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
-    raise typer.Exit(0 if verdict.passed else 1)
+    raise typer.Exit(verdict.exit_status)
 
 
 def _list_scenarios() -> None:
@@ -268,6 +297,39 @@ def missions() -> None:
             typer.echo(f"  scenarios: {scenarios}")
     except ConfigError as exc:
         _fail(exc)
+
+
+@app.command()
+def diff(
+    run_a: Path = typer.Argument(..., help="a run directory (or its verdict.json)"),
+    run_b: Path = typer.Argument(..., help="another run directory (or its verdict.json)"),
+) -> None:
+    """Say where two runs' decisions first differ (exit 0: the same digest, 1: they differ)."""
+    from chaos.digest import decision_digest, first_difference
+
+    def digest(p: Path) -> dict[str, object]:
+        from alliance_net.record import Record
+
+        d = p.parent if p.name == "verdict.json" else p
+        verdict = d / "verdict.json"
+        if verdict.exists():
+            import json
+
+            data = json.loads(verdict.read_text()).get("digest")
+            if isinstance(data, dict) and data:
+                return data
+        return decision_digest(Record(d))
+
+    try:
+        a, b = digest(run_a), digest(run_b)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    where = first_difference(a, b)
+    if where is None:
+        typer.echo(f"the same decisions: digest {str(a.get('sha256'))[:16]}")
+        return
+    typer.echo(where)
+    raise typer.Exit(1)
 
 
 @app.command()

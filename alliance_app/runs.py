@@ -22,9 +22,10 @@ def execute(
     mission: Mission,
     *,
     show_verdict: bool = True,
+    rerun: str = "",
 ) -> Verdict:
     """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report."""
-    verdict = Controller(scenario, fleet, echo, mission.name).run()
+    verdict = Controller(scenario, fleet, echo, mission.name, rerun).run()
     out = fleet.out
     summary = summarize(out, fleet.faults)
     (out / "summary.txt").write_text(summary)
@@ -34,12 +35,25 @@ def execute(
         echo(f"malformed messages dropped: {bad}")
     if show_verdict:
         echo(format_verdict(scenario.name, verdict.outcomes))
+        if verdict.interrupted:
+            echo(f"interrupted ({verdict.stopped}): the verdict covers the run until then")
+        if verdict.recorder_died:
+            echo(f"{verdict.stopped}: the record ends there")
+        echo(f"seed {verdict.seed}; digest {verdict.digest.get('sha256', '')[:16]}")
+        if verdict.rerun:
+            echo(f"rerun: {verdict.rerun}")
         echo(f"verdict: {out / 'verdict.json'}")
     echo(f"report: {draw(out)}")
     return verdict
 
 
-def plan_for(scenario: Scenario, out: Path | None) -> Plan:
+def plan_for(
+    scenario: Scenario,
+    out: Path | None,
+    *,
+    peer_barrier: bool = True,
+    restart_recorder: bool = False,
+) -> Plan:
     """The fleet a scenario runs on when the command line starts it."""
     return Plan(
         mission=scenario.mission,
@@ -48,6 +62,8 @@ def plan_for(scenario: Scenario, out: Path | None) -> Plan:
         duration=scenario.duration,
         out=out,
         knowledge=out / "knowledge" if out is not None else Path("knowledge"),
+        peer_barrier=peer_barrier,
+        restart_recorder=restart_recorder,
     )
 
 

@@ -55,6 +55,21 @@ class Plan:
     """Kill the agent and take its body out of the arena (the paper's "seizing")."""
     restart: list[tuple[str, float]] = field(default_factory=list)
     start_timeout: float = 60.0
+    restart_recorder: bool = False
+    """Start the recorder again when it dies (the record goes on in the same file)."""
+    peer_barrier: bool = True
+    """Lockstep: the world waits for the robots' messages to each other, not only their
+    answers (off only to measure what that costs)."""
+
+    @property
+    def holds(self) -> bool:
+        """Whether the world is driven by holds (lockstep: the controller sets each one)."""
+        return self.time_scale == 0
+
+    def run_seed(self, mission: Mission) -> int:
+        """The one seed of the run: the plan's (the scenario's or ``--seed``), else the
+        world file's."""
+        return self.seed if self.seed is not None else mission.world.seed
 
 
 def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
@@ -92,9 +107,10 @@ class FleetRun:
             self.check_robot(robot)
         self.endpoint = free_tcp_endpoint()
         self.keys = keys = Keys(self.name)
-        self.bus = bus = ZenohBus(
-            keys, Member("launcher", "launcher"), BusConfig(listen=(self.endpoint,))
+        self.bus = bus = ZenohBus(  # an observer: no transport fault touches what it hears
+            keys, Member("launcher", "launcher"), BusConfig(listen=(self.endpoint,), faults=False)
         )
+        self.seed = plan.run_seed(mission)
         self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
         self.stop = StopFlag()
         pkg = package_of(mission.name)
@@ -102,21 +118,38 @@ class FleetRun:
         state.follow(bus)
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
-        self.extra_meta: dict[str, Any] = {"mission": mission.spec.name}
+        self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
         common = ["--fleet", self.name, "--connect", self.endpoint]
         self.common = common
         self.agent_argv = {
             r: self.fleet.argv(
-                "agent", plan.mission, "--robot", r, *common, "--knowledge", str(plan.knowledge)
+                "agent",
+                plan.mission,
+                "--robot",
+                r,
+                *common,
+                "--knowledge",
+                str(plan.knowledge),
+                "--seed",
+                str(self.seed),
             )
             for r in mission.robots
         }
+        self._recorder_argv = self.fleet.argv("record", *common, "--out", str(self.out))
         self._seized: set[str] = set()
         self._restore: Callable[[], None] = lambda: None
 
     @property
     def robots(self) -> list[str]:
         return self.mission.robots
+
+    @property
+    def holds(self) -> bool:
+        return self.plan.holds
+
+    @property
+    def interrupted(self) -> bool:
+        return self.stop.is_set()
 
     def check_robot(self, robot: str) -> None:
         if robot not in self.mission.robots:
@@ -130,6 +163,7 @@ class FleetRun:
 
     def __exit__(self, *exc: object) -> None:
         self.bus.publish_stats(final=True)  # while the recorder still runs
+        self.fleet.write_meta({"state": "stopping", **self.extra_meta})
         self.fleet.stop_all()
         self.bus.close()
         self._restore()
@@ -149,11 +183,7 @@ class FleetRun:
         fleet, mission, plan = self.fleet, self.mission, self.plan
         self.echo(f"fleet {self.name}: mission {mission.spec.name}, record in {self.out}")
         try:
-            fleet.start(
-                "recorder",
-                "recorder",
-                fleet.argv("record", *self.common, "--out", str(self.out)),
-            )
+            fleet.start("recorder", "recorder", self._recorder_argv)
             self.wait_alive([("recorder", "recorder")])
             for r in mission.starting_robots:
                 fleet.start("agent", r, self.agent_argv[r])
@@ -165,8 +195,11 @@ class FleetRun:
                 "--time-scale",
                 str(plan.time_scale),
             ]
-            if plan.seed is not None:
-                world_argv += ["--seed", str(plan.seed)]
+            world_argv += ["--seed", str(self.seed)]
+            if plan.holds:
+                world_argv.append("--hold")
+            if not plan.peer_barrier:
+                world_argv.append("--no-peer-barrier")
             fleet.start("world", "world", fleet.argv(*world_argv))
             self.wait_alive([("world", "world")])
         except _Stopped:
@@ -184,13 +217,25 @@ class FleetRun:
         self.faults.append({"sim_time": self.sim_time, "wall": time.time(), "kind": kind, **detail})
         self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
 
+    def _control(self, **what: tuple[str, ...]) -> None:
+        """Tell the world which agents were stopped (``gone``), thawed (``back``) or started
+        (``started``) on purpose, so that the lockstep barrier stops or starts waiting for
+        them at this very step."""
+        self.bus.publish(self.keys.world_control, WorldControl(**what))  # type: ignore[arg-type]
+
+    def _running(self, robot: str) -> bool:
+        c = self.fleet.child("agent", robot)
+        return c is not None and c.alive()
+
     def kill(self, robot: str) -> None:
         self.fleet.signal("agent", robot, signal.SIGKILL)
+        self._control(gone=(robot,))
         self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
         self.record_fault("kill", robot=robot)
 
     def seize(self, robot: str) -> None:
         self.fleet.signal("agent", robot, signal.SIGKILL)
+        self._control(gone=(robot,))
         self.bus.publish(
             self.keys.chaos_world, WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
         )
@@ -201,12 +246,19 @@ class FleetRun:
     def restart(self, robot: str) -> None:
         # pause the world while the agent boots, so it misses no sim time
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        if self._running(robot):  # never two agents for one body
+            self.fleet.signal("agent", robot, signal.SIGCONT)
+            self.fleet.signal("agent", robot, signal.SIGKILL)
+            self._control(gone=(robot,))
+            self.echo(f"{self.at()} restart of {robot}, whose agent still ran: killed it first")
+            self.record_fault("kill", robot=robot, reason="restart of a running agent")
         if robot in self._seized:  # its body comes back too
             self.bus.publish(self.keys.chaos_world, WorldHeal(ids=(f"seize-{robot}",)))
             self._seized.discard(robot)
         self.fleet.start("agent", robot, self.agent_argv[robot])
         try:
             self.wait_alive([("agent", robot)])
+            self._control(started=(robot,))
         finally:
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
         self.echo(f"{self.at()} agent {robot} restarted")
@@ -219,7 +271,13 @@ class FleetRun:
         # pause first: the world would otherwise run on while the launcher works
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
         pose = self.state.bodies.get(old)
+        self.fleet.signal("agent", old, signal.SIGCONT)  # a frozen one dies as well
         self.fleet.signal("agent", old, signal.SIGKILL)
+        self._control(gone=(old,))
+        if self._running(new):  # the spare's agent must not run twice
+            self.fleet.signal("agent", new, signal.SIGCONT)
+            self.fleet.signal("agent", new, signal.SIGKILL)
+            self.echo(f"{self.at()} replace by {new}, whose agent still ran: killed it first")
         self.bus.publish(
             self.keys.chaos_world, WorldFault(id=f"seize-{old}", kind="remove_body", robot=old)
         )
@@ -235,6 +293,7 @@ class FleetRun:
         self.fleet.start("agent", new, self.agent_argv[new])
         try:
             self.wait_alive([("agent", new)])
+            self._control(started=(new,))
         finally:
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
         self.echo(f"{self.at()} fault: {old} replaced by {new}")
@@ -242,6 +301,11 @@ class FleetRun:
 
     def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
         done = self.fleet.signal(role, member, sig)
+        if done and role == "agent":
+            if sig in (signal.SIGSTOP, signal.SIGTERM, signal.SIGKILL):
+                self._control(gone=(member,))
+            elif sig == signal.SIGCONT:
+                self._control(back=(member,))
         self.echo(
             f"{self.at()} fault: {sig.name} to {role} {member}" + ("" if done else " (not running)")
         )
@@ -255,10 +319,26 @@ class FleetRun:
         self.bus.dispatch(timeout)
         if self.stop.is_set():
             return f"stopping on {self.stop.reason}"
-        dead = [c for c in self.fleet.children if c.role in ("world", "recorder") and not c.alive()]
-        if dead:
-            return f"{dead[0].role} exited with code {dead[0].proc.returncode}; stopping"
+        recorder = self.fleet.child("recorder", "recorder")
+        if recorder is not None and not recorder.alive() and self.plan.restart_recorder:
+            self._restart_recorder(recorder.proc.returncode)
+        for role in ("world", "recorder"):
+            c = self.fleet.child(role, role)
+            if c is not None and not c.alive():
+                return f"{role} exited with code {c.proc.returncode}; stopping"
         return None
+
+    def _restart_recorder(self, code: int | None) -> None:
+        """The recorder died: start it again, the world paused meanwhile; it appends to the
+        same record, so nothing written before is lost (what went by while it was down is)."""
+        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        try:
+            self.fleet.start("recorder", "recorder", self._recorder_argv)
+            self.wait_alive([("recorder", "recorder")])
+        finally:
+            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self.echo(f"{self.at()} the recorder exited with code {code}; started it again")
+        self.record_fault("recorder_restart", robot="", code=code)
 
 
 def up_scenario(plan: Plan, mission: Mission) -> Scenario:

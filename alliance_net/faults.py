@@ -16,17 +16,28 @@ says how many copies to deliver and after what delay (none: the message is lost)
 A directive lives ``lifetime`` seconds from its last receipt (the controller renews it by
 sending it again), so a fault whose controller died heals by itself. Applying the same
 directive twice changes nothing but its expiry; healing is idempotent; everything is
-counted. Randomness comes from a generator seeded by the directive's seed, the receiving
-member and the directive id, so a run with the same seed and arrival order replays.
+counted.
+
+Replay. A message stamped by its sender (an :class:`Origin`: sender, the sender's message
+number, the sim time it was sent at) gets decisions that are a function of the directive's
+seed, the receiver, the sender and that number alone, whatever the order in which
+messages from several senders happen to arrive; a bursty drop keeps its state per link
+(sender and key), whose messages arrive in order. Delays of such a message count from its
+sending sim time when the directive's time is sim seconds (``time = "sim"``, or ``"auto"``
+in a lockstep world), so a delayed message is due at a sim time fixed by the scenario.
+An unstamped message falls back to a generator seeded by the directive's seed, the
+receiver and the directive id.
 """
 
 from __future__ import annotations
 
+import hashlib
 import random
 import zlib
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from alliance_net.keys import key_matches
 from alliance_net.messages import FaultDirective
@@ -35,12 +46,30 @@ EXEMPT = "chaos/**"
 """Keys no fault ever touches: the directives themselves, so a heal always gets through."""
 
 
+class Origin(NamedTuple):
+    """Who sent a message, its number among that sender's messages, and when (sim time)."""
+
+    sender: str
+    seq: int
+    sim_time: float
+
+
+class Copy(NamedTuple):
+    """One copy of a received message to deliver: after ``delay`` wall seconds, or, when
+    ``due_sim`` is set, once the receiver's sim time reaches it."""
+
+    delay: float
+    due_sim: float | None = None
+
+
 @dataclass
 class _Active:
     directive: FaultDirective
     expires: float
     rng: random.Random
-    losing: bool = False  # burst state of a drop directive
+    losing: bool = False  # burst state of a drop directive (unstamped messages)
+    links: dict[tuple[str, str], bool] = field(default_factory=dict)
+    """Burst state per (sender, key) for stamped messages."""
     groups: dict[str, int] = field(default_factory=dict)
 
 
@@ -91,17 +120,32 @@ class FaultInjector:
         return gone
 
     def route(self, key: str, sender: str, now: float) -> tuple[float, ...]:
-        """Delays (s) of the copies of one received message; empty means it is lost.
+        """Delays (wall s) of the copies of one unstamped message; empty: it is lost."""
+        return tuple(c.delay for c in self.plan(key, sender, now))
 
-        ``key`` is relative to the fleet prefix; ``sender`` the member id that sent it.
+    def plan(
+        self,
+        key: str,
+        sender: str,
+        now: float,
+        origin: Origin | None = None,
+        lockstep: bool = False,
+        exempt: tuple[str, ...] = (),
+    ) -> tuple[Copy, ...]:
+        """The copies of one received message to deliver; empty means it is lost.
+
+        ``key`` is relative to the fleet prefix; ``sender`` the member id that sent it;
+        ``now`` the receiver's wall time (for expiry); ``origin`` the sender's stamp.
+        ``exempt``: more key patterns no fault touches here.
         """
         if not self._active:
-            return (0.0,)
+            return (Copy(0.0),)
         if any(now >= a.expires for a in self._active.values()):
             self.expire(now)
-        if key_matches(EXEMPT, key):
-            return (0.0,)
+        if key_matches(EXEMPT, key) or any(key_matches(p, key) for p in exempt):
+            return (Copy(0.0),)
         copies = [0.0]
+        sim = False
         for a in self._active.values():
             d = a.directive
             scope = d.scope
@@ -111,16 +155,37 @@ class FaultInjector:
                 continue
             if not key_matches(scope.keys, key):
                 continue
-            copies = self._one(a, sender, copies)
+            if origin is not None and origin.sim_time < d.from_sim:
+                continue  # sent before the fault began
+            draw = self._draws(a, key, sender, origin)
+            copies = self._one(a, sender, copies, draw)
             if not copies:
                 return ()
+            if d.kind in ("delay", "reorder") and origin is not None:
+                sim = sim or d.time == "sim" or (d.time == "auto" and lockstep)
         if copies == [0.0]:
             self.counters["passed"] += 1
-        return tuple(copies)
+        if sim and origin is not None:
+            return tuple(Copy(0.0, origin.sim_time + c) for c in copies)
+        return tuple(Copy(c) for c in copies)
 
-    def _one(self, a: _Active, sender: str, copies: list[float]) -> list[float]:
+    def _draws(self, a: _Active, key: str, sender: str, origin: Origin | None) -> _Draws:
+        if origin is None:
+            return _Draws(a.rng.random, None)
+        base = f"{a.directive.seed}/{a.directive.id}/{self.me}/{origin.sender}/{origin.seq}"
+        n = 0
+
+        def draw() -> float:
+            nonlocal n
+            n += 1
+            h = hashlib.blake2b(f"{base}/{n}".encode(), digest_size=8).digest()
+            return int.from_bytes(h, "big") / 2.0**64
+
+        return _Draws(draw, (origin.sender, key))
+
+    def _one(self, a: _Active, sender: str, copies: list[float], draws: _Draws) -> list[float]:
         d = a.directive
-        rng = a.rng
+        rng = draws
         kind = d.kind
         if kind == "partition":
             mine, theirs = a.groups.get(self.me), a.groups.get(sender)
@@ -134,8 +199,14 @@ class FaultInjector:
                 # Gilbert chain: P(loss | last lost) = burst; P(loss | last passed) = q,
                 # with q chosen so that the long-run loss rate is p.
                 q = min(1.0, p * (1.0 - burst) / (1.0 - p)) if p < 1.0 else 1.0
-                a.losing = rng.random() < (burst if a.losing else q)
-                lost = a.losing
+                link = draws.link
+                losing = a.losing if link is None else a.links.get(link, False)
+                losing = rng.random() < (burst if losing else q)
+                if link is None:
+                    a.losing = losing
+                else:
+                    a.links[link] = losing
+                lost = losing
             else:
                 lost = rng.random() < p
             if lost:
@@ -155,3 +226,17 @@ class FaultInjector:
             self.counters["duplicated"] += 1
             return [*copies, *copies]
         return copies
+
+
+class _Draws:
+    """The random numbers of one message's decisions, and the link whose burst state a drop
+    follows (None: the directive's one state, for unstamped messages)."""
+
+    __slots__ = ("link", "random")
+
+    def __init__(self, draw: Callable[[], float], link: tuple[str, str] | None) -> None:
+        self.random = draw
+        self.link = link
+
+    def uniform(self, a: float, b: float) -> float:
+        return a + (b - a) * self.random()

@@ -57,6 +57,9 @@ class Keys:
     def trace(self, robot: str) -> str:
         return self.key(f"robot/{check_chunk(robot, 'robot id')}/trace")
 
+    def heard(self, robot: str) -> str:
+        return self.key(f"robot/{check_chunk(robot, 'robot id')}/heard")
+
     def cmd(self, robot: str) -> str:
         return self.key(f"robot/{check_chunk(robot, 'robot id')}/cmd")
 

@@ -2,7 +2,8 @@
 
 Every child is a fresh interpreter (never a fork of a process that holds a Zenoh
 session), in its own process group, with its output in ``DIR/logs``. On Linux each child
-also asks the kernel for SIGTERM when the launcher dies, so even a launcher killed with
+also asks the kernel for a signal when the launcher dies (SIGKILL for agents, which may be
+frozen; SIGTERM for the others), so even a launcher killed with
 SIGKILL leaves no orphan behind. :meth:`Fleet.stop_all` ends only the processes this
 fleet started, by their process ids: SIGTERM, a grace period, then SIGKILL.
 """
@@ -25,10 +26,12 @@ import msgspec
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:  # runs in the child between fork and exec
+def _die_with_parent(sig: int = signal.SIGTERM) -> None:  # in the child, before exec
+    """Ask the kernel for ``sig`` when the launcher dies. Agents get SIGKILL: an agent the
+    chaos controller froze (SIGSTOP) would hold a SIGTERM pending for ever, an orphan."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        libc.prctl(PR_SET_PDEATHSIG, sig)
     except OSError:  # not Linux: the launcher's own cleanup is all there is
         pass
 
@@ -65,6 +68,10 @@ class Processes:
         self.connect = list(connect)
         self.command = list(command)
         self.children: list[Child] = []
+        self.state = "starting"
+        """What fleet.json says of the fleet: starting, running, stopping, stopped."""
+        self.extra: dict[str, Any] = {}
+        """More for fleet.json, kept across writes."""
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
     def argv(self, *args: str) -> list[str]:
@@ -72,13 +79,20 @@ class Processes:
 
     def start(self, role: str, member: str, argv: list[str]) -> Child:
         log = open(self.out / "logs" / f"{role}-{member}.log", "ab")  # noqa: SIM115
+        # the same hash order in every process and every run (sets of strings iterate in
+        # hash order): one seed replays a run
+        env = {**os.environ, "PYTHONHASHSEED": "0"}
+        death = signal.SIGKILL if role == "agent" else signal.SIGTERM
         proc = subprocess.Popen(
             argv,
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            env=env,
+            preexec_fn=(lambda: _die_with_parent(death))
+            if sys.platform.startswith("linux")
+            else None,
         )
         child = Child(role, member, argv, proc, log)
         self.children.append(child)
@@ -129,11 +143,15 @@ class Processes:
         for c in self.children:
             if not c.log.closed:
                 c.log.close()
+        self.state = "stopped"
         self.write_meta()
 
     def meta(self) -> dict[str, Any]:
         return {
+            **self.extra,
             "fleet": self.name,
+            "state": self.state,
+            "launcher_pid": os.getpid(),
             "prefix": f"alliance/{self.name}",
             "connect": self.connect,
             "processes": [
@@ -150,10 +168,37 @@ class Processes:
         }
 
     def write_meta(self, extra: dict[str, Any] | None = None) -> None:
-        data = self.meta()
+        """Write fleet.json (atomically); ``extra`` is kept for every later write."""
         if extra:
-            data.update(extra)
+            self.extra.update({k: v for k, v in extra.items() if k != "state"})
+            if "state" in extra:
+                self.state = str(extra["state"])
+        data = self.meta()
         path = self.out / "fleet.json"
         tmp = path.with_suffix(".tmp")
         tmp.write_bytes(msgspec.json.format(msgspec.json.encode(data), indent=2))
         os.replace(tmp, path)
+
+
+def read_meta(directory: Path) -> dict[str, Any]:
+    """A fleet's fleet.json, with its state as it truly is: a fleet whose launcher is no
+    longer running is ``dead``, whatever the file last said."""
+    path = Path(directory) / "fleet.json"
+    data: dict[str, Any] = msgspec.json.decode(path.read_bytes())
+    if data.get("state") not in ("stopped", None) and not _running(data.get("launcher_pid")):
+        data["state"] = "dead"
+    return data
+
+
+def _running(pid: object) -> bool:
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        try:
+            os.kill(pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return False
+        return True

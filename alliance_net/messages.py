@@ -65,6 +65,12 @@ class SensorFrame(Message, tag="sense", frozen=True, kw_only=True):
     sim_time: Time = 0.0
     pose: Pose | None = None
     """Position from the positioning system (with its noise); None if it has none."""
+    lockstep: bool = False
+    """The world runs in lockstep: peer messages sent before this step have all reached
+    (or been dropped for) this robot, and fault delays are sim seconds."""
+    alive: tuple[str, ...] | None = None
+    """Lockstep: the robots the world counts as live at this step (the step at which a
+    teammate is seen gone depends on the scenario, not on the operating system)."""
     ir: tuple[float, ...] = ()
     """IR ranges in metres, one per ray, in the body type's order; inf means nothing seen."""
     bump: tuple[bool, ...] = ()
@@ -86,6 +92,24 @@ class ActuatorCommand(Message, tag="cmd", frozen=True, kw_only=True):
     right: float = 0.0
     gripper: Literal["open", "close", "hold"] = "hold"
     lift: float = 0.0
+    task: str = ""
+    """The task active when the robot answered (the world reports it at a hold)."""
+    sent: int = 0
+    """Peer messages (activity, events) this robot had sent when it answered."""
+    heard: dict[str, int] = msgspec.field(default_factory=dict)
+    """Peer messages it had received (or lost to a fault), per teammate."""
+    boot: int = 0
+    """Which start of the robot's agent sent it (a restarted agent counts from 0 again)."""
+
+
+class Heard(Message, tag="heard", frozen=True, kw_only=True):
+    """Lockstep: the peer messages a robot has received (or lost to a fault) so far, per
+    teammate; sent whenever that changes after its answer, so the world knows when every
+    message of a step has arrived."""
+
+    robot: Id
+    heard: dict[str, int] = msgspec.field(default_factory=dict)
+    boot: int = 0
 
 
 class MotivationTrace(Message, tag="trace", frozen=True, kw_only=True):
@@ -103,6 +127,10 @@ class Clock(Message, tag="clock", frozen=True, kw_only=True):
     step: int = 0
     time_scale: float = 1.0
     """Sim seconds per wall second (0 when the world runs as fast as it can)."""
+    held: bool = False
+    """The world has stopped at its hold time (see :class:`WorldControl`)."""
+    active: dict[str, str] = msgspec.field(default_factory=dict)
+    """At a hold: the task each robot had active in its answer to this step."""
 
 
 class BodyState(msgspec.Struct, frozen=True, array_like=True):
@@ -133,6 +161,7 @@ FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition"]
 Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Burst = Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
 WireDelay = Annotated[float, msgspec.Meta(ge=0.0, le=60.0)]
+FaultTime = Literal["auto", "sim", "wall"]
 """A transport delay or jitter, seconds (60 at the most)."""
 
 
@@ -162,6 +191,9 @@ class TransportSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     jitter: WireDelay = 0.0
     groups: tuple[tuple[str, ...], ...] = ()
     """partition: members in different groups cannot hear each other."""
+    time: FaultTime = "auto"
+    """What ``delay`` and ``jitter`` count: ``sim`` or ``wall`` seconds; ``auto``, sim
+    seconds in a lockstep world and wall seconds in a real-time one."""
 
 
 class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
@@ -179,16 +211,32 @@ class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
     delay: WireDelay = 0.0
     jitter: WireDelay = 0.0
     groups: tuple[tuple[str, ...], ...] = ()
+    time: FaultTime = "auto"
     seed: int = 0
+    from_sim: float = 0.0
+    """Only messages sent at this sim time or later (lockstep: just after the hold at which
+    the fault was injected, whenever a receiver happens to read them)."""
     issued: float = 0.0
     lifetime: Annotated[float, msgspec.Meta(gt=0.0, le=86400.0)] = 10.0
 
     @classmethod
     def of(
-        cls, id: str, spec: TransportSpec, *, seed: int, issued: float, lifetime: float
+        cls,
+        id: str,
+        spec: TransportSpec,
+        *,
+        seed: int,
+        issued: float,
+        lifetime: float,
+        from_sim: float = 0.0,
     ) -> FaultDirective:
         return cls(
-            id=id, **msgspec.structs.asdict(spec), seed=seed, issued=issued, lifetime=lifetime
+            id=id,
+            **msgspec.structs.asdict(spec),
+            seed=seed,
+            issued=issued,
+            lifetime=lifetime,
+            from_sim=from_sim,
         )
 
     def spec(self) -> TransportSpec:
@@ -264,7 +312,19 @@ class WorldControl(Message, tag="world_ctl", frozen=True, kw_only=True):
     """Pause or resume the world (the launcher pauses it while an agent starts, so a
     lockstep world does not run ahead of a robot that is still booting)."""
 
-    paused: bool
+    paused: bool | None = None
+    """Pause (True) or resume (False) the world; None leaves it as it is."""
+    hold_at: float | None = None
+    """Lockstep: step up to this sim time, then hold until told again (the chaos controller
+    injects each fault at a hold, so it happens at its sim time exactly)."""
+    gone: tuple[str, ...] = ()
+    """Robots whose agents were stopped on purpose: the lockstep barrier stops waiting for
+    them at once."""
+    back: tuple[str, ...] = ()
+    """Robots whose agents were thawed: time waits for their first answer."""
+    started: tuple[str, ...] = ()
+    """Robots whose agents were started again (new processes): time waits for their first
+    answer, and they are not expected to hear what was sent before."""
 
 
 class WorldEvent(Message, tag="world_event", frozen=True, kw_only=True):
@@ -289,6 +349,8 @@ class BusStats(Message, tag="stats", frozen=True, kw_only=True):
     """Payloads dropped as malformed, per subscribed key expression."""
     final: bool = False
     """Sent when the bus closed (the last word of that member)."""
+    faults: tuple[str, ...] = ()
+    """The transport faults in force at this member (sent at once when they change)."""
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
@@ -308,4 +370,5 @@ ALL_TYPES: tuple[type[Message], ...] = (
     WorldControl,
     WorldEvent,
     BusStats,
+    Heard,
 )

@@ -20,6 +20,7 @@ from alliance_net.messages import (
     Clock,
     FaultDirective,
     HealDirective,
+    Heard,
     MissionEvent,
     MotivationTrace,
     ProcessControl,
@@ -42,6 +43,7 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
     ("robot/*/event", MissionEvent),
     ("robot/*/trace", MotivationTrace),
     ("robot/*/cmd", ActuatorCommand),
+    ("robot/*/heard", Heard),
     ("world/*/sense", SensorFrame),
     ("clock", Clock),
     ("world/state", WorldState),
@@ -54,6 +56,14 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
     ("stats/*/*", BusStats),
 )
 """(key pattern, the type every message on it has)."""
+
+PEER_KEYS = ("robot/*/activity", "robot/*/event")
+"""What robots send each other: the lockstep barrier waits until every message on these
+keys sent before a step has reached every live teammate (or been lost to a fault)."""
+
+LOCKSTEP_KEYS = ("robot/*/cmd", "robot/*/heard", "world/**", "clock")
+"""The lockstep protocol between the world and the robots: no transport fault touches it in
+a lockstep world (a sensor or effector fault is a world fault)."""
 
 
 def carried_on(relative_key: str) -> Any | None:

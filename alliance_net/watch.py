@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from alliance_net.bus.base import Bus
-from alliance_net.messages import Activity, Clock, WorldEvent, WorldState, WorldTruth
+from alliance_net.messages import Activity, BusStats, Clock, WorldEvent, WorldState, WorldTruth
 
 
 class FleetWatch:
@@ -19,6 +19,12 @@ class FleetWatch:
         """robot → (task, sim time of its last broadcast about it)."""
         self.events: list[WorldEvent] = []
         self.bodies: dict[str, tuple[float, float, float]] = {}
+        self.held_at: float | None = None
+        """Lockstep: the sim time the world last said it holds at (None: not held)."""
+        self.held_active: dict[str, str] = {}
+        """At that hold: each robot's active task, from its answer to that step."""
+        self.member_faults: dict[tuple[str, str], set[str]] = {}
+        """The transport faults each member last said it has in force."""
 
     @property
     def complete(self) -> bool:
@@ -33,6 +39,10 @@ class FleetWatch:
         bus.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, a, _s: self.on_activity(a))
         bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: self.events.append(e))
         bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
+        bus.subscribe(keys.key("stats/*/*"), BusStats, lambda _k, s, _s: self.on_stats(s))
+
+    def on_stats(self, s: BusStats) -> None:
+        self.member_faults[(s.role, s.id)] = set(s.faults)
 
     def on_truth(self, t: WorldTruth) -> None:
         self.truth = t
@@ -40,6 +50,11 @@ class FleetWatch:
 
     def on_clock(self, c: Clock) -> None:
         self.sim_time = max(self.sim_time, c.sim_time)
+        if c.held:
+            self.held_at = c.sim_time
+            self.held_active = dict(c.active)
+        elif self.held_at is not None and c.sim_time > self.held_at:
+            self.held_at = None
 
     def on_state(self, w: WorldState) -> None:
         self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}

@@ -17,12 +17,21 @@ import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import msgspec
 
-from alliance_net.messages import FaultDirective, HealDirective, WorldFault, WorldHeal
+from alliance_net.messages import (
+    FaultDirective,
+    HealDirective,
+    WorldControl,
+    WorldFault,
+    WorldHeal,
+)
 from alliance_net.record import Record
+from alliance_net.waiting import wait_until
+from chaos.digest import decision_digest
 from chaos.expectations import Outcome, RunData, check, stopped_deciding
 from chaos.fleet import Fleet
 from chaos.scenario import (
@@ -40,6 +49,11 @@ from chaos.scenario import (
     WorldChange,
 )
 
+HOLD_EVERY = 0.5
+"""Lockstep: sim seconds between two holds of the world when no fault is due sooner (the
+controller looks at triggers and completion at each hold, at the same steps every run)."""
+SETTLE_TIMEOUT = 10.0
+"""Wall seconds a hold waits for every member to confirm the faults in force."""
 RENEW_EVERY = 1.0
 """Wall seconds between renewals of the transport directives in force."""
 LIFETIME = 5.0
@@ -56,15 +70,42 @@ class Verdict:
     """Member → payloads it dropped as malformed (from the counters in the record)."""
     completed: bool = False
     """Whether the mission completed (by the ground truth in the record)."""
+    interrupted: bool = False
+    """Stopped by a signal (SIGINT, SIGTERM) before its end: judged, but not passed."""
+    stopped: str = ""
+    """Why the run ended before its duration, if it did."""
+    recorder_died: bool = False
+    seed: int = 0
+    time_base: str = "sim"
+    """What fault delays counted: sim seconds (lockstep) or wall seconds (real time)."""
+    rerun: str = ""
+    """The command that runs it again with the same seed."""
+    digest: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def exit_status(self) -> int:
+        """0 passed, 1 an expectation failed, 3 interrupted, 4 the recorder died."""
+        if self.interrupted:
+            return 3
+        if self.recorder_died:
+            return 4
+        return 0 if self.passed else 1
 
     def to_json(self) -> dict[str, Any]:
         return {
             "scenario": self.scenario,
             "passed": self.passed,
             "completed": self.completed,
+            "interrupted": self.interrupted,
+            "stopped": self.stopped,
+            "recorder_died": self.recorder_died,
+            "seed": self.seed,
+            "time_base": self.time_base,
+            "rerun": self.rerun,
             "expectations": [o.__dict__ for o in self.outcomes],
             "injections": self.injections,
             "malformed": self.malformed,
+            "digest": self.digest,
         }
 
 
@@ -75,8 +116,13 @@ class Controller:
         fleet: Fleet,
         echo: Callable[[str], None] = print,
         mission: str = "",
+        rerun: str = "",
     ) -> None:
         self.scenario = scenario
+        self.rerun = rerun
+        """The command line that reruns the run; ``{seed}`` is filled in."""
+        self._last_renew = self._last_status = 0.0
+        self._world_sent: set[str] = set()
         self.fleet = fleet
         self.echo = echo
         self.mission = mission or scenario.mission
@@ -139,9 +185,10 @@ class Controller:
                 d = FaultDirective.of(
                     f.id,
                     f.transport,
-                    seed=self.scenario.seed or 0,
+                    seed=fr.seed,
                     issued=time.time(),
                     lifetime=LIFETIME,
+                    from_sim=fr.sim_time + 1e-6 if fr.holds else 0.0,
                 )
                 self._transport[f.id] = d
                 fr.bus.publish(fr.keys.chaos, d)
@@ -150,6 +197,7 @@ class Controller:
             case WorldChange():
                 fr.bus.publish(fr.keys.chaos_world, WorldFault.of(f.id, f.world))
                 self._world.add(f.id)
+                self._world_sent.add(f.id)
                 detail["world"] = msgspec.to_builtins(f.world)
                 self.echo(f"{fr.at()} fault: world {f.world.kind} {f.world.robot} ({f.id})")
             case Heal():
@@ -196,52 +244,148 @@ class Controller:
         """Drive the fleet through the scenario, judge it, write ``verdict.json``."""
         sc = self.scenario
         self.echo(f"scenario {sc.name}: {sc.description}".rstrip(": "))
+        why = ""
         with self.fleet as fr:
             out = fr.out
-            pending = list(sc.faults)
-            last_status = last_renew = 0.0
             try:
                 if fr.start():
-                    while True:
-                        why = fr.poll(0.05)
-                        if why:
-                            self.echo(why)
-                            break
-                        for f in [f for f in pending if self._due(f, fr)]:
-                            pending.remove(f)
-                            self._inject(f, fr)
-                        if self._transport and time.monotonic() - last_renew >= RENEW_EVERY:
-                            last_renew = time.monotonic()
-                            for d in self._transport.values():
-                                fr.bus.publish(fr.keys.chaos, d)
-                        if time.monotonic() - last_status >= 1.0:
-                            last_status = time.monotonic()
-                            self.echo(fr.state.status())
-                        if sc.stop_on_complete and fr.state.complete:
-                            self.echo(f"{fr.at()} mission complete")
-                            break
-                        if fr.sim_time >= sc.duration:
-                            self.echo(f"{fr.at()} end of the scenario")
-                            break
+                    why = self._drive_held(fr) if fr.holds else self._drive_free(fr)
             finally:
                 self._heal(fr)
                 fr.extra_meta["scenario"] = sc.name
                 fr.extra_meta["injections"] = self.injections
+        return self._judge(fr, out, why)
+
+    # the run, with the world held at each fault (lockstep) or running free (real time)
+
+    def _status(self, fr: Fleet) -> None:
+        now = time.monotonic()
+        if self._transport and now - self._last_renew >= RENEW_EVERY:
+            self._last_renew = now
+            for d in self._transport.values():
+                fr.bus.publish(fr.keys.chaos, d)
+        if now - self._last_status >= 1.0:
+            self._last_status = now
+            self.echo(fr.state.status())
+
+    def _drive_free(self, fr: Fleet) -> str:
+        """Real time: each fault when the controller sees its time or trigger come."""
+        sc = self.scenario
+        pending = list(sc.faults)
+        while True:
+            why = fr.poll(0.05)
+            if why:
+                self.echo(why)
+                return why
+            for f in [f for f in pending if self._due(f, fr)]:
+                pending.remove(f)
+                self._inject(f, fr)
+            self._status(fr)
+            if sc.stop_on_complete and fr.state.complete:
+                self.echo(f"{fr.at()} mission complete")
+                return ""
+            if fr.sim_time >= sc.duration:
+                self.echo(f"{fr.at()} end of the scenario")
+                return ""
+
+    def _drive_held(self, fr: Fleet) -> str:
+        """Lockstep: the world holds at every fault's sim time (and every ``HOLD_EVERY``
+        sim seconds, for triggers and completion); the controller injects what is due
+        there, waits until every member has it, and only then lets time go on."""
+        sc = self.scenario
+        pending = list(sc.faults)
+        target = 0.0  # the world starts held at 0
+        while True:
+            why = fr.poll(0.05)
+            if why:
+                self.echo(why)
+                return why
+            self._status(fr)
+            held = fr.state.held_at
+            if held is None or held + 1e-9 < target:
+                continue
+            for f in [f for f in pending if self._due_held(f, fr, held)]:
+                pending.remove(f)
+                self._inject(f, fr)
+            self._settle(fr)
+            if sc.stop_on_complete and fr.state.complete:
+                self.echo(f"{fr.at()} mission complete")
+                return ""
+            if held + 1e-9 >= sc.duration:
+                self.echo(f"{fr.at()} end of the scenario")
+                return ""
+            timed = [f.at for f in pending if f.at is not None and f.at > held + 1e-9]
+            target = min([held + HOLD_EVERY, sc.duration, *timed])
+            fr.bus.publish(fr.keys.world_control, WorldControl(hold_at=target))
+
+    def _due_held(self, f: Fault, fr: Fleet, held: float) -> bool:
+        if f.at is not None:
+            return f.at <= held + 1e-9
+        trig = f.when
+        assert trig is not None
+        if held + 1e-9 < trig.after:
+            return False
+        if trig.activated is not None:
+            return fr.state.held_active.get(trig.activated.robot) == trig.activated.task
+        assert trig.reached is not None
+        truth = fr.state.truth
+        return (
+            truth is not None
+            and truth.progress.get(trig.reached.key, float("-inf")) >= trig.reached.at_least
+        )
+
+    def _settle(self, fr: Fleet) -> None:
+        """At a hold, before time goes on: every live member has exactly the transport
+        faults in force (a restarted agent gets them before its first frame), and the world
+        has applied every world fault sent."""
+        if self._transport:
+            for d in self._transport.values():
+                fr.bus.publish(fr.keys.chaos, d)
+        want = set(self._transport)
+        members = [("world", "world")] + [
+            ("agent", r)
+            for r in fr.robots
+            if ("agent", r) in fr.bus.members() and r not in self._frozen
+        ]
+
+        def settled() -> bool:
+            faults = fr.state.member_faults
+            if any(faults.get(m, set()) != want for m in members if m in fr.bus.members()):
+                return False
+            seen = {e.fault for e in fr.state.events}
+            return self._world_sent <= seen
+
+        if not wait_until(settled, SETTLE_TIMEOUT, fr.poll):
+            lagging = [m for m in members if fr.state.member_faults.get(m, set()) != want]
+            self.echo(f"{fr.at()} warning: faults not confirmed by {lagging} in time")
+
+    def _judge(self, fr: Fleet, out: Path, why: str) -> Verdict:
+        sc = self.scenario
         record = Record(out)
         data = RunData(record, self.fault_times, self.faulted, self.injections, fr.robots)
-        self._times_of_effect(data)
+        if not fr.holds:
+            self._times_of_effect(data)
         outcomes = [check(e, data, self.mission) for e in sc.expect]
         malformed = {
             f"{role}/{member}": int(s.counters.get("dropped_malformed", 0))
             for (role, member), s in sorted(record.bus_stats().items())
         }
+        interrupted = fr.interrupted
+        recorder_died = why.startswith("recorder exited")
         verdict = Verdict(
             scenario=sc.name,
-            passed=all(o.passed for o in outcomes),
+            passed=all(o.passed for o in outcomes) and not interrupted and not recorder_died,
             outcomes=outcomes,
             injections=self.injections,
             malformed=malformed,
             completed=bool(data.truths) and any(t.complete for t in data.truths),
+            interrupted=interrupted,
+            stopped=why,
+            recorder_died=recorder_died,
+            seed=fr.seed,
+            time_base="sim" if fr.holds else "wall",
+            rerun=self.rerun.format(seed=fr.seed),
+            digest=decision_digest(record),
         )
         (out / "verdict.json").write_text(json.dumps(verdict.to_json(), indent=2, default=str))
         return verdict

@@ -55,6 +55,22 @@ class Fleet(Protocol):
         """``[sim  12.30 s]``: a prefix for what the controller prints."""
         ...
 
+    @property
+    def holds(self) -> bool:
+        """Lockstep and driven by holds: the world stops at each hold time the controller
+        sets (``WorldControl.hold_at``) and waits there."""
+        ...
+
+    @property
+    def interrupted(self) -> bool:
+        """Stopped by a signal before the scenario's end."""
+        ...
+
+    @property
+    def seed(self) -> int:
+        """The run's one seed (world, agents, fault layer)."""
+        ...
+
     def start(self) -> bool:
         """Bring the fleet to running (or find it running); False if stopped meanwhile."""
         ...

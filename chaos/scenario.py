@@ -346,14 +346,17 @@ def load_scenario(name_or_path: str, mission: Mission | None = None) -> Scenario
     return scenario_from_data(load_toml(path, "scenario"), str(path), mission)
 
 
-def load_checked(name_or_path: str) -> tuple[Scenario, Mission]:
+def load_checked(name_or_path: str, seed: int | None = None) -> tuple[Scenario, Mission]:
     """A scenario and its mission, the scenario checked against the mission: every error
-    comes before any process starts."""
+    comes before any process starts. ``seed`` replaces the scenario's own (its random
+    schedules are drawn again from it)."""
     from alliance_net.mission import load_mission_file
     from alliance_net.missions import resolve
 
     path = resolve(name_or_path, "scenario")
     data = load_toml(path, "scenario")
+    if seed is not None:
+        data = {**data, "seed": seed}
     sc = scenario_from_data(data, str(path))
     try:
         mission = load_mission_file(sc.mission)

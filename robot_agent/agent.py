@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import logging
 import math
+import random
+import time
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +34,7 @@ from alliance_net.knowledge import load_knowledge, save_knowledge
 from alliance_net.messages import (
     Activity,
     ActuatorCommand,
+    Heard,
     MissionEvent,
     MotivationTrace,
     SensorFrame,
@@ -59,8 +62,10 @@ class Agent:
         bus: Bus,
         knowledge_dir: Path | None = None,
         clock: Clock = WALL,
+        seed: int = 0,
     ) -> None:
         self.mission = mission
+        self.seed = seed
         self.robot = robot
         self.bus = bus
         self.clock = clock
@@ -70,6 +75,8 @@ class Agent:
         self.sets: dict[str, BehaviorSet] = {}
         for s, bs in zip(mission.sets_of(robot), self.params.behavior_sets, strict=True):
             self.sets[s.name] = BEHAVIORS[s.behavior](s.name, bs.task, mission.set_args(s, robot))
+        for name, bs_ in self.sets.items():  # one stream per robot and set, from the run's seed
+            bs_.rng = random.Random(f"{seed}/{robot}/{name}")
         self.board = blackboard_of(list(self.sets.values()))()
         self.competences = [COMPETENCES[c]({}) for c in t.competences]
         self.body = mission.world.body_type(mission.bodies[robot])
@@ -81,8 +88,14 @@ class Agent:
         self.seq = 0
         self.stop_event = StopFlag()
         self.last_frame_wall = clock.now()
+        self.boot = time.time_ns() // 1000
+        """This start of the agent (later starts have larger numbers)."""
+        self.last_seq = -1
         self.waiting = True
         self._events: list[tuple[float, str, str, dict[str, Any]]] = []
+        self._inbox: list[tuple[float, str, int, Activity | MissionEvent]] = []
+        self._alive: set[str] = set()
+        self._heard_reported: dict[str, int] = {}
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
@@ -116,15 +129,25 @@ class Agent:
 
     # -- teammates ------------------------------------------------------------------------
 
+    # A teammate's message is kept until a tick, and applied there in one order whatever
+    # the order of arrival: (the sim time it was sent at, sender, sender's number). In
+    # lockstep, a tick applies exactly the messages sent before its sim time: the world
+    # sends the tick's frame only once all of those have reached this robot (or been lost
+    # to a fault), so the same run decides the same way.
+
+    def _queue(self, m: Activity | MissionEvent) -> None:
+        origin = self.bus.origin
+        sent = origin.sim_time if origin is not None and origin.seq >= 0 else m.sim_time
+        seq = origin.seq if origin is not None else 0
+        self._inbox.append((sent, m.robot, seq, m))
+
     def _on_activity(self, key: str, m: Activity, _sender: str) -> None:
         if m.robot == self.robot:
             return
         if key != self.bus.keys.activity(m.robot):
             self.counters["spoofed"] += 1
             return
-        self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
-        self.learner.started(m.robot, m.task, self.now)
-        self._heard[(m.robot, m.task)] = self.now
+        self._queue(m)
 
     def _on_event(self, key: str, m: MissionEvent, _sender: str) -> None:
         if m.robot == self.robot:
@@ -132,6 +155,27 @@ class Agent:
         if key != self.bus.keys.event(m.robot):
             self.counters["spoofed"] += 1
             return
+        self._queue(m)
+
+    def _apply_inbox(self, now: float, lockstep: bool) -> None:
+        """Apply the teammates' messages due at a tick at ``now`` (in lockstep: those sent
+        before it), in their one order, at the time of the tick before (``self.now``)."""
+        if not self._inbox:
+            return
+        due = [e for e in self._inbox if not lockstep or e[0] < now]
+        if not due:
+            return
+        self._inbox = [e for e in self._inbox if lockstep and e[0] >= now]
+        due.sort(key=lambda e: (e[0], e[1], e[2]))
+        for _sent, _robot, _seq, m in due:
+            if isinstance(m, Activity):
+                self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
+                self.learner.started(m.robot, m.task, self.now)
+                self._heard[(m.robot, m.task)] = self.now
+            else:
+                self._event(m)
+
+    def _event(self, m: MissionEvent) -> None:
         ident = (m.robot, m.seq, m.sim_time)  # a copy (event_copies) is the same message
         if ident in self._seen_events:
             self.counters["event_copies"] += 1
@@ -142,8 +186,17 @@ class Agent:
         self._events.append((m.sim_time, m.robot, m.kind, dict(m.data)))
 
     def _on_leave(self, role: str, member: str) -> None:
-        if role == "agent":
+        if role == "agent" and not self.bus.lockstep:  # in lockstep, frames say who is alive
             self.core.depart(member, self.now)  # acted on only with extension R5
+
+    def _follow_alive(self, alive: tuple[str, ...]) -> None:
+        """Lockstep: a teammate the world no longer counts as live has departed, at this
+        step (acted on only with extension R5)."""
+        now_alive = set(alive)
+        for mate in self._alive - now_alive:
+            if mate != self.robot:
+                self.core.depart(mate, self.now)
+        self._alive = now_alive
 
     def _heard_on(self, task: str, within: float) -> list[str]:
         return [r for (r, t), at in self._heard.items() if t == task and self.now - at <= within]
@@ -169,21 +222,29 @@ class Agent:
         if frame.robot != self.robot:
             self.counters["spoofed"] += 1
             return
-        if frame.sim_time < self.now:
-            self.counters["stale_frames"] += 1
+        if frame.sim_time < self.now or frame.seq <= self.last_seq:
+            self.counters["stale_frames"] += 1  # old, or the same frame sent again
             return
+        self.last_seq = frame.seq
         self.counters["frames"] += 1
         self.last_frame_wall = self.clock.now()
         if self.waiting:
             log.info("%s: sensor frames arriving (sim time %.2f)", self.robot, frame.sim_time)
             self.waiting = False
+        bus = self.bus
+        bus.lockstep = frame.lockstep
+        bus.advance_sim(frame.sim_time)  # copies a fault held until now come in first
+        self._apply_inbox(frame.sim_time, frame.lockstep)
+        if frame.alive is not None:
+            self._follow_alive(frame.alive)
         self.now = frame.sim_time
+        bus.sim_now = frame.sim_time
         self.tick_count += 1
         ir = {
             n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(self.ir_names)
         }
         self._send_copies()
-        events, self._events = sorted(self._events, key=lambda e: e[0]), []
+        events, self._events = sorted(self._events, key=lambda e: (e[0], e[1])), []
         ctx = Context(
             robot=self.robot,
             now=self.now,
@@ -233,17 +294,6 @@ class Agent:
             if c.registry_name not in suppressed:
                 command = c.adjust(ctx, command)
         keys = self.bus.keys
-        self.bus.publish(
-            keys.cmd(self.robot),
-            ActuatorCommand(
-                robot=self.robot,
-                seq=frame.seq,
-                sim_time=self.now,
-                left=command.left,
-                right=command.right,
-                gripper=command.gripper,  # type: ignore[arg-type]
-            ),
-        )
         task = trace.active_task
         if self.schedule.due(self.now, task) and task is not None and trace.active is not None:
             self.seq += 1
@@ -261,6 +311,24 @@ class Agent:
         self.bus.publish(
             keys.trace(self.robot),
             MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace),
+        )
+        # the answer to the frame goes last: it says what this tick sent to the teammates
+        heard = dict(self.bus.peer_heard)
+        self._heard_reported = heard
+        self.bus.publish(
+            keys.cmd(self.robot),
+            ActuatorCommand(
+                robot=self.robot,
+                seq=frame.seq,
+                sim_time=self.now,
+                left=command.left,
+                right=command.right,
+                gripper=command.gripper,  # type: ignore[arg-type]
+                task=task or "",
+                sent=self.bus.peer_sent,
+                heard=heard,
+                boot=self.boot,
+            ),
         )
         if self.knowledge_path is not None and self.now >= self._next_save:
             self.save_knowledge()
@@ -294,10 +362,23 @@ class Agent:
         )
         return True
 
+    def report_heard(self) -> bool:
+        """Lockstep: tell the world what has arrived from teammates since the last answer or
+        report, when that changed. Returns whether it sent a report."""
+        if not self.bus.lockstep or self.bus.peer_heard == self._heard_reported:
+            return False
+        heard = dict(self.bus.peer_heard)
+        self._heard_reported = heard
+        self.bus.publish(
+            self.bus.keys.heard(self.robot), Heard(robot=self.robot, heard=heard, boot=self.boot)
+        )
+        return True
+
     def run(self) -> None:
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
+                self.report_heard()
                 self.check_silence()
         finally:
             self.save_knowledge()

@@ -35,6 +35,7 @@ name them.
 from __future__ import annotations
 
 import math
+import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -165,6 +166,9 @@ class BehaviorSet:
         self.name = name
         self.task = task
         self.args = dict(args)
+        self.rng = random.Random(name)
+        """The set's random numbers: the agent seeds it from the run's seed, the robot and
+        the set, so one seed replays a run."""
 
     def applicable(self, ctx: Context) -> bool:
         raise NotImplementedError

@@ -6,18 +6,38 @@ a world-state snapshot and the ground truth. World faults arrive on the fleet's
 ``chaos/world`` key; each one applied, healed or rejected is published as a
 :class:`~alliance_net.messages.WorldEvent`.
 
-Time: with ``time_scale`` k > 0 the world runs at k times real time; with k = 0 it runs
-as fast as the robots keep up (lockstep: after sending frames it waits, up to
-``lockstep_timeout`` wall seconds, until every robot that has commanded it has answered
-its latest frame, so a dead or frozen robot slows the world only by that timeout). In
-lockstep, time also waits (up to ``start_timeout``) for the first answer of each robot:
-at the start, and when a body joins the world while it runs (added, or put back).
+Time: with ``time_scale`` k > 0 the world runs at k times real time. With k = 0 it runs
+in lockstep, as fast as the robots keep up, and a run is a function of its inputs (see
+docs/lockstep.md):
+
+- **The barrier.** After sending a step's frames the world waits until every live robot
+  has answered its latest frame, and until every peer message (activity, events) that any
+  live robot had sent when it answered has reached every other live robot or been lost
+  to a fault there. Each answer says how many peer messages its robot has sent
+  (``ActuatorCommand.sent``) and received per teammate (``heard``); a robot that receives
+  more after its answer says so in a :class:`~alliance_net.messages.Heard` report. A live
+  robot is one whose agent is alive on the bus, has answered once, and was not declared
+  gone (``WorldControl.gone``: stopped on purpose by the chaos controller). The barrier
+  has no short timeout: waiting out a slow robot is what makes a loaded machine replay
+  the same run (``barrier_timeout`` only guards against a broken fleet, and is counted).
+- **Joining.** Time waits (up to ``start_timeout``) for the first answer of each robot:
+  at the start, when a body joins the world while it runs, and for a robot declared back
+  (``WorldControl.back``). The frame sent while it waits is sent again unchanged, so
+  waiting draws nothing from the world's noise.
+- **Holds.** ``WorldControl.hold_at`` stops the world at the first step at or past that
+  sim time; it publishes a held :class:`~alliance_net.messages.Clock` (with each robot's
+  active task) and a fresh ground truth, and waits for a later hold. The chaos controller
+  injects every fault at a hold, so faults happen at their sim time, never late, and time
+  advances only as the scenario says even when every robot is dead or frozen.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterable
+
+import msgspec
 
 from alliance_net.bus.base import Bus
 from alliance_net.clock import WALL
@@ -25,6 +45,8 @@ from alliance_net.clock import Clock as TimeSource
 from alliance_net.messages import (
     ActuatorCommand,
     Clock,
+    Heard,
+    SensorFrame,
     WorldControl,
     WorldEvent,
     WorldFault,
@@ -48,6 +70,9 @@ class WorldServer:
         seed: int | None = None,
         lockstep_timeout: float = 1.0,
         start_timeout: float = 10.0,
+        barrier_timeout: float = 60.0,
+        peer_barrier: bool = True,
+        hold_at: float | None = None,
         clock: TimeSource = WALL,
     ) -> None:
         self.clock = clock
@@ -57,17 +82,38 @@ class WorldServer:
         self.world = World(spec, seed)
         self.bus = bus
         self.time_scale = time_scale
+        self.lockstep = time_scale == 0
         self.lockstep_timeout = lockstep_timeout
+        """Without the peer barrier: wall seconds a step waits for a robot's answer."""
         self.start_timeout = start_timeout
+        self.barrier_timeout = barrier_timeout
+        self.peer_barrier = peer_barrier
+        """Off: lockstep waits for the robots' answers only (the earlier behavior, kept to
+        measure what the barrier costs)."""
+        self.hold_at = hold_at
         self.stop_event = StopFlag()
         self.events: list[WorldEvent] = []
+        self.counters: dict[str, int] = {"barrier_timeouts": 0, "holds": 0}
         self._last_frame: dict[str, int] = {}
+        self._answered: dict[str, int] = {}  # robot → seq of its latest answer
         self._commanders: dict[str, float] = {}  # robot → wall time of its last command
         self._joining: dict[str, tuple[float, float]] = {}  # robot → (joined, deadline), wall
+        self._pending: dict[str, SensorFrame] = {}  # the frame a joining robot is sent
+        # peer-message accounting, per start of each robot's agent (see barrier_open)
+        self._boot: dict[str, int] = {}
+        self._sent: dict[str, int] = {}  # by this start of the agent
+        self._offset: dict[str, int] = {}  # sent by the earlier starts of the agent
+        self._heard: dict[str, dict[str, int]] = {}  # by this start of the agent
+        self._base: dict[str, dict[str, int]] = {}  # what teammates had sent when it started
+        self._task: dict[str, str] = {}
+        self._gone: set[str] = set()
         keys = bus.keys
+        bus.lockstep = self.lockstep
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
+        bus.subscribe(keys.key("robot/*/heard"), Heard, self._on_heard)
         bus.subscribe(keys.chaos_world, WorldDirective, self._on_directive)
         bus.subscribe(keys.world_control, WorldControl, self._on_control)
+        bus.watch_members()
         self.paused = False
         bus.declare_alive()
         self.completed_at: float | None = None
@@ -78,8 +124,45 @@ class WorldServer:
         if key != self.bus.keys.cmd(cmd.robot):
             self.bus.counters["cmd_key_mismatch"] += 1
             return
+        if cmd.seq >= 0 and self._current(cmd.robot, cmd.boot):
+            self._answered[cmd.robot] = max(self._answered.get(cmd.robot, -1), cmd.seq)
+            self._sent[cmd.robot] = max(self._sent.get(cmd.robot, 0), cmd.sent)
+            self._merge_heard(cmd.robot, cmd.heard)
+            self._task[cmd.robot] = cmd.task
         if self.world.command(cmd):
             self._commanders[cmd.robot] = self.clock.now()
+
+    def _on_heard(self, key: str, h: Heard, sender: str) -> None:
+        if key == self.bus.keys.heard(h.robot) and self._current(h.robot, h.boot):
+            self._merge_heard(h.robot, h.heard)
+
+    def _current(self, robot: str, boot: int) -> bool:
+        """Whether a report comes from the robot's agent as it runs now. A new start of the
+        agent counts its messages from zero: what it sent before goes into its offset, and
+        what its teammates had sent by then is its baseline (it cannot hear those)."""
+        known = self._boot.get(robot)
+        if known == boot:
+            return True
+        if known is not None and boot < known:
+            return False  # a late word of an earlier start
+        self._boot[robot] = boot
+        self._offset[robot] = self._offset.get(robot, 0) + self._sent.pop(robot, 0)
+        self._heard[robot] = {}
+        if robot not in self._base:  # not joined through _join: from now on
+            self._base[robot] = self._totals(robot)
+        return True
+
+    def _totals(self, but: str) -> dict[str, int]:
+        return {s: self._total_sent(s) for s in set(self._boot) | set(self._sent) if s != but}
+
+    def _total_sent(self, robot: str) -> int:
+        return self._offset.get(robot, 0) + self._sent.get(robot, 0)
+
+    def _merge_heard(self, robot: str, heard: dict[str, int]) -> None:
+        mine = self._heard.setdefault(robot, {})
+        for mate, n in heard.items():
+            if n > mine.get(mate, 0):
+                mine[mate] = n
 
     def _on_directive(self, _key: str, directive: WorldFault | WorldHeal, _sender: str) -> None:
         before = set(self.world.robots)
@@ -89,24 +172,68 @@ class WorldServer:
             case WorldHeal():
                 for ev in self.world.heal(directive.ids):
                     self._publish_event(ev)
-        self._note_joined(before)
+        self._join(set(self.world.robots) - before, started=True)
 
-    def _note_joined(self, before: set[str]) -> None:
-        """Bodies that came into the world (added, or put back by a heal): in lockstep, time
-        waits for their agents' first answer as it does at the start."""
+    def _join(self, robots: Iterable[str], started: bool) -> None:
+        """Robots that came into the world (added, put back by a heal, started again): in
+        lockstep, time waits for their agents' first answer as it does at the start."""
         now = self.clock.now()
-        for rid in set(self.world.robots) - before:
+        for rid in robots:
+            self._gone.discard(rid)
             self._joining[rid] = (now, now + self.start_timeout)
+            if started:  # a new start of its agent hears nothing sent before now
+                self._base[rid] = self._totals(rid)
 
     def _on_control(self, _key: str, ctl: WorldControl, sender: str) -> None:
-        if ctl.paused != self.paused:
+        if ctl.paused is not None and ctl.paused != self.paused:
             log.info("world %s by %s", "paused" if ctl.paused else "resumed", sender)
-        self.paused = ctl.paused
+            self.paused = ctl.paused
+        if ctl.hold_at is not None:
+            self.hold_at = ctl.hold_at
+        if ctl.gone:
+            self._gone.update(ctl.gone)
+            for rid in ctl.gone:
+                self._joining.pop(rid, None)
+        if ctl.back:
+            self._join((r for r in ctl.back if r in self.world.robots), started=False)
+        if ctl.started:
+            self._join((r for r in ctl.started if r in self.world.robots), started=True)
 
     def _publish_event(self, ev: WorldEvent) -> None:
         self.events.append(ev)
         log.info("world fault %s %s %s %s", ev.event, ev.fault, ev.kind, ev.detail)
         self.bus.publish(self.bus.keys.world_events, ev)
+
+    # -- who takes part in the barrier -------------------------------------------------------
+
+    def _agents_alive(self) -> set[str]:
+        return {m for role, m in self.bus.members() if role == "agent"}
+
+    def live(self) -> list[str]:
+        """The robots the lockstep barrier waits for: in the world, their agent alive and
+        answering, not declared gone, not still joining."""
+        alive = self._agents_alive()
+        return sorted(
+            r
+            for r in self.world.robots
+            if r in alive and r in self._answered and r not in self._gone and r not in self._joining
+        )
+
+    def _frame(self, rid: str) -> SensorFrame:
+        return self._lockstep_frame(self.world.frame(rid))
+
+    def _lockstep_frame(self, frame: SensorFrame) -> SensorFrame:
+        """In lockstep a frame says so, and which robots the world counts as live: those in
+        the world, not declared gone, that have answered or are joining (by the steps of the
+        scenario, not by when the operating system reports a process gone)."""
+        if not self.lockstep:
+            return frame
+        counted = tuple(
+            r
+            for r in sorted(self.world.robots)
+            if r not in self._gone and (r in self._answered or r in self._joining)
+        )
+        return msgspec.structs.replace(frame, lockstep=True, alive=counted)
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -117,6 +244,7 @@ class WorldServer:
         now = self.clock.now()
         for rid in self.world.robots:
             self._joining[rid] = (now - 1e-9, now + timeout)
+            self._base[rid] = {}
         return self._wait_for_joining()
 
     def run(self, duration: float | None = None, stop_when_complete: bool = False) -> None:
@@ -133,13 +261,17 @@ class WorldServer:
             if duration is not None and w.sim_time >= duration - 1e-9:
                 break
             self.bus.dispatch(0.0)
+            if self.lockstep and self.hold_at is not None and w.sim_time + 1e-9 >= self.hold_at:
+                self._hold()
+                continue
             if self.paused:
                 self.bus.dispatch(0.05)
                 wall0 = self.clock.now()  # real-time pacing restarts after a pause
                 sim0 = w.sim_time
                 continue
             w.step()
-            for frame in w.frames_due():
+            for due in w.frames_due():
+                frame = self._lockstep_frame(due)
                 self.bus.publish(keys.sense(frame.robot), frame)
                 self._last_frame[frame.robot] = frame.seq
             if w.sim_time + 1e-9 >= next_clock:
@@ -170,15 +302,41 @@ class WorldServer:
             else:
                 for rid in self._wait_for_joining():
                     log.warning("%s joined the world but its agent never answered", rid)
-                self._wait_for_robots()
+                if self.peer_barrier:
+                    self._barrier()
+                else:
+                    self._wait_for_robots()
         if self.stop_event.reason:
             log.info("world server stopping on %s", self.stop_event.reason)
+
+    def _hold(self) -> None:
+        """Stopped at the hold time: say so once, then wait for a later hold."""
+        w, keys = self.world, self.bus.keys
+        held_at = self.hold_at
+        self.counters["holds"] += 1
+        self.bus.publish(keys.world_truth, w.truth())
+        self.bus.publish(
+            keys.clock,
+            Clock(
+                sim_time=w.sim_time,
+                step=w.steps,
+                time_scale=self.time_scale,
+                held=True,
+                active={r: t for r, t in sorted(self._task.items()) if r in self.world.robots},
+            ),
+        )
+        while not self.stop_event.is_set() and self.hold_at == held_at:
+            self.bus.dispatch(0.05)
+        # a robot declared back (or added) while held is waited for before time goes on
+        for rid in self._wait_for_joining():
+            log.warning("%s joined the world but its agent never answered", rid)
 
     def _wait_for_joining(self) -> list[str]:
         """Lockstep: hold time until each robot that joined the world has answered a frame
         sent after it joined (or ``start_timeout`` wall seconds pass). Its agent may be up
         (alive on the bus) before its subscription has reached this process; without the
-        wait, time ran on meanwhile, by several sim seconds on a loaded machine."""
+        wait, time ran on meanwhile, by several sim seconds on a loaded machine. The frame
+        it is sent meanwhile is made once and sent again unchanged."""
         w = self.world
         silent: list[str] = []
         while self._joining and not self.stop_event.is_set():
@@ -186,17 +344,46 @@ class WorldServer:
             for rid, (joined, deadline) in list(self._joining.items()):
                 if rid not in w.robots or self._commanders.get(rid, -math.inf) > joined:
                     del self._joining[rid]
+                    self._pending.pop(rid, None)
                 elif now >= deadline:
                     silent.append(rid)
                     del self._joining[rid]
+                    self._pending.pop(rid, None)
             if not self._joining:
                 return silent
             for rid in self._joining:
-                frame = w.frame(rid)
+                frame = self._pending.get(rid)
+                if frame is None or frame.sim_time != w.sim_time:
+                    frame = self._pending[rid] = self._frame(rid)
                 self.bus.publish(self.bus.keys.sense(rid), frame)
                 self._last_frame[rid] = frame.seq
             self.bus.dispatch(0.1)
         return silent
+
+    def barrier_open(self) -> bool:
+        """Every live robot has answered its latest frame, and every peer message any of
+        them had sent by then has reached every other live robot (or been lost there)."""
+        live = self.live()
+        for r in live:
+            if self._answered.get(r, -1) < self._last_frame.get(r, -1):
+                return False
+        for r in live:
+            heard, base = self._heard.get(r, {}), self._base.get(r, {})
+            for s in live:
+                if s != r and heard.get(s, 0) < self._total_sent(s) - base.get(s, 0):
+                    return False
+        return True
+
+    def _barrier(self) -> None:
+        deadline = self.clock.now() + self.barrier_timeout
+        while not self.stop_event.is_set():
+            if self.barrier_open():
+                return
+            if self.clock.now() >= deadline:
+                self.counters["barrier_timeouts"] += 1
+                log.warning("lockstep barrier: gave up waiting at sim %.2f", self.world.sim_time)
+                return
+            self.bus.dispatch(0.01)
 
     def _wait_for_robots(self) -> None:
         deadline = self.clock.now() + self.lockstep_timeout

@@ -26,10 +26,10 @@ from typing import Any, TypeVar
 
 from alliance_net.clock import WALL, Clock
 from alliance_net.codec import Decoder, encode
-from alliance_net.faults import FaultInjector
-from alliance_net.keys import Keys, check_chunk
+from alliance_net.faults import FaultInjector, Origin
+from alliance_net.keys import Keys, check_chunk, key_matches
 from alliance_net.messages import BusStats, FaultDirective, HealDirective, Message
-from alliance_net.schema import TransportDirective, carried_on, type_name
+from alliance_net.schema import LOCKSTEP_KEYS, PEER_KEYS, TransportDirective, carried_on, type_name
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +102,21 @@ class Bus(ABC):
         # could leave the main thread waiting forever in C, its handler never run.
         self._inbox: queue.Queue[_Item] = queue.Queue()
         self._delayed: list[tuple[float, int, _Item]] = []
+        self._delayed_sim: list[tuple[float, str, int, int, _Item]] = []
+        """Copies due at a sim time: (due, sender, sender's number, order, item)."""
+        self.sim_now = 0.0
+        """The owner's sim time (an agent sets it from each frame); stamped on what it sends."""
+        self.lockstep = False
+        """The world runs in lockstep (the owner says so): fault delays count sim time, and
+        the lockstep protocol's keys are exempt from faults."""
+        self._out = 0  # messages sent, numbered
+        self.peer_sent = 0
+        """Messages this member sent on the peer keys (what robots send each other)."""
+        self.peer_heard: Counter[str] = Counter()
+        """Peer messages received per sender, whatever a fault then did with them."""
+        self.origin: Origin | None = None
+        """The stamp of the message being delivered (read it in a handler)."""
+        self._faults_seen: tuple[str, ...] = ()
         self._seq = itertools.count()
         self._subs: dict[int, _Subscription] = {}
         self._sub_ids = itertools.count(1)
@@ -138,8 +153,7 @@ class Bus(ABC):
 
     # the transport's callbacks call only these two: they never touch the transport
     def _deliver_raw(self, sub_id: int, key: str, payload: bytes, sender: bytes | None) -> None:
-        who = sender.decode("utf-8", "replace") if sender else ""
-        self._inbox.put(("msg", sub_id, key, payload, who))
+        self._inbox.put(("msg", sub_id, key, payload, sender or b""))
 
     def _deliver_member(self, key: str, joined: bool) -> None:
         self._inbox.put(("member", joined, key))
@@ -150,11 +164,15 @@ class Bus(ABC):
         self.publish_raw(key, encode(message))
 
     def publish_raw(self, key: str, payload: bytes) -> None:
-        """Send bytes as they are (tests use it to send garbage)."""
+        """Send bytes as they are (tests use it to send garbage), stamped with this member's
+        id, the message's number and the owner's sim time (see :func:`stamp`)."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
-        self._put(key, payload, self._sender)
+        self._out += 1
+        self._put(key, payload, stamp(self._sender, self._out, self.sim_now))
         self.counters["sent"] += 1
+        if _is_peer(self.keys, key):
+            self.peer_sent += 1
 
     # -- subscribing ----------------------------------------------------------------
 
@@ -240,6 +258,7 @@ class Bus(ABC):
         if self.clock.now() - self._last_stats >= STATS_EVERY:
             self.publish_stats()
         handled = self._release_delayed()
+        self._report_faults()
         wait = timeout
         if self._delayed:
             due = self._delayed[0][0] - self.clock.now()
@@ -256,7 +275,30 @@ class Bus(ABC):
                 item = self._inbox.get_nowait()
             except queue.Empty:
                 break
+        self._report_faults()
         return handled + self._release_delayed()
+
+    def advance_sim(self, sim_time: float) -> int:
+        """The owner's sim time is now ``sim_time``: deliver every copy that a fault held
+        until then, in the order of their due time, sender and sender's number (the same
+        order in every run). Returns the number delivered."""
+        self.sim_now = max(self.sim_now, sim_time)
+        handled = 0
+        while self._delayed_sim and self._delayed_sim[0][0] <= self.sim_now:
+            *_, item = heapq.heappop(self._delayed_sim)
+            handled += self._deliver(item)
+        return handled
+
+    def _report_faults(self) -> None:
+        """Publish the counters at once when the faults in force change (the chaos
+        controller waits for every member to have a new fault before it goes on)."""
+        injector = self.injector
+        if injector is None:
+            return
+        now = tuple(sorted(injector.active))
+        if now != self._faults_seen:
+            self._faults_seen = now
+            self.publish_stats()
 
     def _release_delayed(self) -> int:
         handled = 0
@@ -269,32 +311,47 @@ class Bus(ABC):
     def _handle(self, item: _Item) -> int:
         if item[0] == "member":
             return self._member_event(item[2], item[1])
+        _, sub_id, key, payload, raw = item
+        origin = parse_stamp(raw)
+        sender = origin.sender
+        item = ("msg", sub_id, key, payload, origin)
+        if sender != self.member.id and _is_peer(self.keys, key):
+            self.peer_heard[sender] += 1  # accounted for, whatever a fault does with it
         injector = self.injector
         if injector is None or not injector.in_force:
             return self._deliver(item)
-        key, sender = item[2], item[4]
         try:
             rel = self.keys.relative(key)
         except ValueError:
             rel = key
-        delays = injector.route(rel, sender, self.clock.now())
-        if not delays:
+        stamped = origin if origin.seq >= 0 else None
+        exempt = LOCKSTEP_KEYS if self.lockstep else ()
+        copies = injector.plan(rel, sender, self.clock.now(), stamped, self.lockstep, exempt)
+        if not copies:
             self.counters["lost_to_faults"] += 1
             return 0
         handled = 0
         now = self.clock.now()
-        for d in delays:
-            if d <= 0.0:
+        for c in copies:
+            if c.due_sim is not None:
+                if c.due_sim <= self.sim_now and not self.lockstep:
+                    handled += self._deliver(item)
+                else:
+                    entry = (c.due_sim, sender, origin.seq, next(self._seq), item)
+                    heapq.heappush(self._delayed_sim, entry)
+            elif c.delay <= 0.0:
                 handled += self._deliver(item)
             else:
-                heapq.heappush(self._delayed, (now + d, next(self._seq), item))
+                heapq.heappush(self._delayed, (now + c.delay, next(self._seq), item))
         return handled
 
     def _deliver(self, item: _Item) -> int:
-        _, sub_id, key, payload, sender = item
+        _, sub_id, key, payload, origin = item
         sub = self._subs.get(sub_id)
         if sub is None:
             return 0
+        self.origin = origin
+        sender = origin.sender
         if sub.decoder is None:
             self.counters["received"] += 1
             sub.handler(key, payload, sender)
@@ -331,6 +388,7 @@ class Bus(ABC):
             counters=dict(self.counters),
             malformed=malformed,
             final=final,
+            faults=tuple(sorted(self.injector.active)) if self.injector else (),
         )
 
     def publish_stats(self, final: bool = False) -> None:
@@ -386,3 +444,32 @@ class Bus(ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_SEP = b"\x1f"
+
+
+def stamp(sender: bytes, seq: int, sim_time: float) -> bytes:
+    """A message's attachment: ``sender``, its number among the sender's messages and the
+    sender's sim time, separated by 0x1f."""
+    return sender + _SEP + str(seq).encode() + _SEP + repr(sim_time).encode()
+
+
+def parse_stamp(raw: bytes) -> Origin:
+    """The origin of a received message (seq -1: it carried no stamp, only a sender id)."""
+    parts = raw.split(_SEP)
+    who = parts[0].decode("utf-8", "replace")
+    if len(parts) == 3:
+        try:
+            return Origin(who, int(parts[1]), float(parts[2]))
+        except ValueError:
+            pass
+    return Origin(who, -1, 0.0)
+
+
+def _is_peer(keys: Keys, key: str) -> bool:
+    try:
+        rel = keys.relative(key)
+    except ValueError:
+        return False
+    return any(key_matches(p, rel) for p in PEER_KEYS)

@@ -15,8 +15,6 @@ while: it walks away from the box.
 from __future__ import annotations
 
 import math
-import random
-import zlib
 from typing import Any
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
@@ -103,7 +101,6 @@ class _Push(BehaviorSet):
         # Real pushes never last exactly as long; the spread lets teammates fall out of step
         # after the simultaneous first push, as the paper's robots did.
         self.jitter = float(args.get("push_jitter", 0.1))
-        self.rng = random.Random(zlib.crc32(f"{args.get('robot', '')}/{name}".encode()))
         self.this_push = self.push_time
         self.push_speed = float(args.get("push_speed", 0.1))
         self.phase = "push"
