@@ -435,6 +435,34 @@ def bench_fleet(
     fleet.run(robots, duration, echo=typer.echo)
 
 
+@bench_app.command("replay")
+def bench_replay(
+    scenario: str = typer.Argument(..., help="a scenario file, or a shipped scenario's name"),
+    runs: int = typer.Option(5, min=1, help="how many runs"),
+    hog: bool = typer.Option(False, help="a busy loop on every core during every other run"),
+    seed: int | None = typer.Option(None, help="the seed of every run (default: the scenario's)"),
+) -> None:
+    """Run a scenario N times with one seed; the decision digests must all be the same."""
+    from alliance_app.bench import replay
+
+    digests = replay.replay(scenario, runs, hog, seed, echo=typer.echo)
+    raise typer.Exit(0 if len(set(digests)) == 1 and all(digests) else 1)
+
+
+@bench_app.command("lockstep")
+def bench_lockstep(
+    scenario: str | None = typer.Argument(
+        None, help="a scenario to run (default: the default mission's main scenario)"
+    ),
+    runs: int = typer.Option(3, min=1, help="runs of each kind"),
+) -> None:
+    """Wall time of lockstep runs with the barrier and holds, against without them."""
+    from alliance_app.bench import replay
+    from alliance_net.missions import default_package
+
+    replay.lockstep_cost(scenario or default_package().default_scenario, runs, echo=typer.echo)
+
+
 @bench_app.command("learning")
 def bench_learning(
     seeds: int = typer.Option(20, min=1, help="independent teams"),

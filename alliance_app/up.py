@@ -63,8 +63,10 @@ class Plan:
 
     @property
     def holds(self) -> bool:
-        """Whether the world is driven by holds (lockstep: the controller sets each one)."""
-        return self.time_scale == 0
+        """Whether the world is driven by holds (lockstep: the controller sets each one).
+        Without the peer barrier the fleet runs lockstep as earlier versions did: no holds
+        either (to measure what the two cost)."""
+        return self.time_scale == 0 and self.peer_barrier
 
     def run_seed(self, mission: Mission) -> int:
         """The one seed of the run: the plan's (the scenario's or ``--seed``), else the

@@ -49,6 +49,7 @@ class TeamRun:
 class InProcessTeam:
     def __init__(self, mission: str = "box_pushing", seed: int = 1) -> None:
         self.mission = load_mission(mission)
+        self.seed = seed
         self.hub = MemoryHub()
         self.keys = Keys(f"inproc-{seed}")
         self.world = World(find_world(self.mission.spec.world), seed)
@@ -80,7 +81,7 @@ class InProcessTeam:
 
     def start_agent(self, robot: str) -> Agent:
         bus = MemoryBus(self.hub, self.keys, Member("agent", robot))
-        agent = Agent(self.mission, robot, bus, None)
+        agent = Agent(self.mission, robot, bus, None, seed=self.seed)
         self.agents[robot] = agent
         return agent
 

@@ -1,0 +1,108 @@
+"""Replays: the same scenario and seed, run after run, must decide the same way.
+
+``alliance bench replay SCENARIO --runs N [--hog]`` runs the scenario N times through the
+command line (each a whole fleet of processes) and compares the decision digests of the
+verdicts; with ``--hog`` every other run has a busy loop on every core, started before the
+run and stopped after it. ``alliance bench lockstep`` measures what the lockstep barrier
+and the holds cost: the wall time of runs with them against runs without (the lockstep of
+earlier versions), alternately.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+APP = (sys.executable, "-m", "alliance_app")
+
+
+@contextlib.contextmanager
+def cpu_hog(on: bool = True) -> Iterator[list[int]]:
+    """A busy loop on every core while the block runs (ended by its pids after it)."""
+    procs = []
+    if on:
+        for _ in range(os.cpu_count() or 1):
+            procs.append(
+                subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            )
+    try:
+        yield [p.pid for p in procs]
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=30)
+
+
+def one_run(scenario: str, out: Path, *extra: str) -> tuple[int, float, dict[str, object]]:
+    """Run a scenario once; (exit status, wall seconds, its verdict)."""
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [*APP, "chaos", scenario, "--out", str(out), *extra],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        check=False,
+    )
+    wall = time.monotonic() - t0
+    verdict_path = out / "verdict.json"
+    verdict = json.loads(verdict_path.read_text()) if verdict_path.exists() else {}
+    return proc.returncode, wall, verdict
+
+
+def replay(
+    scenario: str,
+    runs: int,
+    hog: bool,
+    seed: int | None = None,
+    echo: Callable[[str], None] = print,
+    out: Path | None = None,
+) -> list[str]:
+    """The digests of ``runs`` runs (printing one line a run); the last line printed is
+    ``replay digests: <distinct> distinct of <N> runs``."""
+    extra = [] if seed is None else ["--seed", str(seed)]
+    digests = []
+    with tempfile.TemporaryDirectory(prefix="replay-") as tmp:
+        root = out or Path(tmp)
+        for i in range(runs):
+            loaded = hog and i % 2 == 1
+            with cpu_hog(loaded):
+                code, wall, verdict = one_run(scenario, root / f"run-{i + 1}", *extra)
+            digest = verdict.get("digest", {})
+            sha = str(digest.get("sha256", "")) if isinstance(digest, dict) else ""
+            digests.append(sha)
+            state = "PASSED" if verdict.get("passed") else f"FAILED (exit {code})"
+            echo(
+                f"run {i + 1}: {'hog ' if loaded else '    '}{wall:6.1f} s wall, {state}, "
+                f"seed {verdict.get('seed')}, digest {sha[:16]}"
+            )
+    echo(f"replay digests: {len(set(digests))} distinct of {runs} runs")
+    return digests
+
+
+def lockstep_cost(scenario: str, runs: int, echo: Callable[[str], None] = print) -> float:
+    """Median wall time with the barrier and holds against without, alternately; returns
+    the ratio (printed last)."""
+    with_b: list[float] = []
+    without: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="lockstep-") as tmp:
+        for i in range(runs):
+            for on, into in ((True, with_b), (False, without)):
+                args = [] if on else ["--no-peer-barrier"]
+                code, wall, verdict = one_run(scenario, Path(tmp) / f"{i}-{on}", *args)
+                into.append(wall)
+                echo(
+                    f"run {i + 1} {'barrier   ' if on else 'no barrier'}: {wall:5.1f} s wall, "
+                    f"{'PASSED' if verdict.get('passed') else f'FAILED (exit {code})'}"
+                )
+    a, b = statistics.median(with_b), statistics.median(without)
+    echo(f"median wall time: {a:.1f} s with the barrier and holds, {b:.1f} s without")
+    echo(f"lockstep cost: {a / b:.2f}x wall time")
+    return a / b
