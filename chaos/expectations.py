@@ -22,6 +22,7 @@ from chaos.scenario import (
     NoDuplicate,
     OnTask,
     Predicate,
+    Progresses,
     RateRatio,
     Takeover,
     Value,
@@ -205,10 +206,57 @@ def check(e: Expect, d: RunData, mission: str = "") -> Outcome:
             except Exception as exc:  # a broken predicate fails its expectation, not the run
                 return Outcome(name, kind, False, {"error": f"{type(exc).__name__}: {exc}"})
             return Outcome(name, kind, bool(passed), dict(evidence))
+        case Progresses():
+            return _progresses(e, d)
         case RateRatio():
             return _rate_ratio(e, d)
         case NoDuplicate():
             return _no_duplicate(e, d)
+
+
+def _progresses(e: Progresses, d: RunData) -> Outcome:
+    """Every window of ``window`` s from the start (or the fault) on gains at least ``by``."""
+    t0 = 0.0
+    if e.after:
+        at = d.fault_times.get(e.after)
+        if at is None:
+            return Outcome(e.title, e.kind, False, {"reason": f"fault {e.after} never happened"})
+        t0 = at
+    series = [(t.sim_time, t.progress[e.key]) for t in d.truths if e.key in t.progress]
+    if not series:
+        return Outcome(e.title, e.kind, False, {"key": e.key, "reason": "never reported"})
+    done = next((t.sim_time for t in d.truths if t.complete), None)
+    end = min(x for x in (series[-1][0], done, e.until) if x is not None)
+    worst: tuple[float, float] | None = None  # (gain, window start)
+    j = 0
+    for i, (t, v) in enumerate(series):
+        if t + 1e-9 < t0 or t + e.window > end + 1e-9:
+            continue
+        j = max(j, i)
+        while j < len(series) and series[j][0] + 1e-9 < t + e.window:
+            j += 1
+        if j == len(series):
+            break
+        gain = series[j][1] - v
+        if worst is None or gain < worst[0]:
+            worst = (gain, t)
+    if worst is None:
+        ok = done is not None and done <= t0 + e.window  # no whole window: done first
+        return Outcome(e.title, e.kind, ok, {"key": e.key, "from": t0, "until": end, "windows": 0})
+    return Outcome(
+        e.title,
+        e.kind,
+        worst[0] >= e.by,
+        {
+            "key": e.key,
+            "from": t0,
+            "until": end,
+            "window": e.window,
+            "least_gain": worst[0],
+            "in_window_from": worst[1],
+            "at_least": e.by,
+        },
+    )
 
 
 def _rate_ratio(e: RateRatio, d: RunData) -> Outcome:

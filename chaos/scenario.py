@@ -63,6 +63,12 @@ class Repeat(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     spread: NonNegative = 0.0
     count: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 1
     robots: list[str] = msgspec.field(default_factory=list)
+    first: Literal["after", "at"] = "after"
+    """When the first one happens: ``every`` after ``at`` (the default), or at ``at``."""
+    recover_after: Positive | None = None
+    """Pair each fault with its recovery this many sim seconds later, on the same robot:
+    a freeze is thawed, a kill, seize or stop restarted, a transport or world fault
+    healed (ids ``<id>-<n>-recover``)."""
 
 
 # -- faults: one Struct a kind ----------------------------------------------------------
@@ -212,6 +218,20 @@ class OnTask(ExpectBase, tag="on_task", frozen=True, forbid_unknown_fields=True,
     """The sim time (default: the end of the run)."""
 
 
+class Progresses(
+    ExpectBase, tag="progresses", frozen=True, forbid_unknown_fields=True, kw_only=True
+):
+    """A truth value grows by at least ``by`` in every window of ``window`` sim seconds, from
+    fault ``after`` (default: the start) to ``until`` (default: the end, or the mission's
+    completion)."""
+
+    key: str
+    by: float
+    window: Positive
+    after: str = ""
+    until: float | None = None
+
+
 class Predicate(ExpectBase, tag="predicate", frozen=True, forbid_unknown_fields=True, kw_only=True):
     """A check of the mission's own: ``function`` names one in the mission package's checks
     module (``returns_to_one_end``), or any ``module:function``. It is called with the run's
@@ -231,6 +251,7 @@ Expect = (
     | NoDuplicate
     | RateRatio
     | OnTask
+    | Progresses
     | Predicate
 )
 
@@ -265,14 +286,33 @@ def expand(sc: Scenario) -> Scenario:
         rng = random.Random(f"{sc.seed or 0}/{f.id}")
         t = f.at if f.at is not None else 0.0
         for i in range(1, r.count + 1):
-            t += max(0.0, rng.uniform(r.every - r.spread, r.every + r.spread))
+            if i > 1 or r.first == "after":
+                t += max(0.0, rng.uniform(r.every - r.spread, r.every + r.spread))
             robot = rng.choice(r.robots) if r.robots else f.robot
-            out.append(
-                msgspec.structs.replace(
-                    f, id=f"{f.id}-{i}", at=round(t, 3), robot=robot, repeat=None
-                )
+            one = msgspec.structs.replace(
+                f, id=f"{f.id}-{i}", at=round(t, 3), robot=robot, repeat=None
             )
+            out.append(one)
+            if r.recover_after is not None:
+                out.append(recovery(one, round(t + r.recover_after, 3)))
+    out.sort(key=lambda g: g.at if g.at is not None else -1.0)  # stable: file order on ties
     return msgspec.structs.replace(sc, faults=out)
+
+
+RECOVERABLE = (Freeze, Kill, Seize, Stop, Transport, WorldChange)
+
+
+def recovery(f: Fault, at: float) -> Fault:
+    """The fault that undoes ``f`` at ``at``: a thaw, a restart or a heal."""
+    rid = f"{f.id}-recover"
+    match f:
+        case Freeze():
+            return Thaw(id=rid, at=at, robot=f.robot)
+        case Kill() | Seize() | Stop():
+            return Restart(id=rid, at=at, robot=f.robot)
+        case Transport() | WorldChange():
+            return Heal(id=rid, at=at, heals=[f.id])
+    raise ValueError(f"a {f.kind} has no recovery")
 
 
 def _check_kinds(data: dict[str, Any], source: str) -> None:
@@ -305,6 +345,14 @@ def scenario_from_data(
             raise ConfigError(
                 source, f"faults[{i}].repeat", "a fault with 'at' (a repeat starts there)"
             )
+        recovers = f.repeat is not None and f.repeat.recover_after is not None
+        if recovers and not isinstance(f, RECOVERABLE):
+            raise ConfigError(
+                source,
+                f"faults[{i}].repeat.recover_after",
+                "a freeze, kill, seize, stop, transport or world fault (a "
+                f"{f.kind} has no recovery)",
+            )
         drawn = f.repeat is not None and f.repeat.robots
         if isinstance(f, PROCESS_FAULTS) and not f.robot and not drawn:
             raise ConfigError(source, f"faults[{i}].robot", f"the robot a {f.kind} acts on")
@@ -326,7 +374,7 @@ def scenario_from_data(
                 if h not in ids:
                     raise ConfigError(source, f"{at}.heals", f"ids of earlier faults, not {h!r}")
     for i, e in enumerate(sc.expect):
-        if isinstance(e, Takeover | Advances) and e.after not in ids:
+        if isinstance(e, Takeover | Advances | Progresses) and e.after and e.after not in ids:
             raise ConfigError(
                 source, f"expect[{i}].after", f"the id of a fault {sorted(ids)}, not {e.after!r}"
             )
@@ -445,7 +493,7 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
                 task(f"{at}.task", e.task)
                 if e.robot:
                     robot(f"{at}.robot", e.robot)
-            case Advances() | Value():
+            case Advances() | Value() | Progresses():
                 key(f"{at}.key", e.key)
             case KeepsTask():
                 robot(f"{at}.robot", e.robot)

@@ -35,23 +35,26 @@ SHIPPED = [
     "box_partition",
     "box_loss",
     "box_loss_events",
+    "box_jitter",
 ]
+NOT_PASSING_YET = ["box_storm"]
+"""Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
 
 
 def test_every_shipped_scenario_is_listed_here() -> None:
-    assert sorted(shipped("scenario")) == sorted(SHIPPED)
+    assert sorted(shipped("scenario")) == sorted(SHIPPED + NOT_PASSING_YET)
     folder = Path(__file__).parent.parent / "missions" / "box_pushing" / "scenarios"
-    assert sorted(p.stem for p in folder.glob("*.toml")) == sorted(SHIPPED)
+    assert sorted(p.stem for p in folder.glob("*.toml")) == sorted(SHIPPED + NOT_PASSING_YET)
 
 
 def test_chaos_list_names_every_shipped_scenario() -> None:
     code, text = chaos("--list")
     assert code == 0, text
     listed = {line.split()[0] for line in text.splitlines() if line.strip()}
-    assert listed == set(SHIPPED)
+    assert listed == set(SHIPPED + NOT_PASSING_YET)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", SHIPPED + NOT_PASSING_YET)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 
@@ -191,7 +194,7 @@ def test_a_scenario_that_does_not_fit_its_mission_fails_before_any_process_start
     assert not out.exists()  # no fleet was started
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", SHIPPED + NOT_PASSING_YET)
 def test_shipped_scenarios_fit_their_mission(name: str) -> None:
     sc, mission = load_checked(name)
     assert sc.name == name and mission.name == sc.mission
@@ -338,3 +341,67 @@ def test_the_missions_checks_find_their_faults_whatever_their_ids(tmp_path: Path
         assert set(check["evidence"]["alternation_alone"]) == {"r2-right"}
     finally:
         assert_no_fleet_process_left(out)
+
+
+def test_a_repeat_may_start_at_its_time_and_pair_each_fault_with_its_recovery(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "storm.toml"
+    path.write_text(
+        HEAD
+        + "[[faults]]\n"
+        + 'id = "k"\nkind = "kill"\nrobot = "r2-left"\nat = 10.0\n'
+        + 'repeat = { every = 30.0, count = 3, first = "at", recover_after = 8.0 }\n'
+        + "[[faults]]\n"
+        + 'id = "f"\nkind = "freeze"\nat = 5.0\n'
+        + 'repeat = { every = 20.0, spread = 5.0, count = 2, robots = ["r2-left", "r2-right"], recover_after = 3.0 }\n'
+    )
+    sc, _m = load_checked(str(path))
+    kills = [(f.id, f.kind, f.at, f.robot) for f in sc.faults if f.id.startswith("k-")]
+    assert kills == [
+        ("k-1", "kill", 10.0, "r2-left"),
+        ("k-1-recover", "restart", 18.0, "r2-left"),
+        ("k-2", "kill", 40.0, "r2-left"),
+        ("k-2-recover", "restart", 48.0, "r2-left"),
+        ("k-3", "kill", 70.0, "r2-left"),
+        ("k-3-recover", "restart", 78.0, "r2-left"),
+    ]
+    freezes = {f.id: f for f in sc.faults if f.id.startswith("f-")}
+    for i in (1, 2):
+        fz, th = freezes[f"f-{i}"], freezes[f"f-{i}-recover"]
+        assert th.kind == "thaw" and th.robot == fz.robot
+        assert th.at == pytest.approx((fz.at or 0.0) + 3.0)
+    times = [f.at for f in sc.faults]
+    assert times == sorted(times)
+
+
+def test_a_fault_without_a_recovery_cannot_ask_for_one(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(
+        HEAD
+        + '[[faults]]\nid = "r"\nkind = "restart"\nrobot = "r2-left"\nat = 5.0\n'
+        + "repeat = { every = 10.0, count = 2, recover_after = 2.0 }\n"
+    )
+    with pytest.raises(ConfigError) as info:
+        load_checked(str(path))
+    assert info.value.field == "faults[0].repeat.recover_after"
+
+
+def test_progress_in_every_window() -> None:
+    from alliance_net.messages import WorldTruth
+    from chaos.expectations import Outcome, _progresses
+    from chaos.scenario import Progresses
+
+    class Run:
+        fault_times: dict[str, float] = {}
+        truths = [
+            WorldTruth(sim_time=t, progress={"box.displacement": min(0.01 * t, 0.3 + 0.001 * t)})
+            for t in range(0, 101)
+        ]
+
+    steady = Progresses(key="box.displacement", by=0.05, window=10.0)
+    out: Outcome = _progresses(steady, Run())  # type: ignore[arg-type]
+    assert not out.passed  # from about 33 s on it gains 0.01 per 10 s
+    assert out.evidence["least_gain"] == pytest.approx(0.01, abs=1e-6)
+    early = Progresses(key="box.displacement", by=0.05, window=10.0, until=30.0)
+    assert _progresses(early, Run()).passed  # type: ignore[arg-type]

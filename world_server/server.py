@@ -19,7 +19,10 @@ docs/lockstep.md):
   robot is one whose agent is alive on the bus, has answered once, and was not declared
   gone (``WorldControl.gone``: stopped on purpose by the chaos controller). The barrier
   has no short timeout: waiting out a slow robot is what makes a loaded machine replay
-  the same run (``barrier_timeout`` only guards against a broken fleet, and is counted).
+  the same run. ``barrier_timeout`` (10 wall s) guards against a message lost outside the
+  fault layer (an agent stopped by SIGSTOP misses what a teammate started meanwhile sends
+  it): the world then counts from there on, and the timeout is counted in its bus stats
+  (``barrier_timeouts``): a run with one may not replay.
 - **Joining.** Time waits (up to ``start_timeout``) for the first answer of each robot:
   at the start, when a body joins the world while it runs, and for a robot declared back
   (``WorldControl.back``). The frame sent while it waits is sent again unchanged, so
@@ -70,7 +73,7 @@ class WorldServer:
         seed: int | None = None,
         lockstep_timeout: float = 1.0,
         start_timeout: float = 10.0,
-        barrier_timeout: float = 60.0,
+        barrier_timeout: float = 10.0,
         peer_barrier: bool = True,
         hold_at: float | None = None,
         clock: TimeSource = WALL,
@@ -194,8 +197,8 @@ class WorldServer:
             self._gone.update(ctl.gone)
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
-        if ctl.back:
-            self._join((r for r in ctl.back if r in self.world.robots), started=False)
+        if ctl.back:  # a thawed agent may have missed what was sent while it was stopped
+            self._join((r for r in ctl.back if r in self.world.robots), started=True)
         if ctl.started:
             self._join((r for r in ctl.started if r in self.world.robots), started=True)
 
@@ -374,6 +377,33 @@ class WorldServer:
                     return False
         return True
 
+    def _resync(self) -> None:
+        """After a timeout: what each live robot has heard so far counts as all there was
+        (a message lost outside the fault layer, say to an agent that was stopped when a
+        teammate started again, is never coming)."""
+        live = self.live()
+        for r in live:
+            heard, base = self._heard.get(r, {}), self._base.setdefault(r, {})
+            for s in live:
+                if s != r:
+                    base[s] = max(base.get(s, 0), self._total_sent(s) - heard.get(s, 0))
+
+    def barrier_waits(self) -> list[str]:
+        """What the barrier waits for, in words (for the log)."""
+        live = self.live()
+        out = [
+            f"{r} to answer frame {self._last_frame.get(r)}"
+            for r in live
+            if self._answered.get(r, -1) < self._last_frame.get(r, -1)
+        ]
+        for r in live:
+            heard, base = self._heard.get(r, {}), self._base.get(r, {})
+            for s in live:
+                need = self._total_sent(s) - base.get(s, 0)
+                if s != r and heard.get(s, 0) < need:
+                    out.append(f"{r} to hear {need} from {s} (heard {heard.get(s, 0)})")
+        return out
+
     def _barrier(self) -> None:
         deadline = self.clock.now() + self.barrier_timeout
         while not self.stop_event.is_set():
@@ -381,7 +411,13 @@ class WorldServer:
                 return
             if self.clock.now() >= deadline:
                 self.counters["barrier_timeouts"] += 1
-                log.warning("lockstep barrier: gave up waiting at sim %.2f", self.world.sim_time)
+                self.bus.counters["barrier_timeouts"] += 1
+                log.warning(
+                    "lockstep barrier: gave up waiting at sim %.2f (%s); counting from here",
+                    self.world.sim_time,
+                    "; ".join(self.barrier_waits()),
+                )
+                self._resync()
                 return
             self.bus.dispatch(0.01)
 

@@ -20,6 +20,8 @@ from typing import Any
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
 
 LEFT, RIGHT = "left", "right"
+LATE_START = 2.0
+"""A robot whose first tick comes later than this (sim s) started again mid-mission."""
 
 
 def other(end: str) -> str:
@@ -55,6 +57,12 @@ class Beliefs(Blackboard):
         self.at = start
         self.last_opposite_push = ctx.now
         pose = ctx.frame.pose
+        if ctx.now > LATE_START:
+            # started again mid-mission: wherever it stands is no known end of the box; it
+            # learns the ends from its own pushes and its teammates' (each a touch of the box)
+            self.at = None
+            self.push_heading = math.radians(float(ctx.args.get("push_heading", 0.0)))
+            return
         if "push_heading" in ctx.args:  # the direction across the room, degrees
             self.push_heading = math.radians(float(ctx.args["push_heading"]))
         else:  # or the one it faces at the start (one noisy reading)
@@ -260,9 +268,13 @@ class R2Push(_Push):
     def _lateral(self, ctx: Context) -> dict[str, float]:
         """Each end's pushing spot along the box, from the end the robot started at."""
         start = ctx.board.start_pose
-        if start is None:
-            return {}
-        end, x, y = start
+        if start is None:  # started mid-mission: from the last touch of an end it knows of
+            known = [(e, p) for e, p in ctx.board.ends.items()]
+            if not known:
+                return {}
+            end, (x, y) = known[0] if len(known) == 1 else (self.end, ctx.board.ends[self.end])
+        else:
+            end, x, y = start
         _h, (ax, ay) = self._axes(ctx)
         side = x * ax + y * ay  # + toward the left end
         span = self.box_length - 0.3

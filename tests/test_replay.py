@@ -1,0 +1,63 @@
+"""A lockstep run is a function of its scenario and its seed: five runs, three of them with
+a busy loop on every core (started and stopped here), give one decision digest; another
+seed gives another."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from alliance_app.bench.replay import cpu_hog, one_run
+from tests.fleet_helpers import assert_no_fleet_process_left
+
+HOGGED = (1, 2, 4)  # which of the five runs have the hog
+
+
+def digests(scenario: str, tmp_path: Path, *extra: str, runs: int = 5) -> list[str]:
+    out = []
+    for i in range(runs):
+        run_dir = tmp_path / f"{scenario}-{i}"
+        with cpu_hog(i in HOGGED):
+            code, _wall, verdict = one_run(scenario, run_dir, *extra)
+        try:
+            assert code == 0, (i, verdict.get("expectations"))
+            assert verdict["passed"] is True and verdict["time_base"] == "sim"
+            out.append(str(verdict["digest"]["sha256"]))
+        finally:
+            assert_no_fleet_process_left(run_dir)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["box_seize", "box_partition"])
+def test_five_runs_of_one_seed_decide_the_same_even_under_load(
+    scenario: str, tmp_path: Path
+) -> None:
+    got = digests(scenario, tmp_path)
+    assert len(set(got)) == 1, got
+
+
+@pytest.mark.slow
+def test_another_seed_gives_another_run(tmp_path: Path) -> None:
+    a = digests("box_loss", tmp_path / "a", "--seed", "11", runs=1)
+    b = digests("box_loss", tmp_path / "b", "--seed", "12", runs=1)
+    assert a != b
+
+
+def test_the_digest_says_where_two_runs_part() -> None:
+    from chaos.digest import first_difference
+
+    a = {
+        "sha256": "x",
+        "decisions": {"r1": [[1.0, "+", "push", ""], [3.0, "-", "push", "done"]]},
+        "truth": [[0.0, 0.0, {"box.x": 1.0}, False]],
+    }
+    b = {
+        "sha256": "y",
+        "decisions": {"r1": [[1.0, "+", "push", ""], [3.5, "-", "push", "done"]]},
+        "truth": [[0.0, 0.0, {"box.x": 1.0}, False]],
+    }
+    assert first_difference(a, dict(a)) is None
+    where = first_difference(a, b)
+    assert where is not None and where.startswith("first difference at sim 3.00 s: r1's decision 2")
