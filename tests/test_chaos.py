@@ -393,11 +393,14 @@ def test_progress_in_every_window() -> None:
     from chaos.scenario import Progresses
 
     class Run:
-        fault_times: dict[str, float] = {}
-        truths = [
-            WorldTruth(sim_time=t, progress={"box.displacement": min(0.01 * t, 0.3 + 0.001 * t)})
-            for t in range(0, 101)
-        ]
+        def __init__(self) -> None:
+            self.fault_times: dict[str, float] = {}
+            self.truths = [
+                WorldTruth(
+                    sim_time=t, progress={"box.displacement": min(0.01 * t, 0.3 + 0.001 * t)}
+                )
+                for t in range(0, 101)
+            ]
 
     steady = Progresses(key="box.displacement", by=0.05, window=10.0)
     out: Outcome = _progresses(steady, Run())  # type: ignore[arg-type]
