@@ -58,10 +58,16 @@ class Beliefs(Blackboard):
         self.last_opposite_push = ctx.now
         pose = ctx.frame.pose
         if ctx.now > LATE_START:
-            # started again mid-mission: wherever it stands is no known end of the box; it
-            # learns the ends from its own pushes and its teammates' (each a touch of the box)
-            self.at = None
+            # started again mid-mission: it is at its end only if its own sensors say so (it
+            # faces across the room with the box against its fingers); otherwise it knows no
+            # end, and learns them from its pushes and its teammates' (each a touch of the box)
             self.push_heading = math.radians(float(ctx.args.get("push_heading", 0.0)))
+            facing = pose is not None and abs(_wrap(pose.heading - self.push_heading)) < 0.35
+            if facing and pose is not None and _touching(ctx):
+                self.ends = {start: (pose.x, pose.y)}
+                self.start_pose = (start, pose.x, pose.y)
+            else:
+                self.at = None
             return
         if "push_heading" in ctx.args:  # the direction across the room, degrees
             self.push_heading = math.radians(float(ctx.args["push_heading"]))
