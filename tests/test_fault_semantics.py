@@ -22,10 +22,10 @@ HEAD = 'name = "t"\nmission = "box_pushing"\ntime_scale = 0.0\nseed = 4\n'
 
 def start_chaos(scenario: Path, out: Path, *extra: str) -> subprocess.Popen[bytes]:
     """The controller as a process, its output in ``<out>.txt`` (see :func:`finished`)."""
+    argv = [sys.executable, "-m", "alliance_app", "chaos", str(scenario), "--out", str(out)]
     with open(f"{out}.txt", "wb") as log:
         return subprocess.Popen(
-            [sys.executable, "-m", "alliance_app", "chaos", str(scenario), "--out", str(out)]
-            + list(extra),
+            [*argv, *extra],
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
