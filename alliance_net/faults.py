@@ -47,7 +47,8 @@ EXEMPT = "chaos/**"
 
 
 class Origin(NamedTuple):
-    """Who sent a message, its number among that sender's messages, and when (sim time)."""
+    """Who sent a message, its number among that sender's messages on its key, and when
+    (the sender's sim time)."""
 
     sender: str
     seq: int
@@ -172,7 +173,7 @@ class FaultInjector:
     def _draws(self, a: _Active, key: str, sender: str, origin: Origin | None) -> _Draws:
         if origin is None:
             return _Draws(a.rng.random, None)
-        base = f"{a.directive.seed}/{a.directive.id}/{self.me}/{origin.sender}/{origin.seq}"
+        base = f"{a.directive.seed}/{a.directive.id}/{self.me}/{origin.sender}/{key}/{origin.seq}"
         n = 0
 
         def draw() -> float:

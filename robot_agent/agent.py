@@ -166,7 +166,7 @@ class Agent:
         if not due:
             return
         self._inbox = [e for e in self._inbox if lockstep and e[0] >= now]
-        due.sort(key=lambda e: (e[0], e[1], e[2]))
+        due.sort(key=lambda e: (e[0], e[1], isinstance(e[3], MissionEvent), e[2]))
         for _sent, _robot, _seq, m in due:
             if isinstance(m, Activity):
                 self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)

@@ -39,6 +39,15 @@ def test_five_runs_of_one_seed_decide_the_same_even_under_load(
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["box_readd", "box_jitter", "box_loss_events"])
+def test_restarts_delays_and_lost_events_replay_too(scenario: str, tmp_path: Path) -> None:
+    """A body added back and its agent started again; delayed, reordered and duplicated
+    messages; events lost at random: three runs, two of them loaded, one digest."""
+    got = digests(scenario, tmp_path, runs=3)
+    assert len(set(got)) == 1, got
+
+
+@pytest.mark.slow
 def test_another_seed_gives_another_run(tmp_path: Path) -> None:
     a = digests("box_loss", tmp_path / "a", "--seed", "11", runs=1)
     b = digests("box_loss", tmp_path / "b", "--seed", "12", runs=1)

@@ -403,3 +403,16 @@ def test_a_barrier_blocks_except_at_its_opening_and_delivery_is_counted() -> Non
     )
     w.objects["spill1"].body.position = (5.2, 3.2)
     assert w.truth().complete
+
+
+def test_a_body_that_comes_back_numbers_its_frames_on() -> None:
+    """Frame numbers of one robot never repeat, even across a removal and a re-add (an
+    agent ignores a frame number it has seen)."""
+    w = World(find_world("box_pushing"))
+    seqs = []
+    for _ in range(3):
+        seqs.append(w.frame("r2-left").seq)
+    w.apply_fault(WorldFault(id="out", kind="remove_body", robot="r2-left"))
+    w.heal(("out",))
+    seqs.append(w.frame("r2-left").seq)
+    assert seqs == sorted(set(seqs)) and len(seqs) == 4

@@ -128,6 +128,9 @@ class World:
         self.sim_time = 0.0
         self.steps = 0
         self.robots: dict[str, RobotBody] = {}
+        self._frame_seqs: dict[str, int] = {}
+        """The last frame number of each robot that left the world: a body that comes back
+        numbers its frames on from there, so no frame number is ever used twice."""
         self.objects: dict[str, ObjectBody] = {}
         self._groups = 0
         self._faults: dict[str, tuple[WorldFault, object]] = {}
@@ -245,6 +248,7 @@ class World:
         gear.max_force = bt.turn_torque
         self.space.add(body, shape, control, pivot, gear)
         robot = RobotBody(robot_id, bt, body, shape, control, pivot, gear, group)
+        robot.frame_seq = self._frame_seqs.get(robot_id, 0)
         robot.rays = [
             (
                 f"ir:{ray.name}",
@@ -265,6 +269,7 @@ class World:
 
     def remove_robot(self, robot_id: str) -> RobotBody:
         r = self.robots.pop(robot_id)
+        self._frame_seqs[robot_id] = r.frame_seq
         self._release(r)
         self.space.remove(r.body, r.shape, r.control, r.pivot, r.gear)
         return r

@@ -102,14 +102,15 @@ class Bus(ABC):
         # could leave the main thread waiting forever in C, its handler never run.
         self._inbox: queue.Queue[_Item] = queue.Queue()
         self._delayed: list[tuple[float, int, _Item]] = []
-        self._delayed_sim: list[tuple[float, str, int, int, _Item]] = []
-        """Copies due at a sim time: (due, sender, sender's number, order, item)."""
+        self._delayed_sim: list[tuple[float, str, str, int, int, _Item]] = []
+        """Copies due at a sim time: (due, sender, key, number, order, item); copies of one
+        message (duplicates) keep their order of arrival, which is the same in every run."""
         self.sim_now = 0.0
         """The owner's sim time (an agent sets it from each frame); stamped on what it sends."""
         self.lockstep = False
         """The world runs in lockstep (the owner says so): fault delays count sim time, and
         the lockstep protocol's keys are exempt from faults."""
-        self._out = 0  # messages sent, numbered
+        self._out_per_key: dict[str, int] = {}  # messages sent, numbered per key
         self.peer_sent = 0
         """Messages this member sent on the peer keys (what robots send each other)."""
         self.peer_heard: Counter[str] = Counter()
@@ -168,8 +169,10 @@ class Bus(ABC):
         id, the message's number and the owner's sim time (see :func:`stamp`)."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
-        self._out += 1
-        self._put(key, payload, stamp(self._sender, self._out, self.sim_now))
+        # numbered per key: a key's numbers are the same in every run, whatever else (stats,
+        # reports) this member sent in between
+        n = self._out_per_key[key] = self._out_per_key.get(key, 0) + 1
+        self._put(key, payload, stamp(self._sender, n, self.sim_now))
         self.counters["sent"] += 1
         if _is_peer(self.keys, key):
             self.peer_sent += 1
@@ -337,7 +340,7 @@ class Bus(ABC):
                 if c.due_sim <= self.sim_now and not self.lockstep:
                     handled += self._deliver(item)
                 else:
-                    entry = (c.due_sim, sender, origin.seq, next(self._seq), item)
+                    entry = (c.due_sim, sender, key, origin.seq, next(self._seq), item)
                     heapq.heappush(self._delayed_sim, entry)
             elif c.delay <= 0.0:
                 handled += self._deliver(item)
