@@ -75,6 +75,7 @@ class AttachedFleet:
         self.stop = StopFlag()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {}
+        self.world_expected: list[tuple[str, str]] = []  # (no holds here: never waited on)
         self._restore: Callable[[], None] = lambda: None
 
     def __enter__(self) -> AttachedFleet:

@@ -139,6 +139,8 @@ class FleetRun:
         }
         self._recorder_argv = self.fleet.argv("record", *common, "--out", str(self.out))
         self._seized: set[str] = set()
+        self.world_expected: list[tuple[str, str]] = []
+        """(world fault id, event) of every world directive this fleet sent itself."""
         self._restore: Callable[[], None] = lambda: None
 
     @property
@@ -225,6 +227,13 @@ class FleetRun:
         them at this very step."""
         self.bus.publish(self.keys.world_control, WorldControl(**what))  # type: ignore[arg-type]
 
+    def _world(self, directive: WorldFault | WorldHeal, event: str) -> None:
+        """Send a world directive; the controller waits for the world's word on it before
+        time goes on (``world_expected``)."""
+        self.bus.publish(self.keys.chaos_world, directive)
+        ids = (directive.id,) if isinstance(directive, WorldFault) else directive.ids
+        self.world_expected.extend((i, event) for i in ids)
+
     def _running(self, robot: str) -> bool:
         c = self.fleet.child("agent", robot)
         return c is not None and c.alive()
@@ -238,9 +247,7 @@ class FleetRun:
     def seize(self, robot: str) -> None:
         self.fleet.signal("agent", robot, signal.SIGKILL)
         self._control(gone=(robot,))
-        self.bus.publish(
-            self.keys.chaos_world, WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)
-        )
+        self._world(WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot), "applied")
         self._seized.add(robot)
         self.echo(f"{self.at()} fault: {robot} seized (killed, body removed)")
         self.record_fault("seize", robot=robot)
@@ -255,7 +262,7 @@ class FleetRun:
             self.echo(f"{self.at()} restart of {robot}, whose agent still ran: killed it first")
             self.record_fault("kill", robot=robot, reason="restart of a running agent")
         if robot in self._seized:  # its body comes back too
-            self.bus.publish(self.keys.chaos_world, WorldHeal(ids=(f"seize-{robot}",)))
+            self._world(WorldHeal(ids=(f"seize-{robot}",)), "healed")
             self._seized.discard(robot)
         self.fleet.start("agent", robot, self.agent_argv[robot])
         try:
@@ -280,9 +287,7 @@ class FleetRun:
             self.fleet.signal("agent", new, signal.SIGCONT)
             self.fleet.signal("agent", new, signal.SIGKILL)
             self.echo(f"{self.at()} replace by {new}, whose agent still ran: killed it first")
-        self.bus.publish(
-            self.keys.chaos_world, WorldFault(id=f"seize-{old}", kind="remove_body", robot=old)
-        )
+        self._world(WorldFault(id=f"seize-{old}", kind="remove_body", robot=old), "applied")
         self._seized.add(old)
         add = WorldFault(
             id=f"add-{new}",
@@ -291,7 +296,7 @@ class FleetRun:
             position=None if pose is None else (pose[0], pose[1]),
             heading=0.0 if pose is None else math.degrees(pose[2]),
         )
-        self.bus.publish(self.keys.chaos_world, add)
+        self._world(add, "applied")
         self.fleet.start("agent", new, self.agent_argv[new])
         try:
             self.wait_alive([("agent", new)])

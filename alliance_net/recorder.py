@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 
 from alliance_net.bus.base import Bus
 from alliance_net.codec import encode
@@ -46,6 +47,10 @@ class Recorder:
                 self.bus.dispatch(0.1)
                 self.writer.maybe_flush()
         finally:
+            # what has arrived is recorded before it goes (up to a second of it)
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and self.bus.dispatch(0.05):
+                pass
             # its own counters go straight into the record: its bus is closing
             member = self.bus.member
             stats = encode(self.bus.stats(final=True))

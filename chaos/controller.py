@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import signal
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -352,8 +353,13 @@ class Controller:
             faults = fr.state.member_faults
             if any(faults.get(m, set()) != want for m in members if m in fr.bus.members()):
                 return False
-            seen = {e.fault for e in fr.state.events}
-            return self._world_sent <= seen
+            seen: Counter[tuple[str, str]] = Counter(
+                (e.fault, str(e.event)) for e in fr.state.events
+            )
+            wanted = Counter((i, "applied") for i in self._world_sent)
+            wanted.update(fr.world_expected)
+            rejected = {e.fault for e in fr.state.events if e.event == "rejected"}
+            return all(seen[k] >= n or k[0] in rejected for k, n in wanted.items())
 
         if not wait_until(settled, SETTLE_TIMEOUT, fr.poll):
             lagging = [m for m in members if fr.state.member_faults.get(m, set()) != want]

@@ -44,6 +44,13 @@ class Fleet(Protocol):
         ...
 
     @property
+    def world_expected(self) -> list[tuple[str, str]]:
+        """(world fault id, event) of each world directive the fleet sent itself (a seize
+        removes a body, a restart puts it back): at a hold, the controller waits for the
+        world's event on each before time goes on."""
+        ...
+
+    @property
     def robots(self) -> list[str]:
         """Every robot of the mission, spares included."""
         ...
