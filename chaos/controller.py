@@ -282,11 +282,7 @@ class Controller:
                 pending.remove(f)
                 self._inject(f, fr)
             self._status(fr)
-            if sc.stop_on_complete and fr.state.complete:
-                self.echo(f"{fr.at()} mission complete")
-                return ""
-            if fr.sim_time >= sc.duration:
-                self.echo(f"{fr.at()} end of the scenario")
+            if self._ended(fr, fr.sim_time):
                 return ""
 
     def _drive_held(self, fr: Fleet) -> str:
@@ -309,15 +305,21 @@ class Controller:
                 pending.remove(f)
                 self._inject(f, fr)
             self._settle(fr)
-            if sc.stop_on_complete and fr.state.complete:
-                self.echo(f"{fr.at()} mission complete")
-                return ""
-            if held + 1e-9 >= sc.duration:
-                self.echo(f"{fr.at()} end of the scenario")
+            if self._ended(fr, held):
                 return ""
             timed = [f.at for f in pending if f.at is not None and f.at > held + 1e-9]
             target = min([held + HOLD_EVERY, sc.duration, *timed])
             fr.bus.publish(fr.keys.world_control, WorldControl(hold_at=target))
+
+    def _ended(self, fr: Fleet, sim_time: float) -> bool:
+        """The scenario is over: complete (when it stops there) or at its duration."""
+        if self.scenario.stop_on_complete and fr.state.complete:
+            self.echo(f"{fr.at()} mission complete")
+            return True
+        if sim_time + 1e-9 >= self.scenario.duration:
+            self.echo(f"{fr.at()} end of the scenario")
+            return True
+        return False
 
     def _due_held(self, f: Fault, fr: Fleet, held: float) -> bool:
         if f.at is not None:

@@ -61,26 +61,31 @@ def first_difference(a: dict[str, Any], b: dict[str, Any]) -> str | None:
     found: list[tuple[float, str]] = []
     da, db = a.get("decisions", {}), b.get("decisions", {})
     for robot in sorted(set(da) | set(db)):
-        xs, ys = da.get(robot, []), db.get(robot, [])
-        for i in range(max(len(xs), len(ys))):
-            x = xs[i] if i < len(xs) else None
-            y = ys[i] if i < len(ys) else None
-            if x != y:
-                t = min(v[0] for v in (x, y) if v is not None)
-                found.append((t, f"{robot}'s decision {i + 1}: {_say(x)} against {_say(y)}"))
-                break
-    ta, tb = a.get("truth", []), b.get("truth", [])
-    for i in range(max(len(ta), len(tb))):
-        x = ta[i] if i < len(ta) else None
-        y = tb[i] if i < len(tb) else None
-        if x != y:
-            t = min(v[0] for v in (x, y) if v is not None)
-            found.append((t, f"the ground truth at sim {t:g} s: {_truth(x)} against {_truth(y)}"))
-            break
+        part = _parting(da.get(robot, []), db.get(robot, []))
+        if part is not None:
+            t, i, x, y = part
+            found.append((t, f"{robot}'s decision {i + 1}: {_say(x)} against {_say(y)}"))
+    part = _parting(a.get("truth", []), b.get("truth", []))
+    if part is not None:
+        t, _i, x, y = part
+        found.append((t, f"the ground truth at sim {t:g} s: {_truth(x)} against {_truth(y)}"))
     if not found:
         return "the digests differ in their hash only"
     t, text = min(found)
     return f"first difference at sim {t:.2f} s: {text}"
+
+
+def _parting(
+    xs: list[list[Any]], ys: list[list[Any]]
+) -> tuple[float, int, list[Any] | None, list[Any] | None] | None:
+    """The first place two lists of [sim time, ...] entries differ: (its time, index, the
+    two entries, None for one that ran out), or None."""
+    for i in range(max(len(xs), len(ys))):
+        x = xs[i] if i < len(xs) else None
+        y = ys[i] if i < len(ys) else None
+        if x != y:
+            return min(v[0] for v in (x, y) if v is not None), i, x, y
+    return None
 
 
 def _say(d: list[Any] | None) -> str:
