@@ -12,6 +12,7 @@ its evidence, the injections, and each member's malformed-message count.
 
 from __future__ import annotations
 
+import functools
 import json
 import signal
 import time
@@ -301,6 +302,9 @@ class Controller:
             held = fr.state.held_at
             if held is None or held + 1e-9 < target:
                 continue
+            # the world sent the truth of this step with its held clock, on another key:
+            # judge triggers and completion on that truth, not on an older one
+            wait_until(functools.partial(_truth_at, fr, held), SETTLE_TIMEOUT, fr.poll)
             for f in [f for f in pending if self._due_held(f, fr, held)]:
                 pending.remove(f)
                 self._inject(f, fr)
@@ -397,6 +401,11 @@ class Controller:
         )
         (out / "verdict.json").write_text(json.dumps(verdict.to_json(), indent=2, default=str))
         return verdict
+
+
+def _truth_at(fr: Fleet, sim_time: float) -> bool:
+    truth = fr.state.truth
+    return truth is not None and truth.sim_time + 1e-9 >= sim_time
 
 
 def format_verdict(name: str, outcomes: list[Outcome]) -> str:
