@@ -353,11 +353,18 @@ def log_cmd(
     since: float | None = typer.Option(None, help="only from this sim time on"),
     until: float | None = typer.Option(None, help="only up to this sim time"),
     limit: int | None = typer.Option(None, help="print at most this many"),
+    raw: bool = typer.Option(
+        False, help="every entry as recorded, each copy of a mission event included"
+    ),
 ) -> None:
-    """Print (a filtered part of) a run's record, one message per line."""
+    """Print (a filtered part of) a run's record, one message per line.
+
+    A mission event sent several times (its mission's ``event_copies``) is printed once,
+    as the record reader and the checks count it; ``--raw`` prints every copy."""
     import msgspec
 
     from alliance_net.keys import key_matches
+    from alliance_net.messages import MissionEvent
     from alliance_net.record import Record
 
     try:
@@ -365,11 +372,17 @@ def log_cmd(
     except (OSError, ValueError) as exc:
         _fail(exc)
     printed = 0
+    seen_events: set[tuple[str, int, float]] = set()
     for e in rec.entries():
         rel = rec.keys.relative(e.key) if e.key.startswith(rec.keys.prefix) else e.key
         if key is not None and not key_matches(key, rel):
             continue
         m = rec.decode(e) if e.kind == "msg" else None
+        if isinstance(m, MissionEvent) and not raw:
+            ident = (m.robot, m.seq, m.sim_time)
+            if ident in seen_events:
+                continue
+            seen_events.add(ident)
         sim = getattr(m, "sim_time", None)
         if m is not None and hasattr(m, "trace"):
             sim = m.trace.now

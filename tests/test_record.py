@@ -110,6 +110,9 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
         w.append("msg", keys.activity(robot), robot, encode(activity(i, t=float(i), robot=robot)))
     w.append("msg", keys.clock, "world", encode(Clock(sim_time=5.0)))
     w.append("msg", keys.activity("r1"), "x", b"\xc1garbage")
+    pushed = MissionEvent(robot="r1", kind="pushed", seq=3, sim_time=6.0, data={"end": "left"})
+    for _copy in range(3):  # one event sent three times (event_copies)
+        w.append("msg", keys.event("r1"), "r1", encode(pushed))
     w.close()
     (tmp_path / "fleet.json").write_text('{"fleet": "logged"}')
 
@@ -123,10 +126,12 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
         )
         return out.stdout.strip().splitlines()
 
-    assert len(log()) == 22
+    assert len(log()) == 23  # the event once
+    assert len(log("--raw")) == 25  # and its three copies
+    assert len(log("--key", "robot/*/event", "--raw")) == 3
     only_r1 = log("--robot", "r1", "--key", "robot/*/activity")
     assert len(only_r1) == 11 and all("robot/r1/activity" in line for line in only_r1)
     assert "undecodable" in only_r1[-1]
-    window = log("--key", "robot/**", "--since", "4", "--until", "7")
+    window = log("--key", "robot/*/activity", "--since", "4", "--until", "7")
     assert [line.split()[0] for line in window] == ["4.00", "5.00", "6.00", "7.00"]
     assert len(log("--limit", "3")) == 3
