@@ -169,6 +169,7 @@ class WorldServer:
 
     def _on_directive(self, _key: str, directive: WorldFault | WorldHeal, _sender: str) -> None:
         before = set(self.world.robots)
+        self._pending.clear()  # a joining robot's next frame shows the world as it is now
         match directive:
             case WorldFault():
                 self._publish_event(self.world.apply_fault(directive))
