@@ -102,3 +102,23 @@ def test_the_vocabulary_pattern_catches_what_it_should() -> None:
     misses = ["heappush", "inbox", "outbox", "r20", "checkbox", "reading R2 (a reset)"]
     assert all(MISSION_WORDS.search(h) for h in hits)
     assert not any(MISSION_WORDS.search(m) for m in misses)
+
+
+def test_every_module_a_process_is_started_as_exists() -> None:
+    """``python -m MODULE`` command lines in the code name modules that exist (a package
+    moved without them once broke two benchmarks)."""
+    import importlib.util
+
+    named = set()
+    for package in PROJECT:
+        for path in sources(package):
+            named |= set(re.findall(r'"-m",\s*"([A-Za-z_.]+)"', path.read_text(encoding="utf-8")))
+    assert "alliance_app" in named
+
+    def exists(module: str) -> bool:
+        try:
+            return importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:  # its parent package is missing
+            return False
+
+    assert sorted(m for m in named if not exists(m)) == []

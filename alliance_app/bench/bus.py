@@ -86,7 +86,7 @@ def _sender(fleet: str, connect: str, faults: bool) -> ZenohBus:
 
 
 def _spawn_receiver(fleet: str, listen: str, faults: bool, expect: int) -> subprocess.Popen[str]:
-    args = [sys.executable, "-m", "alliance_net.bench.bus", "--receiver", "--fleet", fleet]
+    args = [sys.executable, "-m", "alliance_app.bench.bus", "--receiver", "--fleet", fleet]
     args += ["--listen", listen, "--expect", str(expect)]
     args += [] if faults else ["--no-faults"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)

@@ -105,7 +105,7 @@ def run(robots: int, duration: float = 30.0, echo: Callable[[str], None] = print
         d = Path(tmp)
         mission = write_mission(d, robots)
         out = d / "run"
-        argv = [sys.executable, "-m", "alliance_net", "up", str(mission), "--out", str(out)]
+        argv = [sys.executable, "-m", "alliance_app", "up", str(mission), "--out", str(out)]
         argv += ["--knowledge", str(d / "k"), "--time-scale", "1", "--duration", str(duration)]
         argv += ["--fleet", f"bench-{os.getpid()}"]
         t0 = time.monotonic()
