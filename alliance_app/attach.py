@@ -104,7 +104,7 @@ class AttachedFleet:
         return self.state.sim_time
 
     def at(self) -> str:
-        return f"[sim {self.state.sim_time:7.2f} s]"
+        return self.state.at()
 
     def start(self) -> bool:
         """Wait until the fleet's clock is heard."""

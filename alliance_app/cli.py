@@ -176,7 +176,7 @@ def up(
 
     Exit status 0 exactly when the mission completed."""
     from alliance_app import runs
-    from alliance_app.up import Plan, parse_at, up_scenario
+    from alliance_app.up import FleetRun, Plan, parse_at, up_scenario
     from alliance_net.errors import ConfigError
     from alliance_net.missions import default_package
     from chaos.scenario import check_against
@@ -200,7 +200,7 @@ def up(
         )
         sc = up_scenario(plan, m)
         check_against(sc, m, "alliance up")
-        fr = runs.started_fleet(plan, m, typer.echo)
+        fr = FleetRun(plan, m, typer.echo)
         verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
@@ -242,6 +242,7 @@ def chaos(
         return
     from alliance_app import runs
     from alliance_app.attach import AttachedFleet
+    from alliance_app.up import FleetRun
     from alliance_net.missions import default_package
     from chaos.fleet import Fleet
     from chaos.scenario import load_checked
@@ -259,7 +260,7 @@ def chaos(
             plan = runs.plan_for(
                 sc, out, peer_barrier=peer_barrier, restart_recorder=restart_recorder
             )
-            fleet = runs.started_fleet(plan, m, typer.echo)
+            fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"
         verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun)
     except (ConfigError, ValueError, RuntimeError) as exc:

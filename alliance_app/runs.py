@@ -8,7 +8,7 @@ from pathlib import Path
 
 from alliance_app.report import draw
 from alliance_app.report_text import summarize
-from alliance_app.up import FleetRun, Plan
+from alliance_app.up import Plan
 from alliance_net.mission import Mission
 from chaos.controller import Controller, Verdict, format_verdict
 from chaos.fleet import Fleet
@@ -65,7 +65,3 @@ def plan_for(
         peer_barrier=peer_barrier,
         restart_recorder=restart_recorder,
     )
-
-
-def started_fleet(plan: Plan, mission: Mission, echo: Callable[[str], None]) -> FleetRun:
-    return FleetRun(plan, mission, echo)

@@ -178,7 +178,7 @@ class FleetRun:
         return self.state.sim_time
 
     def at(self) -> str:
-        return f"[sim {self.state.sim_time:7.2f} s]"
+        return self.state.at()
 
     # -- starting ----------------------------------------------------------------------
 

@@ -226,9 +226,6 @@ class Mission:
                     out.append(task)
         return out
 
-    def behavior_set_names(self) -> list[str]:
-        return sorted({s.name for sets in self.sets.values() for s in sets})
-
     def task_of(self, s: ResolvedSet, robot: str) -> str:
         try:
             return s.task.format(**self.args(robot))

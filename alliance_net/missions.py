@@ -50,8 +50,6 @@ class MissionPackage:
     """The module of its scenario checks (``predicate`` expectations name a function in it)."""
     status_keys: tuple[str, ...] = ()
     """Ground-truth keys a running fleet's status line shows."""
-    progress_key: str = ""
-    """The ground-truth key that measures the mission's progress (figures, reports)."""
     default: bool = False
     """The mission ``alliance up`` runs when none is named."""
     default_scenario: str = ""
@@ -102,15 +100,6 @@ def installed() -> dict[str, MissionPackage]:
         found[pkg.name] = pkg
         origin[pkg.name] = ep.value
     return dict(sorted(found.items()))
-
-
-def get(name: str) -> MissionPackage:
-    packages = installed()
-    if name not in packages:
-        raise ConfigError(
-            f"mission {name!r}", "$", f"one of the installed missions {list(packages)}"
-        )
-    return packages[name]
 
 
 def default_package() -> MissionPackage:

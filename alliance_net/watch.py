@@ -62,6 +62,10 @@ class FleetWatch:
     def on_activity(self, a: Activity) -> None:
         self.active[a.robot] = (a.task, a.sim_time)
 
+    def at(self) -> str:
+        """``[sim  12.30 s]``: the prefix of what an observer prints."""
+        return f"[sim {self.sim_time:7.2f} s]"
+
     def status(self) -> str:
         """One line: sim time, each robot's task (or idle), the mission's progress."""
         robots = []
@@ -73,7 +77,7 @@ class FleetWatch:
             items = [f"{k} {self.truth.progress[k]:.2f}" for k in shown if k in self.truth.progress]
             progress = ", ".join(items)
         return (
-            f"[sim {self.sim_time:7.2f} s] "
+            f"{self.at()} "
             + " | ".join(robots or ["(no activity yet)"])
             + (f" | {progress}" if progress else "")
         )

@@ -96,7 +96,6 @@ class WorldServer:
         self.hold_at = hold_at
         self.stop_event = StopFlag()
         self.events: list[WorldEvent] = []
-        self.counters: dict[str, int] = {"barrier_timeouts": 0, "holds": 0}
         self._last_frame: dict[str, int] = {}
         self._answered: dict[str, int] = {}  # robot → seq of its latest answer
         self._commanders: dict[str, float] = {}  # robot → wall time of its last command
@@ -317,7 +316,7 @@ class WorldServer:
         """Stopped at the hold time: say so once, then wait for a later hold."""
         w, keys = self.world, self.bus.keys
         held_at = self.hold_at
-        self.counters["holds"] += 1
+        self.bus.counters["holds"] += 1
         self.bus.publish(keys.world_truth, w.truth())
         self.bus.publish(
             keys.clock,
@@ -411,7 +410,6 @@ class WorldServer:
             if self.barrier_open():
                 return
             if self.clock.now() >= deadline:
-                self.counters["barrier_timeouts"] += 1
                 self.bus.counters["barrier_timeouts"] += 1
                 log.warning(
                     "lockstep barrier: gave up waiting at sim %.2f (%s); counting from here",

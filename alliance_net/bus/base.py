@@ -118,6 +118,7 @@ class Bus(ABC):
         self.origin: Origin | None = None
         """The stamp of the message being delivered (read it in a handler)."""
         self._faults_seen: tuple[str, ...] = ()
+        self._peer_keys: dict[str, bool] = {}  # key → whether it is a peer key (cached)
         self._seq = itertools.count()
         self._subs: dict[int, _Subscription] = {}
         self._sub_ids = itertools.count(1)
@@ -174,7 +175,7 @@ class Bus(ABC):
         n = self._out_per_key[key] = self._out_per_key.get(key, 0) + 1
         self._put(key, payload, stamp(self._sender, n, self.sim_now))
         self.counters["sent"] += 1
-        if _is_peer(self.keys, key):
+        if self._is_peer(key):
             self.peer_sent += 1
 
     # -- subscribing ----------------------------------------------------------------
@@ -281,6 +282,14 @@ class Bus(ABC):
         self._report_faults()
         return handled + self._release_delayed()
 
+    def _is_peer(self, key: str) -> bool:
+        """Whether robots send each other messages on ``key`` (looked up once per key:
+        this runs for every message sent and received)."""
+        known = self._peer_keys.get(key)
+        if known is None:
+            known = self._peer_keys[key] = _is_peer(self.keys, key)
+        return known
+
     def advance_sim(self, sim_time: float) -> int:
         """The owner's sim time is now ``sim_time``: deliver every copy that a fault held
         until then, in the order of their due time, sender and sender's number (the same
@@ -318,7 +327,7 @@ class Bus(ABC):
         origin = parse_stamp(raw)
         sender = origin.sender
         item = ("msg", sub_id, key, payload, origin)
-        if sender != self.member.id and _is_peer(self.keys, key):
+        if sender != self.member.id and self._is_peer(key):
             self.peer_heard[sender] += 1  # accounted for, whatever a fault does with it
         injector = self.injector
         if injector is None or not injector.in_force:

@@ -20,7 +20,6 @@ MISSION = MissionPackage(
     modules=("missions.box_pushing.behaviors",),
     checks="missions.box_pushing.checks",
     status_keys=("box.displacement", "box.heading_error"),
-    progress_key="box.displacement",
     default=True,
     default_scenario="box_seize",
 )

@@ -14,5 +14,4 @@ MISSION = MissionPackage(
     modules=("toy_mission.behaviors",),
     checks="toy_mission.checks",
     status_keys=("goal.progress",),
-    progress_key="goal.progress",
 )
