@@ -1,9 +1,10 @@
 """Figures of a run in the style of the papers, drawn from its record.
 
-- ``activity.png``: per robot, the behavior set active over time (tasks on the vertical
-  axis, sim time on the horizontal), with the fault times marked;
-- ``motivation-<robot>.png``: the motivation of each behavior set over time, the
-  threshold θ dashed, resets and acquiescence marked;
+- ``activity.png``: per robot, the behavior set active over time (one row per behavior
+  set, coloured by its task; sim time on the horizontal), with the fault times marked;
+- ``motivation-<robot>.png``: the motivation of each behavior set over time, drawn up to
+  a little above the threshold θ (dashed) as the papers draw it, each set's active
+  intervals shaded, impatience resets and acquiescence marked;
 - ``progress.png``: the ground truth (the objectives' progress values) over time;
 - ``report.html``: the figures, the fault log, the verdict and the summary on one page
   that opens in a browser without a server.
@@ -70,29 +71,22 @@ def draw(directory: str | Path) -> Path:
     robots = sorted(traces)
     if robots:
         tasks = sorted({s.task for r in robots for m in traces[r] for s in m.trace.sets})
+        colour = {task: f"C{i}" for i, task in enumerate(tasks)}
+        rows = max(len(traces[r][0].trace.sets) for r in robots)
         fig, axes = plt.subplots(
             len(robots),
             1,
-            figsize=(10, 1.2 + 1.1 * len(robots) * max(1, len(tasks)) / 2),
+            figsize=(10, 1.2 + 1.1 * len(robots) * max(1, rows) / 2),
             sharex=True,
             squeeze=False,
         )
         for ax, robot in zip(axes[:, 0], robots, strict=True):
-            spans: dict[str, list[tuple[float, float]]] = defaultdict(list)
-            start: tuple[str, float] | None = None
-            for m in traces[robot]:
-                t = m.trace
-                if start is not None and t.active_task != start[0]:
-                    spans[start[0]].append((start[1], t.now - start[1]))
-                    start = None
-                if start is None and t.active_task is not None:
-                    start = (t.active_task, t.now)
-            if start is not None:
-                spans[start[0]].append((start[1], traces[robot][-1].trace.now - start[1]))
-            for i, task in enumerate(tasks):
-                ax.broken_barh(spans.get(task, []), (i - 0.35, 0.7), color=f"C{i}")
-            ax.set_yticks(range(len(tasks)), tasks)
-            ax.set_ylim(-0.6, len(tasks) - 0.4)
+            sets = [(bs.name, bs.task) for bs in traces[robot][0].trace.sets]
+            spans = _active_spans(traces[robot])
+            for i, (name, task) in enumerate(sets):
+                ax.broken_barh(spans.get(name, []), (i - 0.35, 0.7), color=colour[task])
+            ax.set_yticks(range(len(sets)), [name for name, _ in sets], fontsize=8)
+            ax.set_ylim(-0.6, len(sets) - 0.4)
             ax.set_ylabel(robot, rotation=0, ha="right", va="center")
             _mark_faults(ax, faults)
             ax.grid(axis="x", alpha=0.3)
@@ -109,20 +103,21 @@ def draw(directory: str | Path) -> Path:
     for robot in robots:
         ms = traces[robot]
         names = [s.name for s in ms[0].trace.sets]
-        fig, ax = plt.subplots(figsize=(10, 3.2))
+        theta = ms[0].trace.theta
+        top = theta * 1.15  # the papers plot up to the threshold
+        fig, ax = plt.subplots(figsize=(10, 3.4))
         times = [m.trace.now for m in ms]
+        spans = _active_spans(ms)
         for i, name in enumerate(names):
-            ys = [next(s.motivation for s in m.trace.sets if s.name == name) for m in ms]
+            ys = [min(top, next(s.motivation for s in m.trace.sets if s.name == name)) for m in ms]
             ax.plot(times, ys, label=name, color=f"C{i}", linewidth=1)
+            for start, length in spans.get(name, []):
+                ax.axvspan(start, start + length, color=f"C{i}", alpha=0.12, linewidth=0)
             resets = [
-                (m.trace.now, 0.0)
-                for m in ms
-                for s in m.trace.sets
-                if s.name == name and s.reset_by
+                m.trace.now for m in ms for s in m.trace.sets if s.name == name and s.reset_by
             ]
             if resets:
-                xs = [x for x, _ in resets]
-                ax.scatter(xs, [0.0] * len(xs), marker="v", color=f"C{i}", s=14)
+                ax.scatter(resets, [top * 0.03] * len(resets), marker="v", color=f"C{i}", s=30)
         quits = [
             m.trace.now
             for m in ms
@@ -130,14 +125,16 @@ def draw(directory: str | Path) -> Path:
             and m.trace.end_reason.value.startswith(("acquiesce", "tie"))
         ]
         for q in quits:
-            ax.axvline(q, color="grey", linestyle="-.", linewidth=0.8)
-        theta = ms[0].trace.theta
+            ax.axvline(q, color="black", linestyle="-.", linewidth=1.0)
+            ax.text(q, top, " gives up", fontsize=7, va="top", rotation=90)
         ax.axhline(theta, color="black", linestyle="--", linewidth=1, label="θ")
-        ax.set_ylim(0, theta * 1.6)
+        ax.set_ylim(0, top)
         _mark_faults(ax, faults)
         ax.set_xlabel("sim time (s)")
         ax.set_ylabel("motivation")
-        ax.set_title(f"{robot}: motivations (▼ impatience reset, -. acquiescence)")
+        ax.set_title(
+            f"{robot}: motivations up to θ (shaded: active; ▼ impatience reset; -. gives up)"
+        )
         ax.legend(loc="upper right", fontsize=7)
         fig.tight_layout()
         fig.savefig(d / f"motivation-{robot}.png", dpi=110)
@@ -176,11 +173,69 @@ def draw(directory: str | Path) -> Path:
     return page
 
 
+def _active_spans(ms: list[MotivationTrace]) -> dict[str, list[tuple[float, float]]]:
+    """(start, length) of each interval during which each behavior set was active."""
+    spans: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    start: tuple[str, float] | None = None
+    for m in ms:
+        t = m.trace
+        if start is not None and t.active != start[0]:
+            spans[start[0]].append((start[1], t.now - start[1]))
+            start = None
+        if start is None and t.active is not None:
+            start = (t.active, t.now)
+    if start is not None and ms:
+        spans[start[0]].append((start[1], ms[-1].trace.now - start[1]))
+    return spans
+
+
+def _figure(v: Any) -> str:
+    """A value of the evidence, as a person reads it: floats rounded, long lists cut."""
+    if isinstance(v, bool) or v is None:
+        return {True: "yes", False: "no", None: "none"}[v]
+    if isinstance(v, float):
+        return f"{v:.2f}".rstrip("0").rstrip(".") if abs(v) < 1e6 else f"{v:.3g}"
+    if isinstance(v, list | tuple):
+        shown = ", ".join(_figure(x) for x in v[:8])
+        return f"[{shown}{', …' if len(v) > 8 else ''}]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_figure(x)}" for k, x in v.items()) + "}"
+    return str(v)
+
+
+def _sentence(e: dict[str, Any]) -> str:
+    ev = e.get("evidence") or {}
+    facts = "; ".join(f"{k.replace('_', ' ')} {_figure(v)}" for k, v in ev.items())
+    return f"{e['name']}" + (f" ({facts})" if facts else "")
+
+
+def _counters(d: Path) -> list[tuple[str, int, int, int]]:
+    """(member, received, malformed, lost to faults) from the members' last bus stats."""
+    try:
+        stats = Record(d).bus_stats()
+    except (OSError, ValueError):
+        return []
+    out = []
+    for (role, member), st in sorted(stats.items()):
+        c = st.counters
+        out.append(
+            (
+                f"{role} {member}",
+                c.get("received", 0),
+                sum(st.malformed.values()),
+                c.get("lost_to_faults", 0),
+            )
+        )
+    return out
+
+
 def _html(d: Path, figures: list[tuple[str, str]], faults: list[dict[str, Any]]) -> str:
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>run report</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
         "img{max-width:100%}pre{background:#f4f4f4;padding:1em;overflow:auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;"
+        "text-align:left;font-size:90%}"
         ".pass{color:green}.fail{color:crimson}</style></head><body>",
         f"<h1>Run {html.escape(d.name)}</h1>",
     ]
@@ -193,17 +248,51 @@ def _html(d: Path, figures: list[tuple[str, str]], faults: list[dict[str, Any]])
         parts.append(f"<h2>Verdict of {name}: <span class='{cls}'>{word}</span></h2><ul>")
         for e in v["expectations"]:
             c = "pass" if e["passed"] else "fail"
-            ev = html.escape(json.dumps(e["evidence"], default=str))
             word = "pass" if e["passed"] else "FAIL"
-            what = html.escape(e["name"])
-            parts.append(f"<li class='{c}'>{word}: {what} <code>{ev}</code></li>")
+            parts.append(f"<li class='{c}'>{word}: {html.escape(_sentence(e))}</li>")
         parts.append("</ul>")
+        run_facts = []
+        if v.get("seed") is not None:
+            run_facts.append(f"seed {html.escape(str(v['seed']))}")
+        digest = (v.get("digest") or {}).get("sha256")
+        if digest:
+            run_facts.append(f"decision digest {html.escape(str(digest)[:16])}")
+        if v.get("interrupted"):
+            run_facts.append("interrupted: the verdict covers the run until then")
+        if run_facts:
+            parts.append(f"<p>{'; '.join(run_facts)}</p>")
+        if v.get("rerun"):
+            parts.append(f"<p>Rerun: <code>{html.escape(str(v['rerun']))}</code></p>")
     if faults:
-        parts.append("<h2>Faults</h2><ul>")
+        parts.append(
+            "<h2>Faults</h2><table><tr><th>sim time (s)</th><th>fault</th>"
+            "<th>robot</th><th>detail</th></tr>"
+        )
         for f in faults:
             at = float(f.get("sim_time", 0))
-            parts.append(f"<li>sim {at:.2f} s: {html.escape(json.dumps(f, default=str))}</li>")
-        parts.append("</ul>")
+            rest = {
+                k: x
+                for k, x in f.items()
+                if k not in ("sim_time", "kind", "robot", "wall", "wall_time", "t")
+                and x not in (None, "")
+            }
+            parts.append(
+                f"<tr><td>{at:.2f}</td><td>{html.escape(str(f.get('kind', '')))}</td>"
+                f"<td>{html.escape(str(f.get('robot') or ''))}</td>"
+                f"<td>{html.escape(_figure(rest))}</td></tr>"
+            )
+        parts.append("</table>")
+    counters = _counters(d)
+    if counters:
+        parts.append(
+            "<h2>Bus counters</h2><table><tr><th>member</th><th>received</th>"
+            "<th>malformed, dropped</th><th>lost to faults</th></tr>"
+        )
+        for member, got, bad, lost in counters:
+            parts.append(
+                f"<tr><td>{html.escape(member)}</td><td>{got}</td><td>{bad}</td><td>{lost}</td></tr>"
+            )
+        parts.append("</table>")
     for name, caption in figures:
         cap = html.escape(caption)
         parts.append(

@@ -7,6 +7,7 @@ import threading
 from pathlib import Path
 
 import msgspec
+import pytest
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.memory import MemoryBus, MemoryHub
@@ -24,12 +25,12 @@ from robot_agent.agent import Agent
 from robot_agent.mission import load_mission
 
 
-def frame(seq: int, t: float) -> SensorFrame:
+def frame(seq: int, t: float, x: float = 1.64) -> SensorFrame:
     return SensorFrame(
         robot="r2-left",
         seq=seq,
         sim_time=t,
-        pose=Pose(1.64, 2.95, 0.0),
+        pose=Pose(x, 2.95, 0.0),
         ir=(float("inf"), float("inf"), 0.02, 0.02) + (float("inf"),) * 4,  # fingers on the box
         bump=(False,) * 4,
     )
@@ -59,10 +60,14 @@ def setup(tmp_path: Path) -> tuple[Agent, MemoryBus, dict[str, list[object]]]:
 def test_each_frame_gets_a_command_and_the_active_set_is_broadcast(tmp_path: Path) -> None:
     agent, world, got = setup(tmp_path)
     keys = world.keys
+    x = 1.64
     for i in range(1, 41):  # 4 sim seconds at 10 Hz
-        world.publish(keys.sense("r2-left"), frame(i, i * 0.1))
+        world.publish(keys.sense("r2-left"), frame(i, i * 0.1, x))
         agent.bus.dispatch(0.0)
         world.dispatch(0.0)
+        cmd = got["cmd"][-1]
+        if isinstance(cmd, ActuatorCommand) and cmd.left > 0:
+            x += 0.01  # the box gives: the robot moves as it pushes
     cmds = [c for c in got["cmd"] if isinstance(c, ActuatorCommand)]
     assert [c.seq for c in cmds] == list(range(1, 41))  # every frame answered
     acts = [a for a in got["activity"] if isinstance(a, Activity)]
@@ -73,7 +78,7 @@ def test_each_frame_gets_a_command_and_the_active_set_is_broadcast(tmp_path: Pat
     assert all(0.4 < b - a < 0.61 for a, b in itertools.pairwise(times))  # ρ = 2 Hz
     assert any(c.left > 0 for c in cmds)  # pushing: driving forward
     events = [e.data for e in got["event"] if isinstance(e, MissionEvent)]
-    assert events[:1] == [{"end": "left", "x": 1.64, "y": 2.95}]  # where it pushed from
+    assert events[:1] == [{"end": "left", "x": pytest.approx(x), "y": 2.95}]  # where it ended
     assert len(got["trace"]) == 40
 
 

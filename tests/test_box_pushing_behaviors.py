@@ -146,3 +146,61 @@ def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot(
     assert (here.applicable(c), far.applicable(c)) == (False, True)
     c = _at(board, 5.2, 2.3, 3.0 - 0.1, 52)
     assert (here.applicable(c), far.applicable(c)) == (True, False)
+
+
+FINGERS = {"finger:left": 0.01, "finger:right": 0.01}
+
+
+def test_a_robot_restarted_at_the_other_end_learns_which_end_it_is_at_from_a_teammate() -> None:
+    """r2-left, started again mid-mission against the box's right end, claims no end until a
+    teammate's push tells it which one it stands at: the end nearer the report, or the
+    other one."""
+    board = Beliefs()
+    left_far = R2Push("push-left-far", "push-left", {"end": "left", "where": "far"})
+    args = {"end": "left", "push_heading": 0.0}
+    at_right_end = Pose(2.0, 2.05, 0.0)
+    c = tick(board, 30.0, 1, args=args, pose=at_right_end, ir=FINGERS)
+    assert board.touch is not None and board.start_pose is None and board.at is None
+    assert not left_far.applicable(c)  # knows no end yet: it waits to hear of one
+    # the teammate pushed the left end, 0.9 m to its left: so this is the right end
+    report = (30.5, "r2-right", "pushed", {"end": "left", "x": 2.02, "y": 2.95})
+    c = tick(board, 30.5, 2, args=args, pose=at_right_end, ir=FINGERS, events=[report])
+    assert board.start_pose is not None and board.start_pose[0] == "right"
+    assert set(board.ends) == {"left", "right"}
+    assert board.ends["right"] == (2.0, 2.05)
+
+
+def test_a_report_of_an_end_where_the_box_cannot_be_is_ignored() -> None:
+    board = Beliefs()
+    args = {"end": "left", "push_heading": 0.0}
+    pose = Pose(1.6, 2.95, 0.0)
+    tick(board, 0.0, 1, args=args, pose=pose)
+    assert board.ends == {"left": (1.6, 2.95)}
+    wall = (3.0, "r2-right", "pushed", {"end": "right", "x": 7.7, "y": 2.05})
+    tick(board, 3.0, 2, args=args, pose=pose, events=[wall])
+    assert "right" not in board.ends  # 6 m ahead of the left end: a wall, not the box
+    good = (4.0, "r2-right", "pushed", {"end": "right", "x": 1.7, "y": 2.05})
+    tick(board, 4.0, 3, args=args, pose=pose, events=[good])
+    assert board.ends["right"] == (1.7, 2.05)
+
+
+def test_a_push_against_something_that_does_not_give_tells_no_position() -> None:
+    """Pushing a wall: the robot's fingers touch, it does not move; the pushed event says
+    which end it pushed but not where, and the robot forgets that place."""
+    sent: list[dict[str, Any]] = []
+    board = Beliefs()
+    push = R2Push("push-left", "push-left", {"end": "left", "push_jitter": 0.0})
+    args = {"end": "left", "push_heading": 0.0}
+    wall = Pose(7.7, 2.95, 0.0)
+    c = tick(board, 0.0, 1, args=args, pose=wall, ir=FINGERS)
+    c.emit = lambda kind, data: sent.append(data)
+    assert push.applicable(c)
+    push.activate(c)
+    n, now = 1, 0.0
+    while not sent and n < 100:
+        n, now = n + 1, now + 0.1
+        c = tick(board, now, n, args=args, pose=wall, ir=FINGERS)
+        c.emit = lambda kind, data: sent.append(data)
+        push.step(c)
+    assert sent == [{"end": "left"}]
+    assert "left" not in board.ends

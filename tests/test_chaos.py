@@ -224,6 +224,9 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
             assert (out / png).stat().st_size > 10_000  # a drawn figure, not an empty file
             assert f"src='{png}'" in body
         assert "PASSED" in body
+        assert f"Rerun: <code>alliance chaos {name} --seed {verdict['seed']}</code>" in body
+        assert "<h2>Bus counters</h2>" in body
+        assert "evidence" not in body and "{&quot;" not in body  # sentences, not raw JSON
     finally:
         assert_no_fleet_process_left(out)
 

@@ -113,3 +113,17 @@ def test_departure_is_ignored_without_the_extension() -> None:
     core.depart("r2", 0.0)
     core.tick(0.0, {"a": True})
     assert core.tick(1.0, {"a": True}).sets[0].rate_from == "r2"
+
+
+def test_tie_break_leaves_a_claim_made_long_before_to_psi() -> None:
+    """R4 settles simultaneous claims only: a robot that takes up a task a teammate has
+    held for a long while is not pushed off it at once (the paper's ψ decides)."""
+    bs = behavior_set("a", delta_fast=2.0, psi=4.0)
+    ext = Extensions(tie_break=True)
+    r1 = MotivationCore(robot(bs, name="r1", teammates=("r2",), extensions=ext))
+    for t in range(6):
+        r1.tick(float(t), {"a": True})
+    assert r1.active == "a"
+    r1.hear("r2", "a", 5.5, since=-10.0)  # r2 has held the task since long before
+    trace = r1.tick(6.0, {"a": True})
+    assert trace.end_reason is None and r1.active == "a"

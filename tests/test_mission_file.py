@@ -29,6 +29,9 @@ def test_the_earlier_form_of_the_mission_file_gives_the_same_parameters() -> Non
             for k, t in x.teammates.items():
                 assert t.delta_slow == pytest.approx(y.teammates[k].delta_slow, abs=1e-3)
                 assert t.phi == y.teammates[k].phi
+            for k, c in x.claims_via.items():
+                assert c.delta_slow == pytest.approx(y.claims_via[k].delta_slow, abs=1e-3), k
+                assert c.phi == y.claims_via[k].phi
         assert [s.args for s in old.sets_of(robot)] == [s.args for s in new.sets_of(robot)]
 
 

@@ -408,10 +408,13 @@ class MotivationCore:
             mine = s.active_since
             me = self._params.robot
             holding = 3.0 / self._params.rho  # a claim still being broadcast, not just remembered
+            together = 2.0 / self._params.rho  # activations this close count as simultaneous
             for mate, claim in s.claims.items():
                 if now - claim.last_heard > holding:
                     continue
                 theirs = claim.since if claim.since is not None else claim.start
+                if abs(theirs - mine) > together:
+                    continue  # not a simultaneous claim: the paper's ψ settles it
                 if theirs < mine or (theirs == mine and mate < me):
                     return EndReason.TIE_BREAK
         return None

@@ -70,10 +70,12 @@ class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Behavior beyond the papers (ALLIANCE.md R4, R5). Off means the paper's behavior."""
 
     tie_break: bool = False
-    """R4: when two robots hold the same task, the one that activated later yields at once
+    """R4: when two robots activate the same task at about the same time (within two
+    broadcast periods, 2/ρ_i, of each other), the one that activated later yields at once
     (equal activation times: the larger robot id yields) instead of waiting for ψ. Only a
     claim heard within the last 3/ρ_i counts as held (not one remembered from a teammate
-    that has gone silent)."""
+    that has gone silent). A claim made well before or after one's own is left to ψ, as in
+    the paper: a robot that takes up a task a teammate started long ago does not yield at once."""
     fast_death_notice: bool = False
     """R5: a teammate that the transport reports gone stops counting as working on a task
     at once, instead of after τ of silence."""

@@ -50,6 +50,14 @@ class Beliefs(Blackboard):
         self.start_pose: tuple[str, float, float] | None = None
         """(end, x, y) where the robot started: it faced into that end of the box."""
         self.pushes = 0
+        self.ends_at: dict[str, float] = {}
+        """When each of ``ends`` was learnt (sim s)."""
+        self.touch: tuple[float, float] | None = None
+        """Where a robot that started mid-mission found itself against the box, before it
+        knows which end that is."""
+        self.started = 0.0
+        self.span = 0.9
+        """How far apart the pushing spots of the two ends are (m)."""
 
     def start(self, ctx: Context) -> None:
         start = str(ctx.args.get("end", LEFT))
@@ -57,17 +65,19 @@ class Beliefs(Blackboard):
         self.at = start
         self.last_opposite_push = ctx.now
         pose = ctx.frame.pose
+        self.started = ctx.now
+        self.span = float(ctx.args.get("box_length", 1.2)) - 0.3
         if ctx.now > LATE_START:
-            # started again mid-mission: it is at its end only if its own sensors say so (it
-            # faces across the room with the box against its fingers); otherwise it knows no
-            # end, and learns them from its pushes and its teammates' (each a touch of the box)
+            # Started again mid-mission, wherever its body was left: it knows no end. If its
+            # own sensors say it faces across the room with the box against its fingers, an
+            # end is here, but which one it cannot tell alone (it may have crossed before it
+            # stopped): the first teammate's push that it hears tells it (see _heard_end).
+            # Until then it claims no end.
             self.push_heading = math.radians(float(ctx.args.get("push_heading", 0.0)))
+            self.at = None
             facing = pose is not None and abs(_wrap(pose.heading - self.push_heading)) < 0.35
             if facing and pose is not None and _touching(ctx):
-                self.ends = {start: (pose.x, pose.y)}
-                self.start_pose = (start, pose.x, pose.y)
-            else:
-                self.at = None
+                self.touch = (pose.x, pose.y)
             return
         if "push_heading" in ctx.args:  # the direction across the room, degrees
             self.push_heading = math.radians(float(ctx.args["push_heading"]))
@@ -75,7 +85,8 @@ class Beliefs(Blackboard):
             self.push_heading = pose.heading if pose is not None else 0.0
         # "an implicit assumption ... that at the beginning of the mission, the R-2 is facing
         # into a known end of the box": that end's place is where it stands
-        self.ends = {} if pose is None else {start: (pose.x, pose.y)}
+        if pose is not None:
+            self.learn(start, (pose.x, pose.y), ctx.now)
         self.start_pose = None if pose is None else (start, pose.x, pose.y)
 
     def update(self, ctx: Context) -> None:
@@ -92,7 +103,55 @@ class Beliefs(Blackboard):
                 x, y = data.get("x"), data.get("y")
                 if isinstance(x, float) and isinstance(y, float):
                     # where the teammate stood to push that end (positioning system)
-                    self.ends[end] = (x, y)
+                    self._heard_end(ctx, end, (x, y))
+
+    def split(self, p: tuple[float, float]) -> tuple[float, float]:
+        """(depth across the room, position along the box) of a point."""
+        h = self.push_heading
+        return p[0] * math.cos(h) + p[1] * math.sin(h), -p[0] * math.sin(h) + p[1] * math.cos(h)
+
+    def plausible(self, end: str, p: tuple[float, float], now: float) -> bool:
+        """Whether a push of ``end`` that ended at ``p`` fits what the robot knows of the box.
+
+        The box moves only forward, a little at each push, and turns slowly: an end far
+        ahead of where it was lately, behind it, or a box suddenly much wider or narrower
+        than it is, is a wall, a teammate or a mistaken report, not the box.
+        """
+        depth, side = self.split(p)
+        known = self.ends.get(end)
+        if known is not None:
+            d0, s0 = self.split(known)
+            # (the longer since it last heard of this end, the further the box may have gone)
+            ahead = min(3.0, 0.6 + 0.05 * max(0.0, now - self.ends_at.get(end, now)))
+            if not (-0.4 < depth - d0 < ahead) or abs(side - s0) > 0.4:
+                return False
+        mate = self.ends.get(other(end))
+        if mate is not None:
+            d1, s1 = self.split(mate)
+            width = (side - s1) if end == LEFT else (s1 - side)
+            if abs(depth - d1) > 0.8 or not (0.5 * self.span < width < 1.4 * self.span):
+                return False
+        return True
+
+    def learn(self, end: str, p: tuple[float, float], now: float) -> None:
+        self.ends[end] = p
+        self.ends_at[end] = now
+
+    def _heard_end(self, ctx: Context, end: str, p: tuple[float, float]) -> None:
+        if self.touch is not None and self.start_pose is None:
+            # the end it found itself against at its start is the one nearer this report
+            _d, side = self.split(p)
+            _d0, side0 = self.split(self.touch)
+            mine = end if abs(side0 - side) < self.span / 2 else other(end)
+            self.start_pose = (mine, *self.touch)
+            self.ends, self.ends_at = {mine: self.touch}, {mine: ctx.now}
+            self.touch = None
+        if self.plausible(end, p, ctx.now):
+            self.learn(end, p, ctx.now)
+
+    def known(self) -> bool:
+        """Whether the robot knows where any end of the box is."""
+        return bool(self.ends)
 
 
 def _touching(ctx: Context) -> bool:
@@ -117,6 +176,8 @@ class _Push(BehaviorSet):
         self.jitter = float(args.get("push_jitter", 0.1))
         self.this_push = self.push_time
         self.push_speed = float(args.get("push_speed", 0.1))
+        self.min_give = float(args.get("min_give", 0.03))
+        """A push that moved the robot less than this (m) pushed something that did not give."""
         self.phase = "push"
         self.phase_start = 0.0
         self.mark: tuple[float, float] = (0.0, 0.0)
@@ -168,10 +229,16 @@ class _Push(BehaviorSet):
         data: dict[str, Any] = {"end": self.end}
         pose = ctx.frame.pose
         if pose is not None and self.touched:
-            # where it stands against the box at the end of its push: the end's place now
-            # (a push that never touched the box says nothing of where the end is)
-            b.ends[self.end] = (pose.x, pose.y)
-            data["x"], data["y"] = pose.x, pose.y
+            # Where it stands against the box at the end of its push: the end's place now.
+            # A push that never touched the box says nothing of where the end is; nor does
+            # one against something that did not give (a wall), or one where the box cannot
+            # be (a teammate's body, most often).
+            here = (pose.x, pose.y)
+            if self._moved(ctx) < self.min_give:
+                b.ends.pop(self.end, None)  # that was no end of the box: forget it
+            elif b.plausible(self.end, here, ctx.now):
+                b.learn(self.end, here, ctx.now)
+                data["x"], data["y"] = here
         ctx.emit("pushed", data)
         self._enter(ctx, "done")
         return Command.stop()
@@ -208,6 +275,7 @@ class R2Push(_Push):
         self.margin = float(args.get("margin", 0.08))
         self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
         self.usual_lag = float(args.get("usual_lag", 0.13))
+        self.blind_after = float(args.get("blind_after", 20.0))
         self.where = str(args.get("where", "any"))
         if self.where not in ("any", "here", "far"):
             raise ValueError(f"where: expected 'any', 'here' or 'far', not {self.where!r}")
@@ -224,6 +292,11 @@ class R2Push(_Push):
     def applicable(self, ctx: Context) -> bool:
         near = self._near(ctx)  # every tick, so that its hysteresis sees every frame
         if not super().applicable(ctx):
+            return False
+        b: Beliefs = ctx.board
+        if not b.known() and ctx.now - b.started < self.blind_after:
+            # started mid-mission knowing no end: it waits to hear of one (a teammate's
+            # push) before it goes looking, rather than drive off across the room
             return False
         if self.where == "any" or self.active:
             return True
