@@ -57,7 +57,8 @@ class Beliefs(Blackboard):
         knows which end that is."""
         self.started = 0.0
         self.span = 0.9
-        """How far apart the pushing spots of the two ends are (m)."""
+        """How far apart the pushing spots of the two ends are (m): from the robot's
+        ``box_length`` argument (1.2 m if it has none), used to judge reports of ends."""
 
     def start(self, ctx: Context) -> None:
         start = str(ctx.args.get("end", LEFT))
@@ -105,10 +106,15 @@ class Beliefs(Blackboard):
                     # where the teammate stood to push that end (positioning system)
                     self._heard_end(ctx, end, (x, y))
 
+    def axes(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The push direction and the direction from the right end to the left end."""
+        h = self.push_heading
+        return (math.cos(h), math.sin(h)), (-math.sin(h), math.cos(h))
+
     def split(self, p: tuple[float, float]) -> tuple[float, float]:
         """(depth across the room, position along the box) of a point."""
-        h = self.push_heading
-        return p[0] * math.cos(h) + p[1] * math.sin(h), -p[0] * math.sin(h) + p[1] * math.cos(h)
+        (hx, hy), (ax, ay) = self.axes()
+        return p[0] * hx + p[1] * hy, p[0] * ax + p[1] * ay
 
     def plausible(self, end: str, p: tuple[float, float], now: float) -> bool:
         """Whether a push of ``end`` that ended at ``p`` fits what the robot knows of the box.
@@ -323,8 +329,8 @@ class R2Push(_Push):
 
     def _axes(self, ctx: Context) -> tuple[tuple[float, float], tuple[float, float]]:
         """The push direction and the direction from the right end to the left end."""
-        h = ctx.board.push_heading
-        return (math.cos(h), math.sin(h)), (-math.sin(h), math.cos(h))
+        board: Beliefs = ctx.board
+        return board.axes()
 
     def _end_position(self, ctx: Context) -> tuple[float, float] | None:
         """Where an R-2 stands to push this end.
