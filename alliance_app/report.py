@@ -23,7 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from alliance_net.messages import MotivationTrace, WorldTruth
+from alliance_net.messages import BusStats, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 
 
@@ -60,11 +60,14 @@ def draw(directory: str | Path) -> Path:
     faults = _faults(d)
     traces: dict[str, list[MotivationTrace]] = defaultdict(list)
     truths: list[WorldTruth] = []
-    for _e, m in rec.messages(MotivationTrace, WorldTruth):
+    stats: dict[tuple[str, str], BusStats] = {}  # each member's last counters
+    for _e, m in rec.messages(MotivationTrace, WorldTruth, BusStats):
         if isinstance(m, MotivationTrace):
             traces[m.robot].append(m)
         elif isinstance(m, WorldTruth):
             truths.append(m)
+        elif isinstance(m, BusStats):
+            stats[(m.role, m.id)] = m
     figures: list[tuple[str, str]] = []
 
     # activity: which behavior set each robot had active, over time
@@ -169,7 +172,7 @@ def draw(directory: str | Path) -> Path:
         figures.append(("progress.png", "Ground truth of the mission's progress."))
 
     page = d / "report.html"
-    page.write_text(_html(d, figures, faults))
+    page.write_text(_html(d, figures, faults, stats))
     return page
 
 
@@ -209,27 +212,25 @@ def _sentence(e: dict[str, Any]) -> str:
     return f"{e['name']}" + (f" ({facts})" if facts else "")
 
 
-def _counters(d: Path) -> list[tuple[str, int, int, int]]:
+def _counters(stats: dict[tuple[str, str], BusStats]) -> list[tuple[str, int, int, int]]:
     """(member, received, malformed, lost to faults) from the members' last bus stats."""
-    try:
-        stats = Record(d).bus_stats()
-    except (OSError, ValueError):
-        return []
-    out = []
-    for (role, member), st in sorted(stats.items()):
-        c = st.counters
-        out.append(
-            (
-                f"{role} {member}",
-                c.get("received", 0),
-                sum(st.malformed.values()),
-                c.get("lost_to_faults", 0),
-            )
+    return [
+        (
+            f"{role} {member}",
+            st.counters.get("received", 0),
+            sum(st.malformed.values()),
+            st.counters.get("lost_to_faults", 0),
         )
-    return out
+        for (role, member), st in sorted(stats.items())
+    ]
 
 
-def _html(d: Path, figures: list[tuple[str, str]], faults: list[dict[str, Any]]) -> str:
+def _html(
+    d: Path,
+    figures: list[tuple[str, str]],
+    faults: list[dict[str, Any]],
+    stats: dict[tuple[str, str], BusStats],
+) -> str:
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>run report</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
@@ -282,7 +283,7 @@ def _html(d: Path, figures: list[tuple[str, str]], faults: list[dict[str, Any]])
                 f"<td>{html.escape(_figure(rest))}</td></tr>"
             )
         parts.append("</table>")
-    counters = _counters(d)
+    counters = _counters(stats)
     if counters:
         parts.append(
             "<h2>Bus counters</h2><table><tr><th>member</th><th>received</th>"
