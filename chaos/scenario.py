@@ -57,7 +57,9 @@ class Trigger(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
 
 class Repeat(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """A seeded random schedule: the fault again every ``every`` ± ``spread`` sim seconds,
-    ``count`` times in all, on a robot drawn from ``robots`` each time (when given)."""
+    ``count`` times in all, on a robot drawn from ``robots`` each time (when given). A
+    draw that falls after the scenario's end is not scheduled, nor is a recovery that would
+    (the run is over by then; stopping the fleet thaws what is frozen)."""
 
     every: Positive
     spread: NonNegative = 0.0
@@ -274,7 +276,8 @@ EXPECT_KINDS = [t.__struct_config__.tag for t in Expect.__args__]
 
 def expand(sc: Scenario) -> Scenario:
     """Turn every repeated fault into its concrete faults ``<id>-1`` .. ``<id>-<count>``,
-    drawn from a generator seeded by the scenario's seed and the fault's id."""
+    drawn from a generator seeded by the scenario's seed and the fault's id; those drawn
+    after the scenario's duration are left out (see :class:`Repeat`)."""
     if not any(f.repeat for f in sc.faults):
         return sc
     out: list[Fault] = []
@@ -289,11 +292,13 @@ def expand(sc: Scenario) -> Scenario:
             if i > 1 or r.first == "after":
                 t += max(0.0, rng.uniform(r.every - r.spread, r.every + r.spread))
             robot = rng.choice(r.robots) if r.robots else f.robot
+            if round(t, 3) > sc.duration:
+                break  # (later draws come later still)
             one = msgspec.structs.replace(
                 f, id=f"{f.id}-{i}", at=round(t, 3), robot=robot, repeat=None
             )
             out.append(one)
-            if r.recover_after is not None:
+            if r.recover_after is not None and round(t + r.recover_after, 3) <= sc.duration:
                 out.append(recovery(one, round(t + r.recover_after, 3)))
     out.sort(key=lambda g: g.at if g.at is not None else -1.0)  # stable: file order on ties
     return msgspec.structs.replace(sc, faults=out)

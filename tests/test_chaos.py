@@ -411,3 +411,14 @@ def test_progress_in_every_window() -> None:
     assert out.evidence["least_gain"] == pytest.approx(0.01, abs=1e-6)
     early = Progresses(key="box.displacement", by=0.05, window=10.0, until=30.0)
     assert _progresses(early, Run()).passed  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("seed", range(30, 50))
+def test_a_random_repeat_ends_with_the_scenario_whatever_the_seed(seed: int) -> None:
+    """box_storm's random repeats draw times past its 600 s at some seeds (a freeze at
+    597 s, thawed at 602 s): those are left out, not refused at load time."""
+    sc, _m = load_checked("box_storm", seed)
+    assert sc.faults and all(f.at is not None and f.at <= sc.duration for f in sc.faults)
+    frozen = {f.id for f in sc.faults if f.kind == "freeze"}
+    thawed = {f.id.removesuffix("-recover") for f in sc.faults if f.kind == "thaw"}
+    assert thawed <= frozen  # no recovery without its fault
