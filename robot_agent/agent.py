@@ -12,7 +12,8 @@ timeout is in wall seconds, read from the injected clock.
 L-ALLIANCE: the agent observes trials (claims heard, its own activations, completions
 seen through its feedback), saves the learned knowledge every ``save_every`` sim
 seconds and on a clean exit, and loads it at start. The learned parameters are applied
-only when the mission says so.
+only when the mission says so. Beside the knowledge it keeps the blackboard's memory
+(:mod:`robot_agent.memory`), which a restart of the agent in the same run reads back.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from robot_agent.behavior import (
     Status,
     blackboard_of,
 )
+from robot_agent.memory import Memory, load_memory, save_memory
 
 log = logging.getLogger(__name__)
 
@@ -111,6 +113,13 @@ class Agent:
         self.knowledge_path = (
             None if knowledge_dir is None else knowledge_dir / f"{mission.spec.name}-{robot}.json"
         )
+        self.memory_path = (
+            None
+            if knowledge_dir is None
+            else knowledge_dir / f"{mission.spec.name}-{robot}.memory.json"
+        )
+        self._remembered: dict[str, Any] | None = None
+        self._next_memory = 0.0
         prior = None
         if self.knowledge_path is not None:
             loaded = load_knowledge(self.knowledge_path, robot)
@@ -260,6 +269,7 @@ class Agent:
         )
         if self.tick_count == 1:
             self.board.start(ctx)
+            self._recall(ctx)
         self.board.update(ctx)  # the beliefs hook: once a tick, before any feedback
         feedback = {name: bool(s.applicable(ctx)) for name, s in self.sets.items()}
         for name, fb in feedback.items():
@@ -312,6 +322,7 @@ class Agent:
             keys.trace(self.robot),
             MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace),
         )
+        self._remember()  # (before the answer: in lockstep a kill comes after it)
         # the answer to the frame goes last: it says what this tick sent to the teammates
         heard = dict(self.bus.peer_heard)
         self._heard_reported = heard
@@ -333,6 +344,27 @@ class Agent:
         if self.knowledge_path is not None and self.now >= self._next_save:
             self.save_knowledge()
             self._next_save = self.now + self.mission.spec.learning.save_every
+
+    def _recall(self, ctx: Context) -> None:
+        if self.memory_path is None:
+            return
+        memory = load_memory(self.memory_path, self.bus.keys.fleet, self.robot, self.now)
+        if memory is not None:
+            self.board.recall(memory, ctx)
+            self.counters["recalled"] = 1
+
+    def _remember(self) -> None:
+        if self.memory_path is None or self.now < self._next_memory:
+            return
+        self._next_memory = self.now + 1.0
+        memory = self.board.remember()
+        if memory is None or memory == self._remembered:
+            return
+        self._remembered = memory
+        save_memory(
+            self.memory_path,
+            Memory(fleet=self.bus.keys.fleet, robot=self.robot, sim_time=self.now, memory=memory),
+        )
 
     def _completed(self, task: str) -> None:
         """The task was seen done: a trial for the learner, and new rates if they apply."""

@@ -3,7 +3,8 @@
 The agent (:mod:`robot_agent.agent`) owns the lifecycle and calls a mission's classes in
 this order on every sensor frame (one tick):
 
-1. ``Blackboard.start(ctx)`` once, on the robot's first tick; then
+1. ``Blackboard.start(ctx)`` once, on the robot's first tick (then ``recall(memory,
+   ctx)`` if this agent is a restart and the blackboard remembered something before); then
    ``Blackboard.update(ctx)`` every tick: the robot's beliefs, built from its own sensors
    (``ctx.frame``, ``ctx.ir``) and its teammates' mission events (``ctx.events``). This is
    the only place beliefs change from outside a behavior set; it runs once a tick, before
@@ -95,6 +96,12 @@ class Blackboard:
 
     ``start`` runs on the robot's first tick (when its first frame has come: the pose is
     known); ``update`` runs at the start of every tick after that one.
+
+    ``remember`` and ``recall`` are the robot's own non-volatile store
+    (:mod:`robot_agent.memory`): what ``remember`` returns (JSON-able; None: nothing) is
+    written to the robot's disk, at most once a sim second and only when it changed; an
+    agent started again in the same run gets it back through ``recall``, right after
+    ``start``. Nothing is kept from one run to the next.
     """
 
     def start(self, ctx: Context) -> None:
@@ -102,6 +109,13 @@ class Blackboard:
 
     def update(self, ctx: Context) -> None:
         """Beliefs from this tick's sensors and teammates' events."""
+
+    def remember(self) -> dict[str, Any] | None:
+        """What the robot keeps across a restart of its agent (default: nothing)."""
+        return None
+
+    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+        """Beliefs from what an earlier start of this robot's agent remembered."""
 
 
 @dataclass

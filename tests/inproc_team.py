@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.memory import MemoryBus, MemoryHub
@@ -47,7 +48,11 @@ class TeamRun:
 
 
 class InProcessTeam:
-    def __init__(self, mission: str = "box_pushing", seed: int = 1) -> None:
+    def __init__(
+        self, mission: str = "box_pushing", seed: int = 1, knowledge_dir: Path | None = None
+    ) -> None:
+        self.knowledge_dir = knowledge_dir
+        """Where each agent keeps its knowledge and memory (None: nowhere, as before)."""
         self.mission = load_mission(mission)
         self.seed = seed
         self.hub = MemoryHub()
@@ -61,6 +66,7 @@ class InProcessTeam:
         self.wbus.subscribe(self.keys.key("robot/*/trace"), MotivationTrace, self._on_trace)
         self.wbus.subscribe(self.keys.key("robot/*/activity"), Activity, self._on_activity)
         self.agents: dict[str, Agent] = {}
+        self.frozen: set[str] = set()
         for rid in list(self.world.robots):
             self.start_agent(rid)
 
@@ -81,12 +87,13 @@ class InProcessTeam:
 
     def start_agent(self, robot: str) -> Agent:
         bus = MemoryBus(self.hub, self.keys, Member("agent", robot))
-        agent = Agent(self.mission, robot, bus, None, seed=self.seed)
+        agent = Agent(self.mission, robot, bus, self.knowledge_dir, seed=self.seed)
         self.agents[robot] = agent
         return agent
 
     def kill(self, robot: str, remove_body: bool = False) -> None:
         agent = self.agents.pop(robot)
+        self.frozen.discard(robot)
         agent.bus.close()
         if remove_body:
             self.world.remove_robot(robot)
@@ -112,10 +119,19 @@ class InProcessTeam:
         self.wbus.publish(self.keys.chaos, HealDirective(ids=ids))
         self._pump()
 
+    def freeze(self, robot: str) -> None:
+        """Stop running the agent (as SIGSTOP does); what reaches it waits in its queue."""
+        if robot in self.agents:
+            self.frozen.add(robot)
+
+    def thaw(self, robot: str) -> None:
+        self.frozen.discard(robot)
+
     def _pump(self) -> None:
         for _ in range(3):
-            for a in list(self.agents.values()):
-                a.bus.dispatch(0.0)
+            for rid, a in list(self.agents.items()):
+                if rid not in self.frozen:
+                    a.bus.dispatch(0.0)
             self.wbus.dispatch(0.0)
 
     def run(

@@ -22,6 +22,7 @@ from alliance_net.messages import (
 )
 from alliance_net.waiting import wait_until
 from robot_agent.agent import Agent
+from robot_agent.memory import Memory, load_memory, save_memory
 from robot_agent.mission import load_mission
 
 
@@ -184,3 +185,53 @@ def test_a_silent_world_stops_the_body_after_the_timeout_on_the_agents_clock(
     assert not agent.check_silence()  # once
     world.dispatch(0.0)
     assert cmds[-1].seq == -1 and (cmds[-1].left, cmds[-1].right) == (0.0, 0.0)
+
+
+def test_a_restarted_agent_recalls_its_memory_of_the_same_run_only(tmp_path: Path) -> None:
+    agent, world, _got = setup(tmp_path)
+    keys = world.keys
+    x = 1.64
+    for i in range(1, 41):
+        world.publish(keys.sense("r2-left"), frame(i, i * 0.1, x))
+        agent.bus.dispatch(0.0)
+        world.dispatch(0.0)
+        x += 0.01
+    path = tmp_path / "box_pushing-r2-left.memory.json"
+    assert path.exists()
+    before = agent.board.start_pose
+    assert before is not None
+    agent.bus.close()
+
+    def restart(fleet: str) -> Agent:
+        hub = MemoryHub()
+        k = Keys(fleet)
+        w = MemoryBus(hub, k, Member("world", "world"))
+        again = Agent(
+            load_mission("box_pushing"),
+            "r2-left",
+            MemoryBus(hub, k, Member("agent", "r2-left")),
+            tmp_path,
+        )
+        w.publish(k.sense("r2-left"), frame(500, 50.0, 3.0))  # far from where it was
+        again.bus.dispatch(0.0)
+        return again
+
+    again = restart(keys.fleet)
+    assert again.counters.get("recalled") == 1
+    assert again.board.start_pose == before  # its own measure of the box, kept
+    assert again.board.at is None  # which end it stands at, it works out anew
+    other = restart("another-fleet")  # another run: nothing comes back
+    assert "recalled" not in other.counters
+    assert other.board.start_pose is None
+
+
+def test_memory_of_another_fleet_a_later_time_or_a_bad_file_is_not_read(tmp_path: Path) -> None:
+    path = tmp_path / "m.json"
+    save_memory(path, Memory(fleet="f", robot="r", sim_time=20.0, memory={"a": 1}))
+    assert load_memory(path, "f", "r", 30.0) == {"a": 1}
+    assert load_memory(path, "g", "r", 30.0) is None
+    assert load_memory(path, "f", "q", 30.0) is None
+    assert load_memory(path, "f", "r", 10.0) is None  # written later than now: an older run
+    path.write_text("{not json")
+    assert load_memory(path, "f", "r", 30.0) is None
+    assert load_memory(tmp_path / "none.json", "f", "r", 30.0) is None

@@ -8,6 +8,9 @@ over Zenoh in tests/test_fleet_e2e.py and tests/test_chaos.py.
 from __future__ import annotations
 
 import itertools
+import random
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -100,3 +103,59 @@ def test_after_a_kill_and_a_restart_the_two_r2s_keep_one_end_each() -> None:
     for robot in ("r2-left", "r2-right"):
         ends = [e for t, r, e in run.pushes if r == robot and t > 150.0]
         assert len(ends) >= 3 and len(set(ends)) == 1, (robot, ends)
+
+
+def storm(team: InProcessTeam, seed: int) -> dict[float, Any]:
+    """box_storm's faults, in-process: each R-2 killed every 40 s and started again 8 s
+    later, a random R-2 frozen for 5 s every 20 ± 8 s, 25 % loss on activity and events,
+    and partitions of 10 s every 60 ± 20 s."""
+    rng = random.Random(seed)
+    at: dict[float, Any] = {}
+    k = itertools.count(1)
+
+    def when(t: float) -> float:
+        return t + next(k) * 1e-6  # distinct keys, in the order given
+
+    for first, robot in ((10.0, "r2-left"), (30.0, "r2-right")):
+        for i in range(14):
+            at[when(first + 40 * i)] = lambda t, r=robot: t.kill(r) if r in t.agents else None
+            at[when(first + 40 * i + 8)] = lambda t, r=robot: (
+                t.start_agent(r) if r not in t.agents else None
+            )
+    t = 0.0
+    for _ in range(29):
+        robot = rng.choice(["r2-left", "r2-right"])
+        at[when(t)] = lambda tm, r=robot: tm.freeze(r)
+        at[when(t + 5)] = lambda tm, r=robot: tm.thaw(r)
+        t += rng.uniform(12.0, 28.0)
+    at[when(0.0)] = lambda tm: (
+        tm.drop("robot/*/activity", 0.25, seed, "la"),
+        tm.drop("robot/*/event", 0.25, seed + 1, "le"),
+    )
+    t = 15.0
+    for i in range(9):
+        at[when(t)] = lambda tm, i=i: tm.partition(("r2-left",), ("r2-right",), fault_id=f"s{i}")
+        at[when(t + 10)] = lambda tm, i=i: tm.heal(f"s{i}")
+        t += rng.uniform(40.0, 80.0)
+    return at
+
+
+@pytest.mark.parametrize("seed", [3, 6])
+def test_the_team_survives_a_storm_with_its_memory_and_not_without(
+    seed: int, tmp_path: Path
+) -> None:
+    """A restarted R-2 reads back what it knew of the box (its own disk); without that it
+    spends each 32 s life finding its end again, and the box does not get home."""
+    with_memory = InProcessTeam(seed=seed, knowledge_dir=tmp_path)
+    run = with_memory.run(600.0, at=storm(with_memory, seed))
+    done = run.complete_at
+    assert done is not None and run.max_heading_error < 45.0, run.displacement
+    assert all(
+        (tmp_path / f"box_pushing-{r}.memory.json").exists() for r in ("r2-left", "r2-right")
+    )
+    forgetful = InProcessTeam(seed=seed)
+    run = forgetful.run(600.0, at=storm(forgetful, seed))
+    assert run.complete_at is None
+    print(
+        f"storm, seed {seed}: with memory done at {done:.1f} s; without, {run.displacement:.2f} m"
+    )

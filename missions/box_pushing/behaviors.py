@@ -159,6 +159,42 @@ class Beliefs(Blackboard):
         """Whether the robot knows where any end of the box is."""
         return bool(self.ends)
 
+    def remember(self) -> dict[str, Any] | None:
+        """The box as the robot knew it: kept on its own disk across a restart."""
+        if self.start_pose is None and not self.ends:
+            return None
+        return {
+            "push_heading": self.push_heading,
+            "start_pose": list(self.start_pose) if self.start_pose is not None else None,
+            "ends": {e: list(p) for e, p in self.ends.items()},
+            "ends_at": dict(self.ends_at),
+        }
+
+    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+        """Started again mid-mission: what it knew before it stopped.
+
+        Where each end's pushing spot lies along the box is its own earlier measure and
+        stays true; where the ends are across the room was true when it stopped, and the
+        box may have moved since (reports of it are judged by that age, see
+        :meth:`plausible`). Which end it stands at it works out from where it is now.
+        """
+        if ctx.now <= LATE_START:
+            return
+        try:
+            heading = float(memory["push_heading"])
+            start = memory["start_pose"]
+            ends = {str(e): (float(p[0]), float(p[1])) for e, p in memory["ends"].items()}
+            ends_at = {str(e): float(t) for e, t in memory["ends_at"].items()}
+        except (KeyError, TypeError, ValueError, IndexError):
+            return  # not a memory of this blackboard: start afresh
+        self.push_heading = heading
+        if start is not None:
+            self.start_pose = (str(start[0]), float(start[1]), float(start[2]))
+        self.ends = {e: p for e, p in ends.items() if e in (LEFT, RIGHT)}
+        self.ends_at = {e: t for e, t in ends_at.items() if e in self.ends}
+        self.touch = None
+        self.at = None
+
 
 def _touching(ctx: Context) -> bool:
     fingers = [v for k, v in ctx.ir.items() if k.startswith(("finger", "whisker"))]
