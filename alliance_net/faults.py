@@ -22,7 +22,10 @@ Replay. A message stamped by its sender (an :class:`Origin`: sender, the sender'
 number, the sim time it was sent at) gets decisions that are a function of the directive's
 seed, the receiver, the sender and that number alone, whatever the order in which
 messages from several senders happen to arrive; a bursty drop keeps its state per link
-(sender and key), whose messages arrive in order. Delays of such a message count from its
+(sender and key) as a chain over the sender's message numbers from its first, stepped
+also over numbers that never arrived (sent before this receiver started, or lost by the
+transport, say to a stopped process), so that its state at a message depends on that
+message's number alone. Delays of such a message count from its
 sending sim time when the directive's time is sim seconds (``time = "sim"``, or ``"auto"``
 in a lockstep world), so a delayed message is due at a sim time fixed by the scenario.
 An unstamped message falls back to a generator seeded by the directive's seed, the
@@ -69,8 +72,9 @@ class _Active:
     expires: float
     rng: random.Random
     losing: bool = False  # burst state of a drop directive (unstamped messages)
-    links: dict[tuple[str, str], bool] = field(default_factory=dict)
-    """Burst state per (sender, key) for stamped messages."""
+    links: dict[tuple[str, str], tuple[int, bool]] = field(default_factory=dict)
+    """Burst state per (sender, key) for stamped messages: (the last message number the
+    chain has stepped to, whether that one was lost)."""
     groups: dict[str, int] = field(default_factory=dict)
 
 
@@ -173,16 +177,19 @@ class FaultInjector:
     def _draws(self, a: _Active, key: str, sender: str, origin: Origin | None) -> _Draws:
         if origin is None:
             return _Draws(a.rng.random, None)
-        base = f"{a.directive.seed}/{a.directive.id}/{self.me}/{origin.sender}/{key}/{origin.seq}"
+        link = f"{a.directive.seed}/{a.directive.id}/{self.me}/{origin.sender}/{key}"
         n = 0
 
         def draw() -> float:
             nonlocal n
             n += 1
-            h = hashlib.blake2b(f"{base}/{n}".encode(), digest_size=8).digest()
-            return int.from_bytes(h, "big") / 2.0**64
+            return _hashed(f"{link}/{origin.seq}/{n}")
 
-        return _Draws(draw, (origin.sender, key))
+        def first(seq: int) -> float:
+            """The first draw of message number ``seq`` on this link."""
+            return _hashed(f"{link}/{seq}/1")
+
+        return _Draws(draw, (origin.sender, key), origin.seq, first)
 
     def _one(self, a: _Active, sender: str, copies: list[float], draws: _Draws) -> list[float]:
         d = a.directive
@@ -200,14 +207,24 @@ class FaultInjector:
                 # Gilbert chain: P(loss | last lost) = burst; P(loss | last passed) = q,
                 # with q chosen so that the long-run loss rate is p.
                 q = min(1.0, p * (1.0 - burst) / (1.0 - p)) if p < 1.0 else 1.0
-                link = draws.link
-                losing = a.losing if link is None else a.links.get(link, False)
-                losing = rng.random() < (burst if losing else q)
+                link, seq = draws.link, draws.seq
                 if link is None:
-                    a.losing = losing
+                    a.losing = rng.random() < (burst if a.losing else q)
+                    lost = a.losing
                 else:
-                    a.links[link] = losing
-                lost = losing
+                    # (from the sender's first number, whenever this receiver came in)
+                    last, losing = a.links.get(link, (0, False))
+                    if seq == last:  # the same message again (a duplicate): the same fate
+                        lost = losing
+                    else:
+                        if not last < seq <= last + MAX_CATCH_UP:
+                            last, losing = 0, False  # numbering began again (a new sender)
+                            if seq > MAX_CATCH_UP:
+                                last = seq - 1
+                        for skipped in range(last + 1, seq):  # numbers that never came
+                            losing = draws.first(skipped) < (burst if losing else q)
+                        lost = rng.random() < (burst if losing else q)
+                        a.links[link] = (seq, lost)
             else:
                 lost = rng.random() < p
             if lost:
@@ -229,15 +246,32 @@ class FaultInjector:
         return copies
 
 
+MAX_CATCH_UP = 100_000
+"""A jump in a link's numbering larger than this starts its burst chain afresh."""
+
+
+def _hashed(text: str) -> float:
+    h = hashlib.blake2b(text.encode(), digest_size=8).digest()
+    return int.from_bytes(h, "big") / 2.0**64
+
+
 class _Draws:
     """The random numbers of one message's decisions, and the link whose burst state a drop
     follows (None: the directive's one state, for unstamped messages)."""
 
-    __slots__ = ("link", "random")
+    __slots__ = ("first", "link", "random", "seq")
 
-    def __init__(self, draw: Callable[[], float], link: tuple[str, str] | None) -> None:
+    def __init__(
+        self,
+        draw: Callable[[], float],
+        link: tuple[str, str] | None,
+        seq: int = 0,
+        first: Callable[[int], float] | None = None,
+    ) -> None:
         self.random = draw
         self.link = link
+        self.seq = seq
+        self.first = first or (lambda _seq: draw())
 
     def uniform(self, a: float, b: float) -> float:
         return a + (b - a) * self.random()

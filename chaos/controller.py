@@ -168,19 +168,31 @@ class Controller:
         match f:
             case Kill():
                 fr.kill(f.robot)
+                self._frozen.discard(f.robot)  # (the stopped process is gone)
             case Seize():
                 fr.seize(f.robot)
+                self._frozen.discard(f.robot)
             case Restart():
                 fr.restart(f.robot)
+                self._frozen.discard(f.robot)  # the new agent was never stopped
             case Replace():
                 fr.replace(f.robot, f.by)
+                self._frozen.discard(f.robot)
                 detail["by"] = f.by
             case Freeze():
-                fr.signal("agent", f.robot, signal.SIGSTOP)
-                self._frozen.add(f.robot)
+                # a robot whose agent is not running (killed, not yet restarted) is not
+                # frozen: its thaw must not stop and start the next agent of that robot
+                if fr.signal("agent", f.robot, signal.SIGSTOP):
+                    self._frozen.add(f.robot)
+                else:
+                    detail["effect"] = "none: no agent running"
             case Thaw():
-                fr.signal("agent", f.robot, signal.SIGCONT)
-                self._frozen.discard(f.robot)
+                if f.robot in self._frozen:
+                    fr.signal("agent", f.robot, signal.SIGCONT)
+                    self._frozen.discard(f.robot)
+                else:
+                    detail["effect"] = "none: not frozen"
+                    self.echo(f"{fr.at()} thaw of {f.robot}: not frozen, nothing to do")
             case Stop():
                 fr.signal("agent", f.robot, signal.SIGTERM)
             case Transport():

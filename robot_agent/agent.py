@@ -234,7 +234,19 @@ class Agent:
         if frame.sim_time < self.now or frame.seq <= self.last_seq:
             self.counters["stale_frames"] += 1  # old, or the same frame sent again
             return
+        # In lockstep the world sends no frames to an agent it counts as stopped (frozen):
+        # a gap in the numbers means this agent was stopped, and what teammates sent
+        # meanwhile it has lost, as the world's barrier has it. Whatever of that came in
+        # anyway (the transport may hold some, as many as its timing allows) is dropped,
+        # so that the run is the same every time.
+        stopped = frame.lockstep and 0 <= self.last_seq < frame.seq - 1
         self.last_seq = frame.seq
+        if stopped:
+            missed = [e for e in self._inbox if e[0] < frame.sim_time]
+            self._inbox = [e for e in self._inbox if e[0] >= frame.sim_time]
+            self.counters["missed_while_stopped"] = self.counters.get(
+                "missed_while_stopped", 0
+            ) + len(missed)
         self.counters["frames"] += 1
         self.last_frame_wall = self.clock.now()
         if self.waiting:

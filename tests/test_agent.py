@@ -235,3 +235,32 @@ def test_memory_of_another_fleet_a_later_time_or_a_bad_file_is_not_read(tmp_path
     path.write_text("{not json")
     assert load_memory(path, "f", "r", 30.0) is None
     assert load_memory(tmp_path / "none.json", "f", "r", 30.0) is None
+
+
+def lockstep_frame(seq: int, t: float) -> SensorFrame:
+    return msgspec.structs.replace(frame(seq, t), lockstep=True)
+
+
+def test_after_a_gap_in_its_frames_an_agent_drops_what_teammates_said_meanwhile(
+    tmp_path: Path,
+) -> None:
+    """In lockstep a stopped (frozen) agent gets no frames; when it runs again, what came
+    in from teammates while it was stopped is dropped, as the world's barrier counts it,
+    so that the run does not depend on how much of it the transport held."""
+    for gap in (False, True):
+        agent, world, _got = setup(tmp_path / str(gap))
+        keys = world.keys
+        mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+        world.publish(keys.sense("r2-left"), lockstep_frame(1, 0.1))
+        agent.bus.dispatch(0.0)
+        mate.sim_now = 0.15  # the teammate's clock: its message is stamped 0.15
+        mate.publish(
+            keys.activity("r2-right"),
+            Activity(robot="r2-right", task="push-left", behavior_set="push-left", sim_time=0.15),
+        )
+        agent.bus.dispatch(0.0)
+        nxt = 30 if gap else 2
+        world.publish(keys.sense("r2-left"), lockstep_frame(nxt, nxt * 0.1))
+        agent.bus.dispatch(0.0)
+        assert (agent.core.claim_count() > 0) is not gap
+        assert agent.counters.get("missed_while_stopped", 0) == (1 if gap else 0)

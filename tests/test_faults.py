@@ -169,3 +169,26 @@ def test_a_delay_on_the_bus_follows_the_buss_own_clock() -> None:
     clock.advance(0.2)
     b.dispatch(0.0)
     assert got == [7]
+
+
+def test_a_bursty_drop_decides_a_message_by_its_number_whatever_arrived_before() -> None:
+    """The burst chain steps over message numbers that never reached the receiver (lost
+    by the transport, say while the process was stopped, or sent before it started): the
+    fate of message n is the same whether messages 1 .. n-1 all arrived, some, or none."""
+    from alliance_net.faults import Origin
+
+    def fates(numbers: list[int]) -> dict[int, bool]:
+        inj = FaultInjector("r2")
+        inj.apply(drop(0.4, burst=0.7, seed=9), now=0.0)
+        out = {}
+        for n in numbers:
+            copies = inj.plan("robot/r1/event", "r1", 0.0, Origin("r1", n, n * 0.1))
+            out[n] = not copies
+        return out
+
+    every = fates(list(range(1, 400)))
+    some = fates([n for n in range(1, 400) if n % 7 not in (2, 3, 4)])  # 3 of 7 never came
+    assert all(every[n] == lost for n, lost in some.items())
+    late = fates(list(range(50, 400)))  # a receiver that started late (a restart)
+    assert all(every[n] == lost for n, lost in late.items())
+    assert 0.3 < sum(every.values()) / len(every) < 0.5  # still a 40 % loss

@@ -126,6 +126,13 @@ class WorldServer:
         if key != self.bus.keys.cmd(cmd.robot):
             self.bus.counters["cmd_key_mismatch"] += 1
             return
+        if cmd.seq < 0 and self.lockstep:
+            # an agent's stop on its own (it heard no frame for a wall second: the world was
+            # holding, paused for another agent's start, or the agent was stopped): in
+            # lockstep only answers to frames move the wheels, or the physics would depend
+            # on when the operating system let that stop through
+            self.bus.counters["lockstep_stops_ignored"] += 1
+            return
         if cmd.seq >= 0 and self._current(cmd.robot, cmd.boot):
             self._answered[cmd.robot] = max(self._answered.get(cmd.robot, -1), cmd.seq)
             self._sent[cmd.robot] = max(self._sent.get(cmd.robot, 0), cmd.sent)
@@ -198,7 +205,10 @@ class WorldServer:
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
         if ctl.back:  # a thawed agent may have missed what was sent while it was stopped
-            self._join((r for r in ctl.back if r in self.world.robots), started=True)
+            # (only one the world counts as stopped: a "back" for a running agent changes
+            # nothing, or the barrier would forget what that agent has heard)
+            back = [r for r in ctl.back if r in self.world.robots and r in self._gone]
+            self._join(back, started=True)
         if ctl.started:
             self._join((r for r in ctl.started if r in self.world.robots), started=True)
 
@@ -274,6 +284,10 @@ class WorldServer:
                 continue
             w.step()
             for due in w.frames_due():
+                if self.lockstep and due.robot in self._gone:
+                    # stopped on purpose (frozen, killed): in lockstep it gets no frames to
+                    # work through when it runs again, only the current one (see _join)
+                    continue
                 frame = self._lockstep_frame(due)
                 self.bus.publish(keys.sense(frame.robot), frame)
                 self._last_frame[frame.robot] = frame.seq
