@@ -242,6 +242,10 @@ class Agent:
         stopped = frame.lockstep and 0 <= self.last_seq < frame.seq - 1
         self.last_seq = frame.seq
         if stopped:
+            # to the world's barrier this is a new start of the agent (a new boot number,
+            # its counts from zero), as it counts a thawed robot's teammates from the thaw
+            self.boot = max(self.boot + 1, time.time_ns() // 1000)
+            self.bus.count_afresh(frame.sim_time)
             missed = [e for e in self._inbox if e[0] < frame.sim_time]
             self._inbox = [e for e in self._inbox if e[0] >= frame.sim_time]
             self.counters["missed_while_stopped"] = self.counters.get(

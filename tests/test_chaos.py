@@ -36,8 +36,9 @@ SHIPPED = [
     "box_loss",
     "box_loss_events",
     "box_jitter",
+    "box_storm",
 ]
-NOT_PASSING_YET = ["box_storm"]
+NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
 
 

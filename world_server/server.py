@@ -204,9 +204,11 @@ class WorldServer:
             self._gone.update(ctl.gone)
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
-        if ctl.back:  # a thawed agent may have missed what was sent while it was stopped
-            # (only one the world counts as stopped: a "back" for a running agent changes
-            # nothing, or the barrier would forget what that agent has heard)
+        if ctl.back:
+            # A thawed agent may have missed what was sent while it was stopped: it is
+            # counted as a new start (it drops what came in meanwhile and counts from zero,
+            # under a new boot number: see the agent). Only for one the world counts as
+            # stopped: a "back" for a running agent changes nothing.
             back = [r for r in ctl.back if r in self.world.robots and r in self._gone]
             self._join(back, started=True)
         if ctl.started:

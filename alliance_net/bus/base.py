@@ -16,6 +16,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import math
 import queue
 import threading
 from abc import ABC, abstractmethod
@@ -115,6 +116,9 @@ class Bus(ABC):
         """Messages this member sent on the peer keys (what robots send each other)."""
         self.peer_heard: Counter[str] = Counter()
         """Peer messages received per sender, whatever a fault then did with them."""
+        self.deaf_before = -math.inf
+        """Peer messages sent (by their stamp) before this sim time are dropped uncounted:
+        what teammates said while this member was stopped (see :meth:`count_afresh`)."""
         self.origin: Origin | None = None
         """The stamp of the message being delivered (read it in a handler)."""
         self._faults_seen: tuple[str, ...] = ()
@@ -282,6 +286,14 @@ class Bus(ABC):
         self._report_faults()
         return handled + self._release_delayed()
 
+    def count_afresh(self, sim_time: float) -> None:
+        """Lockstep, after this member was stopped: count peer messages from zero, as a new
+        start of it would, and drop those sent before ``sim_time`` (held for it by the
+        transport, as many as its timing allowed) unread and uncounted."""
+        self.deaf_before = sim_time
+        self.peer_heard.clear()
+        self.peer_sent = 0
+
     def _is_peer(self, key: str) -> bool:
         """Whether robots send each other messages on ``key`` (looked up once per key:
         this runs for every message sent and received)."""
@@ -328,6 +340,9 @@ class Bus(ABC):
         sender = origin.sender
         item = ("msg", sub_id, key, payload, origin)
         if sender != self.member.id and self._is_peer(key):
+            if origin.seq >= 0 and origin.sim_time < self.deaf_before:
+                self.counters["missed_while_stopped"] += 1
+                return 0
             self.peer_heard[sender] += 1  # accounted for, whatever a fault does with it
         injector = self.injector
         if injector is None or not injector.in_force:
