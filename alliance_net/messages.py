@@ -110,6 +110,9 @@ class Heard(Message, tag="heard", frozen=True, kw_only=True):
     robot: Id
     heard: dict[str, int] = msgspec.field(default_factory=dict)
     boot: int = 0
+    joins: dict[str, int] = msgspec.field(default_factory=dict)
+    """How many times each teammate's agent has come onto the bus, as this robot has seen
+    it (a teammate started again is reachable from here once this count has grown)."""
 
 
 class MotivationTrace(Message, tag="trace", frozen=True, kw_only=True):

@@ -98,6 +98,8 @@ class Agent:
         self._inbox: list[tuple[float, str, int, Activity | MissionEvent]] = []
         self._alive: set[str] = set()
         self._heard_reported: dict[str, int] = {}
+        self._joins: dict[str, int] = {}
+        self._joins_reported: dict[str, int] = {}
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
@@ -133,7 +135,7 @@ class Agent:
         bus.subscribe(keys.sense(robot), SensorFrame, self._on_frame)
         bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity)
         bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event)
-        bus.watch_members(on_leave=self._on_leave)
+        bus.watch_members(on_join=self._on_join, on_leave=self._on_leave)
         bus.declare_alive()
 
     # -- teammates ------------------------------------------------------------------------
@@ -193,6 +195,12 @@ class Agent:
         if len(self._seen_events) > 512:
             del self._seen_events[next(iter(self._seen_events))]
         self._events.append((m.sim_time, m.robot, m.kind, dict(m.data)))
+
+    def _on_join(self, role: str, member: str) -> None:
+        # (its token comes after its subscriptions: from now on what this robot sends
+        # reaches it; the world waits for that before a restarted teammate's first step)
+        if role == "agent" and member != self.robot:
+            self._joins[member] = self._joins.get(member, 0) + 1
 
     def _on_leave(self, role: str, member: str) -> None:
         if role == "agent" and not self.bus.lockstep:  # in lockstep, frames say who is alive
@@ -413,12 +421,16 @@ class Agent:
     def report_heard(self) -> bool:
         """Lockstep: tell the world what has arrived from teammates since the last answer or
         report, when that changed. Returns whether it sent a report."""
-        if not self.bus.lockstep or self.bus.peer_heard == self._heard_reported:
+        if not self.bus.lockstep or (
+            self.bus.peer_heard == self._heard_reported and self._joins == self._joins_reported
+        ):
             return False
         heard = dict(self.bus.peer_heard)
         self._heard_reported = heard
+        self._joins_reported = dict(self._joins)
         self.bus.publish(
-            self.bus.keys.heard(self.robot), Heard(robot=self.robot, heard=heard, boot=self.boot)
+            self.bus.keys.heard(self.robot),
+            Heard(robot=self.robot, heard=heard, boot=self.boot, joins=dict(self._joins)),
         )
         return True
 

@@ -109,6 +109,11 @@ class WorldServer:
         self._base: dict[str, dict[str, int]] = {}  # what teammates had sent when it started
         self._task: dict[str, str] = {}
         self._gone: set[str] = set()
+        self._joins: dict[str, dict[str, int]] = {}
+        """Per robot: how often it has seen each teammate's agent come onto the bus."""
+        self._reach: dict[str, dict[str, tuple[int | None, int]]] = {}
+        """Per robot started again: for each teammate, (its boot, the joins it had seen of
+        this robot) when this robot went; it is reachable once that count grows."""
         keys = bus.keys
         bus.lockstep = self.lockstep
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
@@ -144,6 +149,9 @@ class WorldServer:
     def _on_heard(self, key: str, h: Heard, sender: str) -> None:
         if key == self.bus.keys.heard(h.robot) and self._current(h.robot, h.boot):
             self._merge_heard(h.robot, h.heard)
+            seen = self._joins.setdefault(h.robot, {})
+            for mate, n in h.joins.items():
+                seen[mate] = max(seen.get(mate, 0), n)
 
     def _current(self, robot: str, boot: int) -> bool:
         """Whether a report comes from the robot's agent as it runs now. A new start of the
@@ -157,6 +165,7 @@ class WorldServer:
         self._boot[robot] = boot
         self._offset[robot] = self._offset.get(robot, 0) + self._sent.pop(robot, 0)
         self._heard[robot] = {}
+        self._joins[robot] = {}
         if robot not in self._base:  # not joined through _join: from now on
             self._base[robot] = self._totals(robot)
         return True
@@ -201,6 +210,13 @@ class WorldServer:
         if ctl.hold_at is not None:
             self.hold_at = ctl.hold_at
         if ctl.gone:
+            for rid in ctl.gone:
+                if rid not in self._gone:  # what its teammates had seen of it, then
+                    self._reach[rid] = {
+                        t: (self._boot.get(t), seen.get(rid, 0))
+                        for t, seen in self._joins.items()
+                        if t != rid
+                    }
             self._gone.update(ctl.gone)
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
@@ -210,6 +226,8 @@ class WorldServer:
             # under a new boot number: see the agent). Only for one the world counts as
             # stopped: a "back" for a running agent changes nothing.
             back = [r for r in ctl.back if r in self.world.robots and r in self._gone]
+            for r in back:  # the same process: its teammates reach it as before
+                self._reach.pop(r, None)
             self._join(back, started=True)
         if ctl.started:
             self._join((r for r in ctl.started if r in self.world.robots), started=True)
@@ -355,14 +373,19 @@ class WorldServer:
         sent after it joined (or ``start_timeout`` wall seconds pass). Its agent may be up
         (alive on the bus) before its subscription has reached this process; without the
         wait, time ran on meanwhile, by several sim seconds on a loaded machine. The frame
-        it is sent meanwhile is made once and sent again unchanged."""
+        it is sent meanwhile is made once and sent again unchanged. A robot started again
+        also waits until every live teammate has seen its new agent on the bus
+        (:meth:`_reachable`): before, a teammate's first message to it could be lost, and
+        the barrier then gave up after ``barrier_timeout``."""
         w = self.world
         silent: list[str] = []
         while self._joining and not self.stop_event.is_set():
             now = self.clock.now()
             for rid, (joined, deadline) in list(self._joining.items()):
-                if rid not in w.robots or self._commanders.get(rid, -math.inf) > joined:
+                answered = self._commanders.get(rid, -math.inf) > joined
+                if rid not in w.robots or (answered and self._reachable(rid)):
                     del self._joining[rid]
+                    self._reach.pop(rid, None)
                     self._pending.pop(rid, None)
                 elif now >= deadline:
                     silent.append(rid)
@@ -378,6 +401,22 @@ class WorldServer:
                 self._last_frame[rid] = frame.seq
             self.bus.dispatch(0.1)
         return silent
+
+    def _reachable(self, rid: str) -> bool:
+        """Whether every live teammate has seen the agent of ``rid`` come onto the bus
+        since ``rid`` went (for a robot started again): only then do their messages reach
+        it, and the barrier can count on them."""
+        before = self._reach.get(rid)
+        if not before:
+            return True
+        for t in self.live():
+            if t == rid or t in self._joining:
+                continue
+            boot, n = before.get(t, (None, 0))
+            seen = self._joins.get(t, {}).get(rid, 0)
+            if seen < (n + 1 if boot == self._boot.get(t) else 1):
+                return False
+        return True
 
     def barrier_open(self) -> bool:
         """Every live robot has answered its latest frame, and every peer message any of
