@@ -223,3 +223,36 @@ def test_real_time_pacing_follows_the_servers_clock() -> None:
     server.run(duration=1.0)
     assert server.world.sim_time == pytest.approx(1.0, abs=0.03)
     assert clock.now() - 50.0 == pytest.approx(0.5, abs=0.02)
+
+
+def test_lockstep_accounting_of_stops_thaws_and_restarts() -> None:
+    """In lockstep: an agent's own wheel stop (no answer to a frame) moves nothing; a thaw
+    of a robot the world never counted as stopped changes nothing; a robot started again
+    joins once its teammates have seen its new agent on the bus."""
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.messages import Heard, WorldControl
+
+    keys, hub = Keys("acct"), MemoryHub()
+    bus = MemoryBus(hub, keys, Member("world", "world"))
+    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
+    mate = MemoryBus(hub, keys, Member("agent", "r2-right"))
+    mate.declare_alive()
+    bus.dispatch(0.0)
+    body = server.world.robots["r2-left"]
+    server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=3, left=0.2), "x")
+    server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=-1), "x")
+    assert body.left == 0.2  # the stop was ignored
+    assert bus.counters["lockstep_stops_ignored"] == 1
+
+    server._on_control(keys.world_control, WorldControl(back=("r2-left",)), "launcher")
+    assert "r2-left" not in server._joining  # never stopped: nothing to join
+
+    server._on_heard(keys.heard("r2-right"), Heard(robot="r2-right", joins={"r2-left": 1}), "x")
+    server._on_control(keys.world_control, WorldControl(gone=("r2-left",)), "launcher")
+    server._on_control(keys.world_control, WorldControl(started=("r2-left",)), "launcher")
+    assert "r2-left" in server._joining
+    server._answered["r2-right"] = 0  # r2-right is live
+    assert "r2-right" in server.live()
+    assert not server._reachable("r2-left")  # r2-right has not seen the new agent yet
+    server._on_heard(keys.heard("r2-right"), Heard(robot="r2-right", joins={"r2-left": 2}), "x")
+    assert server._reachable("r2-left")
