@@ -407,6 +407,28 @@ def log_cmd(
             break
 
 
+@app.command("export")
+def export_cmd(
+    directory: Path = typer.Argument(..., help="a run directory"),
+    mcap: Path = typer.Option(..., "--mcap", help="the MCAP file to write"),
+) -> None:
+    """Write a run's record as an MCAP file (Foxglove opens it): one channel per key, JSON
+    with JSON schemas, at sim time, and a 3D scene of the arena."""
+    from alliance_app.export import export
+
+    if not (directory / "record.bin").exists():
+        _fail(ValueError(f"{directory}: no record.bin (not a run directory)"))
+    try:
+        done = export(directory, mcap)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    typer.echo(
+        f"record: {done.from_record} entries written ({done.undecoded} undecodable, kept as "
+        f"msgpack); Foxglove scene and transforms: {done.derived} messages"
+    )
+    typer.echo(f"exported {done.messages} messages on {done.channels} channels")
+
+
 @bench_app.command("decision")
 def bench_decision() -> None:
     """Cost of one decision tick per robot, for several fleet sizes."""
@@ -461,6 +483,31 @@ def bench_replay(
 
     digests = replay.replay(scenario, runs, hog, seed, echo=typer.echo)
     raise typer.Exit(0 if len(set(digests)) == 1 and all(digests) else 1)
+
+
+@bench_app.command("passes")
+def bench_passes(
+    scenarios: list[str] = typer.Argument(
+        None, help="scenario files or shipped names (default: every shipped scenario)"
+    ),
+    seeds: str = typer.Option("101-120", help="seeds to run each scenario at: 101-120, 5,31"),
+    hog: bool = typer.Option(False, help="a busy loop on every core for the whole battery"),
+    out: Path | None = typer.Option(None, help="keep every run's record under this folder"),
+) -> None:
+    """Run scenarios once per seed and count the runs that pass."""
+    from alliance_app.bench import passes
+    from alliance_net.missions import installed
+
+    try:
+        seed_list = passes.parse_seeds(seeds)
+    except ValueError as exc:
+        _fail(exc)
+    names = list(scenarios or [])
+    if not names:
+        for pkg in installed().values():
+            names.extend(pkg.scenario_paths())
+    tallies = passes.passes(names, seed_list, hog, echo=typer.echo, out=out)
+    raise typer.Exit(0 if all(not t.failed for t in tallies) else 1)
 
 
 @bench_app.command("lockstep")

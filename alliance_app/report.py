@@ -23,6 +23,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from alliance_app import arena
+from alliance_app.scene import load_scene
 from alliance_net.messages import BusStats, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 
@@ -170,6 +172,20 @@ def draw(directory: str | Path) -> Path:
         fig.savefig(d / "progress.png", dpi=110)
         plt.close(fig)
         figures.append(("progress.png", "Ground truth of the mission's progress."))
+
+    # the arena: snapshots at the moments that matter, and an animation of the whole run
+    scene = load_scene(d)
+    if arena.snapshots(scene, d / "arena.png") is not None:
+        figures.insert(
+            0,
+            (
+                "arena.png",
+                "The arena from above at the start, at faults and takeovers, and at the end; "
+                "each robot's trail is coloured by the task of its active behavior set.",
+            ),
+        )
+    if arena.animation(scene, d / "arena.gif") is not None:
+        figures.insert(1, ("arena.gif", "The whole run from above (animated)."))
 
     page = d / "report.html"
     page.write_text(_html(d, figures, faults, stats))

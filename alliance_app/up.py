@@ -24,6 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
+from alliance_app.scene import WORLD_FILE
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
@@ -105,6 +108,8 @@ class FleetRun:
         self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
         self.out = plan.out or Path("runs") / self.name
         self.out.mkdir(parents=True, exist_ok=True)
+        # the world the run is in, for the viewers and snapshots of its record
+        (self.out / WORLD_FILE).write_bytes(msgspec.json.encode(mission.world))
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
         self.endpoint = free_tcp_endpoint()

@@ -26,7 +26,7 @@ import msgspec
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent(sig: int = signal.SIGTERM) -> None:  # in the child, before exec
+def die_with_parent(sig: int = signal.SIGTERM) -> None:  # in the child, before exec
     """Ask the kernel for ``sig`` when the launcher dies. Agents get SIGKILL: an agent the
     chaos controller froze (SIGSTOP) would hold a SIGTERM pending for ever, an orphan."""
     try:
@@ -90,7 +90,7 @@ class Processes:
             stderr=subprocess.STDOUT,
             start_new_session=True,
             env=env,
-            preexec_fn=(lambda: _die_with_parent(death))
+            preexec_fn=(lambda: die_with_parent(death))
             if sys.platform.startswith("linux")
             else None,
         )

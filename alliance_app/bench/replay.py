@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -21,17 +22,24 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from alliance_net.launcher import die_with_parent
+
 APP = (sys.executable, "-m", "alliance_app")
 
 
 @contextlib.contextmanager
 def cpu_hog(on: bool = True) -> Iterator[list[int]]:
-    """A busy loop on every core while the block runs (ended by its pids after it)."""
+    """A busy loop on every core while the block runs (ended by its pids after it, and by
+    the kernel if this process dies first)."""
     procs = []
     if on:
         for _ in range(os.cpu_count() or 1):
             procs.append(
-                subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+                subprocess.Popen(
+                    [sys.executable, "-c", "while True: pass"],
+                    start_new_session=True,
+                    preexec_fn=lambda: die_with_parent(signal.SIGKILL),
+                )
             )
     try:
         yield [p.pid for p in procs]
