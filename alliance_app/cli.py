@@ -171,6 +171,7 @@ def up(
         [], help="ROBOT@SIM_S: kill that agent and take its body out of the arena"
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
+    view: bool = typer.Option(False, help="follow the run live in the browser"),
 ) -> None:
     """Start a whole fleet on this machine, run the mission, stop everything, report.
 
@@ -201,7 +202,7 @@ def up(
         sc = up_scenario(plan, m)
         check_against(sc, m, "alliance up")
         fr = FleetRun(plan, m, typer.echo)
-        verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False)
+        verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False, view=view)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     done = "complete" if verdict.completed else "not complete"
@@ -230,6 +231,7 @@ def chaos(
     peer_barrier: bool = typer.Option(
         True, hidden=True, help="lockstep barrier on the robots' messages (off: to measure it)"
     ),
+    view: bool = typer.Option(False, help="follow the run live in the browser"),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it.
 
@@ -262,7 +264,7 @@ def chaos(
             )
             fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"
-        verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun)
+        verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun, view=view)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     raise typer.Exit(verdict.exit_status)
@@ -405,6 +407,51 @@ def log_cmd(
         printed += 1
         if limit is not None and printed >= limit:
             break
+
+
+@app.command("view")
+def view_cmd(
+    directory: Path | None = typer.Argument(None, help="a run directory to replay"),
+    attach: Path | None = typer.Option(
+        None, "--attach", help="follow the running fleet of this run directory, live"
+    ),
+    host: str = typer.Option("127.0.0.1", help="address to serve on"),
+    port: int = typer.Option(0, help="port to serve on (0: a free one)"),
+    open_browser: bool = typer.Option(True, "--open/--no-open", help="open a browser on it"),
+) -> None:
+    """Show a run in the browser: the arena, active sets, motivations, faults, members."""
+    import time
+    import webbrowser
+
+    from alliance_app.view import Live, Replay, Source, ViewServer
+
+    if (directory is None) == (attach is None):
+        _fail(ValueError("give a run directory to replay, or --attach RUN_DIR, not both"))
+    try:
+        source: Source
+        if attach is not None:
+            source = Live(attach)
+        else:
+            assert directory is not None
+            if not (directory / "record.bin").exists():
+                raise ValueError(f"{directory}: no record.bin (not a run directory)")
+            source = Replay(directory)
+        server = ViewServer(source, host, port)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    typer.echo(f"view: {server.url} ({'live' if attach else 'replay'}; Ctrl-C to stop)")
+    if open_browser:
+        webbrowser.open(server.url)
+    from alliance_net.stopflag import StopFlag
+
+    stop = StopFlag()
+    stop.catch_signals()
+    server.start()
+    try:
+        while not stop.is_set():
+            time.sleep(0.2)
+    finally:
+        server.close()
 
 
 @app.command("export")

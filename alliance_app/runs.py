@@ -9,6 +9,7 @@ from pathlib import Path
 from alliance_app.report import draw
 from alliance_app.report_text import summarize
 from alliance_app.up import Plan
+from alliance_app.view import Live, ViewServer
 from alliance_net.mission import Mission
 from chaos.controller import Controller, Verdict, format_verdict
 from chaos.fleet import Fleet
@@ -23,9 +24,17 @@ def execute(
     *,
     show_verdict: bool = True,
     rerun: str = "",
+    view: bool = False,
 ) -> Verdict:
-    """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report."""
-    verdict = Controller(scenario, fleet, echo, mission.name, rerun).run()
+    """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report.
+    With ``view``, a live browser view follows the run (opened in the browser)."""
+    server = _start_view(fleet, echo) if view else None
+    try:
+        verdict = Controller(scenario, fleet, echo, mission.name, rerun).run()
+    finally:
+        if server is not None:
+            server.close()
+            echo(f"view closed; replay the run with: alliance view {fleet.out}")
     out = fleet.out
     summary = summarize(out, fleet.faults)
     (out / "summary.txt").write_text(summary)
@@ -45,6 +54,21 @@ def execute(
         echo(f"verdict: {out / 'verdict.json'}")
     echo(f"report: {draw(out)}")
     return verdict
+
+
+def _start_view(fleet: Fleet, echo: Callable[[str], None]) -> ViewServer:
+    import webbrowser
+
+    endpoint = getattr(fleet, "endpoint", None)
+    source = Live(
+        fleet.out,
+        fleet=getattr(fleet, "name", None) if endpoint else None,
+        connect=[endpoint] if endpoint else None,
+    )
+    server = ViewServer(source).start()
+    echo(f"view: {server.url} (live)")
+    webbrowser.open(server.url)
+    return server
 
 
 def plan_for(

@@ -18,10 +18,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import msgspec
-
-from alliance_net.messages import BodyState, Clock, MotivationTrace, WorldState, WorldTruth
-from alliance_net.record import Record
+from alliance_net.keys import Keys
+from alliance_net.messages import (
+    BodyState,
+    Clock,
+    MotivationTrace,
+    SensorFrame,
+    WorldState,
+    WorldTruth,
+)
+from alliance_net.record import KeyDecoder, Record
 from alliance_net.worlds.spec import WorldSpec, world_from_data
 
 WORLD_FILE = "world.json"
@@ -162,51 +168,164 @@ class Scene:
         return out
 
 
-def load_scene(directory: str | Path) -> Scene:
-    """Read a run directory's record into a :class:`Scene` (one pass over the record)."""
-    d = Path(directory)
-    scene = Scene(d, load_run_world(d), faults=faults_of(d))
-    rec = Record(d)
-    clock_wall: list[float] = []
-    clock_sim: list[float] = []
-    for e in rec.entries():
-        if e.kind in ("join", "leave"):
+class SceneBuilder:
+    """Builds a :class:`Scene` entry by entry, as the record or a live bus gives them, and
+    keeps every change as an append-only list of small events (what the browser view
+    polls; see :mod:`alliance_app.view`)."""
+
+    def __init__(self, scene: Scene, keys: Keys) -> None:
+        self.scene = scene
+        self.keys = keys
+        self.decoder = KeyDecoder(keys)
+        self.events: list[dict[str, Any]] = []
+        self._clock_wall: list[float] = []
+        self._clock_sim: list[float] = []
+        self._ir: dict[str, tuple[float, ...]] = {}
+        self._bodies: set[str] = set()
+        self._faults_seen = 0
+        if scene.world is not None:
+            self.events.append({"k": "layout", **layout(scene.world)})
+
+    @property
+    def clock(self) -> float:
+        return self._clock_sim[-1] if self._clock_sim else 0.0
+
+    def sim_at(self, wall: float) -> float:
+        i = bisect.bisect_right(self._clock_wall, wall) - 1
+        return self._clock_sim[i] if i >= 0 else 0.0
+
+    def feed(self, kind: str, key: str, payload: bytes, wall: float) -> None:
+        scene = self.scene
+        if kind in ("join", "leave"):
             try:
-                role, member = rec.keys.member_of(e.key)
+                role, member = self.keys.member_of(key)
             except ValueError:
-                continue
-            i = bisect.bisect_right(clock_wall, e.t) - 1
-            sim = clock_sim[i] if i >= 0 else 0.0
-            scene.membership.append((sim, e.kind, role, member))
-            continue
-        if e.kind != "msg":
-            continue
-        type_ = rec.type_of(e.key)
-        if type_ not in (WorldState, MotivationTrace, WorldTruth, Clock):
-            continue
-        m = rec.decode(e)
+                return
+            sim = self.sim_at(wall)
+            scene.membership.append((sim, kind, role, member))
+            self.events.append({"k": "member", "t": sim, "kind": kind, "role": role, "id": member})
+            changes = scene.active.get(member)
+            if kind == "leave" and role == "agent" and changes and changes[-1][1] is not None:
+                # a robot whose agent is gone has nothing active (until it decides again)
+                at = max(sim, changes[-1][0])
+                changes.append((at, None))
+                self.events.append({"k": "active", "robot": member, "t": at, "set": None})
+            return
+        if kind != "msg":
+            return
+        type_ = self.decoder.type_of(key)
+        if type_ not in (WorldState, MotivationTrace, WorldTruth, Clock, SensorFrame):
+            return
+        m = self.decoder.decode(key, payload)
         if isinstance(m, Clock):
-            if not clock_sim or m.sim_time >= clock_sim[-1]:
-                clock_wall.append(e.t)
-                clock_sim.append(m.sim_time)
+            if not self._clock_sim or m.sim_time >= self._clock_sim[-1]:
+                self._clock_wall.append(wall)
+                self._clock_sim.append(m.sim_time)
+        elif isinstance(m, SensorFrame):
+            self._ir[m.robot] = m.ir
         elif isinstance(m, WorldState):
-            if scene.times and m.sim_time < scene.times[-1]:
-                continue  # a late copy: snapshots stay in time order
-            scene.times.append(m.sim_time)
-            scene.frames.append({b.id: b for b in m.bodies})
+            self._state(m)
         elif isinstance(m, WorldTruth):
             scene.truth.append((m.sim_time, dict(m.progress)))
+            self.events.append({"k": "truth", "t": m.sim_time, "progress": dict(m.progress)})
         elif isinstance(m, MotivationTrace):
-            t = m.trace
-            if m.robot not in scene.sets:
-                scene.sets[m.robot] = [(s.name, s.task) for s in t.sets]
-            changes = scene.active.setdefault(m.robot, [])
-            if not changes or changes[-1][1] != t.active:
-                changes.append((t.now, t.active))
-            scene.motivation.setdefault(m.robot, []).append(
-                (t.now, t.theta, {s.name: s.motivation for s in t.sets})
+            self._trace(m)
+
+    def _state(self, m: WorldState) -> None:
+        scene = self.scene
+        if scene.times and m.sim_time < scene.times[-1]:
+            return  # a late copy: snapshots stay in time order
+        scene.times.append(m.sim_time)
+        frame = {b.id: b for b in m.bodies}
+        scene.frames.append(frame)
+        for b in m.bodies:
+            if b.id not in self._bodies:
+                self._bodies.add(b.id)
+                length, width = scene.size_of(b)
+                self.events.append(
+                    {
+                        "k": "body",
+                        "id": b.id,
+                        "kind": b.kind,
+                        "length": length,
+                        "width": width,
+                        "robot": scene.is_robot(b),
+                        "rays": _rays(scene.world, b.kind) if scene.is_robot(b) else [],
+                    }
+                )
+        self.events.append(
+            {
+                "k": "frame",
+                "t": m.sim_time,
+                "bodies": {
+                    b.id: [round(b.x, 4), round(b.y, 4), round(b.heading, 4)] for b in m.bodies
+                },
+                "ir": {
+                    r: [None if not math.isfinite(v) else round(v, 3) for v in ir]
+                    for r, ir in self._ir.items()
+                    if r in frame
+                },
+            }
+        )
+
+    def _trace(self, m: MotivationTrace) -> None:
+        scene, t = self.scene, m.trace
+        if m.robot not in scene.sets:
+            scene.sets[m.robot] = [(s.name, s.task) for s in t.sets]
+            self.events.append(
+                {"k": "sets", "robot": m.robot, "sets": [[s.name, s.task] for s in t.sets]}
             )
-    return scene
+        changes = scene.active.setdefault(m.robot, [])
+        if not changes or changes[-1][1] != t.active:
+            changes.append((t.now, t.active))
+            self.events.append({"k": "active", "robot": m.robot, "t": t.now, "set": t.active})
+        ms = {s.name: s.motivation for s in t.sets}
+        scene.motivation.setdefault(m.robot, []).append((t.now, t.theta, ms))
+        self.events.append(
+            {
+                "k": "mot",
+                "robot": m.robot,
+                "t": round(t.now, 3),
+                "theta": round(t.theta, 4),
+                "m": {k: round(v, 4) for k, v in ms.items()},
+            }
+        )
+
+    def faults(self, faults: list[dict[str, Any]]) -> None:
+        """The controller's fault log as it stands (``fleet.json``): new ones become events."""
+        self.scene.faults = list(faults)
+        for f in faults[self._faults_seen :]:
+            self.events.append(
+                {"k": "fault", "t": float(f.get("sim_time", 0.0)), "label": _fault_label(f)}
+            )
+        self._faults_seen = max(self._faults_seen, len(faults))
+
+
+def _rays(world: WorldSpec | None, kind: str) -> list[list[float]]:
+    """A body type's IR rays as [angle (rad), offset x, offset y, range]."""
+    if world is None:
+        return []
+    try:
+        bt = world.body_type(kind)
+    except KeyError:
+        return []
+    return [[math.radians(r.angle), r.offset[0], r.offset[1], r.range] for r in bt.sensors.ir]
+
+
+def load_scene(directory: str | Path) -> Scene:
+    """Read a run directory's record into a :class:`Scene` (one pass over the record)."""
+    return build_scene(directory).scene
+
+
+def build_scene(directory: str | Path) -> SceneBuilder:
+    """A builder fed with the whole record of a run directory (its scene and its events)."""
+    d = Path(directory)
+    rec = Record(d)
+    builder = SceneBuilder(Scene(d, load_run_world(d)), rec.keys)
+    builder.faults(faults_of(d))
+    for e in rec.entries():
+        builder.feed(e.kind, e.key, e.payload, e.t)
+    return builder
 
 
 def corners(x: float, y: float, heading: float, length: float, width: float) -> list[Pt]:
@@ -254,47 +373,5 @@ def layout(world: WorldSpec | None) -> dict[str, Any]:
     }
 
 
-def to_builtins(scene: Scene) -> dict[str, Any]:
-    """The whole scene as JSON-ready data (the browser view's replay)."""
-    sizes: dict[str, list[float]] = {}
-    robots: set[str] = set()
-    for frame in scene.frames:
-        for b in frame.values():
-            if b.id not in sizes:
-                sizes[b.id] = list(scene.size_of(b))
-                if scene.is_robot(b):
-                    robots.add(b.id)
-    return {
-        "layout": layout(scene.world),
-        "tasks": {t: scene.colour_of_task(t) for t in scene.tasks},
-        "sets": {r: [list(p) for p in s] for r, s in scene.sets.items()},
-        "sizes": sizes,
-        "robots": sorted(robots),
-        "times": scene.times,
-        "frames": [
-            {i: [round(b.x, 4), round(b.y, 4), round(b.heading, 4)] for i, b in f.items()}
-            for f in scene.frames
-        ],
-        "active": {r: [[t, s] for t, s in ch] for r, ch in scene.active.items()},
-        "motivation": {
-            r: [
-                [round(t, 3), round(th, 4), {k: round(v, 4) for k, v in ms.items()}]
-                for t, th, ms in rows
-            ]
-            for r, rows in scene.motivation.items()
-        },
-        "faults": [
-            {"t": float(f.get("sim_time", 0.0)), "label": _fault_label(f)} for f in scene.faults
-        ],
-        "membership": [
-            {"t": t, "kind": k, "role": role, "id": i} for t, k, role, i in scene.membership
-        ],
-    }
-
-
 def _fault_label(f: dict[str, Any]) -> str:
     return " ".join(str(f[k]) for k in ("kind", "robot", "id") if f.get(k)).strip()
-
-
-def encode(scene: Scene) -> bytes:
-    return msgspec.json.encode(to_builtins(scene))

@@ -97,18 +97,13 @@ def read_entries(directory: str | os.PathLike[str]) -> Iterator[Entry]:
             yield Entry(t, kind, key, sender, payload)
 
 
-class Record:
-    """A run directory's record, decoded by key."""
+class KeyDecoder:
+    """Decodes a fleet's payloads by the type the schema says their key carries."""
 
-    def __init__(self, directory: str | os.PathLike[str], fleet: str | None = None) -> None:
-        self.directory = Path(directory)
-        self.fleet = fleet or _fleet_of(self.directory)
-        self.keys = Keys(self.fleet)
+    def __init__(self, keys: Keys) -> None:
+        self.keys = keys
         self._decoders: dict[Any, Decoder[Any]] = {}
         self.undecodable = 0
-
-    def entries(self) -> Iterator[Entry]:
-        return read_entries(self.directory)
 
     def type_of(self, key: str) -> Any | None:
         """What the schema says ``key`` carries (None: a key outside it or the fleet)."""
@@ -118,17 +113,41 @@ class Record:
             return None
         return carried_on(rel)
 
-    def decode(self, entry: Entry) -> Message | None:
-        type_ = self.type_of(entry.key)
+    def decode(self, key: str, payload: bytes) -> Message | None:
+        type_ = self.type_of(key)
         if type_ is None:
             return None
         d = self._decoders.get(type_)
         if d is None:
             d = self._decoders[type_] = Decoder(type_)
-        m: Message | None = d.decode(entry.payload)
+        m: Message | None = d.decode(payload)
         if m is None:
             self.undecodable += 1
         return m
+
+
+class Record:
+    """A run directory's record, decoded by key."""
+
+    def __init__(self, directory: str | os.PathLike[str], fleet: str | None = None) -> None:
+        self.directory = Path(directory)
+        self.fleet = fleet or _fleet_of(self.directory)
+        self.keys = Keys(self.fleet)
+        self._decoder = KeyDecoder(self.keys)
+
+    @property
+    def undecodable(self) -> int:
+        return self._decoder.undecodable
+
+    def entries(self) -> Iterator[Entry]:
+        return read_entries(self.directory)
+
+    def type_of(self, key: str) -> Any | None:
+        """What the schema says ``key`` carries (None: a key outside it or the fleet)."""
+        return self._decoder.type_of(key)
+
+    def decode(self, entry: Entry) -> Message | None:
+        return self._decoder.decode(entry.key, entry.payload)
 
     def bus_stats(self) -> dict[tuple[str, str], BusStats]:
         """The last counters each member published, by (role, id)."""

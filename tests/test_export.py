@@ -1,7 +1,7 @@
 """What a run leaves for other tools: the MCAP export, the arena snapshots and animation.
 
-One real box_seize run (a fleet of processes, through the command line) is recorded once
-for the module; the export is read back with the mcap reader and compared with the record
+One real box_seize run (the session's ``seize_run``, a fleet of processes started through
+the command line) is the record; the export is read back with the mcap reader and compared with the record
 message by message.
 """
 
@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-import pytest
 from PIL import Image
 
 from alliance_app.export import expected_payloads, read_back
@@ -24,20 +23,6 @@ from alliance_net.messages import MotivationTrace
 from alliance_net.record import Record, read_entries
 
 APP = (sys.executable, "-m", "alliance_app")
-
-
-@pytest.fixture(scope="module")
-def seize_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("seize") / "run"
-    proc = subprocess.run(
-        [*APP, "chaos", "box_seize", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out
 
 
 def test_the_export_holds_every_entry_of_the_record_at_its_sim_time(
