@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from alliance_app.progress import run_bar
 from alliance_app.report import draw
 from alliance_app.report_text import summarize
 from alliance_app.up import Plan
@@ -30,7 +31,8 @@ def execute(
     With ``view``, a live browser view follows the run (opened in the browser)."""
     server = _start_view(fleet, echo) if view else None
     try:
-        verdict = Controller(scenario, fleet, echo, mission.name, rerun).run()
+        with run_bar(scenario.name, echo) as (say, progress):
+            verdict = Controller(scenario, fleet, say, mission.name, rerun, progress).run()
     finally:
         if server is not None:
             server.close()

@@ -119,9 +119,12 @@ class Controller:
         echo: Callable[[str], None] = print,
         mission: str = "",
         rerun: str = "",
+        progress: Callable[[float, float, dict[str, float]], None] | None = None,
     ) -> None:
         self.scenario = scenario
         self.rerun = rerun
+        self.progress = progress
+        """Called as the run goes with (sim time, the scenario's duration, ground truth)."""
         """The command line that reruns the run; ``{seed}`` is filled in."""
         self._last_renew = self._last_status = 0.0
         self._world_sent: set[str] = set()
@@ -278,6 +281,9 @@ class Controller:
             self._last_renew = now
             for d in self._transport.values():
                 fr.bus.publish(fr.keys.chaos, d)
+        if self.progress is not None:
+            truth = fr.state.truth
+            self.progress(fr.sim_time, self.scenario.duration, truth.progress if truth else {})
         if now - self._last_status >= 1.0:
             self._last_status = now
             self.echo(fr.state.status())

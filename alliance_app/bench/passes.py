@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from alliance_app.bench.replay import cpu_hog, one_run
+from alliance_app.progress import count_bar
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -74,7 +75,11 @@ def passes(
 ) -> list[Tally]:
     """Run every scenario at every seed; the tallies, in the order of ``scenarios``."""
     tallies = [Tally(s) for s in scenarios]
-    with tempfile.TemporaryDirectory(prefix="passes-") as tmp, cpu_hog(hog):
+    with (
+        tempfile.TemporaryDirectory(prefix="passes-") as tmp,
+        cpu_hog(hog),
+        count_bar("passes", len(seeds) * len(tallies), echo) as (say, advance),
+    ):
         root = out or Path(tmp)
         for seed in seeds:
             for tally in tallies:
@@ -87,7 +92,8 @@ def passes(
                 else:
                     tally.failed.append((seed, code))
                 state = "PASSED" if ok else f"FAILED (exit {code})"
-                echo(
+                advance()
+                say(
                     f"{Path(tally.scenario).stem:18s} seed {seed:<6d} {wall:6.1f} s wall  {state}"
                     f"{_completed(verdict)}"
                 )

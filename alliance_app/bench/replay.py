@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from alliance_app.progress import count_bar
 from alliance_net.launcher import die_with_parent
 
 APP = (sys.executable, "-m", "alliance_app")
@@ -77,7 +78,10 @@ def replay(
     ``replay digests: <distinct> distinct of <N> runs``."""
     extra = [] if seed is None else ["--seed", str(seed)]
     digests = []
-    with tempfile.TemporaryDirectory(prefix="replay-") as tmp:
+    with (
+        tempfile.TemporaryDirectory(prefix="replay-") as tmp,
+        count_bar("replay", runs, echo) as (say, advance),
+    ):
         root = out or Path(tmp)
         for i in range(runs):
             loaded = hog and i % 2 == 1
@@ -87,7 +91,8 @@ def replay(
             sha = str(digest.get("sha256", "")) if isinstance(digest, dict) else ""
             digests.append(sha)
             state = "PASSED" if verdict.get("passed") else f"FAILED (exit {code})"
-            echo(
+            advance()
+            say(
                 f"run {i + 1}: {'hog ' if loaded else '    '}{wall:6.1f} s wall, {state}, "
                 f"seed {verdict.get('seed')}, digest {sha[:16]}"
             )
