@@ -68,7 +68,10 @@ class AttachedFleet:
         self.robots = mission.robots
         self.seed = int(meta.get("seed", 0))
         pkg = package_of(mission.name)
-        self.state = state = FleetWatch(pkg.status_keys if pkg is not None else ())
+        self.state = state = FleetWatch(
+            pkg.status_keys if pkg is not None else (),
+            None if mission.spec.open_team else mission.robots,
+        )
         state.follow(bus)
         bus.watch_members()
         bus.declare_alive()

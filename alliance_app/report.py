@@ -228,14 +228,17 @@ def _sentence(e: dict[str, Any]) -> str:
     return f"{e['name']}" + (f" ({facts})" if facts else "")
 
 
-def _counters(stats: dict[tuple[str, str], BusStats]) -> list[tuple[str, int, int, int]]:
-    """(member, received, malformed, lost to faults) from the members' last bus stats."""
+def _counters(stats: dict[tuple[str, str], BusStats]) -> list[tuple[str, int, int, int, int]]:
+    """(member, received, malformed, lost to faults, refused) from the members' last bus
+    stats; refused: in another robot's name, from a robot the mission does not know, or
+    stamped in the future."""
     return [
         (
             f"{role} {member}",
             st.counters.get("received", 0),
             sum(st.malformed.values()),
             st.counters.get("lost_to_faults", 0),
+            sum(n for k, n in st.counters.items() if k.startswith("refused_")),
         )
         for (role, member), st in sorted(stats.items())
     ]
@@ -303,11 +306,13 @@ def _html(
     if counters:
         parts.append(
             "<h2>Bus counters</h2><table><tr><th>member</th><th>received</th>"
-            "<th>malformed, dropped</th><th>lost to faults</th></tr>"
+            "<th>malformed, dropped</th><th>lost to faults</th>"
+            "<th>refused (spoofed, unknown robot, from the future)</th></tr>"
         )
-        for member, got, bad, lost in counters:
+        for member, got, bad, lost, refused in counters:
             parts.append(
-                f"<tr><td>{html.escape(member)}</td><td>{got}</td><td>{bad}</td><td>{lost}</td></tr>"
+                f"<tr><td>{html.escape(member)}</td><td>{got}</td><td>{bad}</td><td>{lost}</td>"
+                f"<td>{refused}</td></tr>"
             )
         parts.append("</table>")
     for name, caption in figures:

@@ -121,7 +121,10 @@ class FleetRun:
         self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
         self.stop = StopFlag()
         pkg = package_of(mission.name)
-        self.state = state = FleetWatch(pkg.status_keys if pkg is not None else ())
+        self.state = state = FleetWatch(
+            pkg.status_keys if pkg is not None else (),
+            None if mission.spec.open_team else mission.robots,
+        )
         state.follow(bus)
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []

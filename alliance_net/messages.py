@@ -161,6 +161,9 @@ class WorldTruth(Message, tag="truth", frozen=True, kw_only=True):
 
 FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition"]
 
+MAX_DIRECTIVE_LIFETIME = 60.0
+"""Wall seconds a transport fault directive lives at most without being renewed."""
+
 Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Burst = Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
 WireDelay = Annotated[float, msgspec.Meta(ge=0.0, le=60.0)]
@@ -220,7 +223,9 @@ class FaultDirective(Message, tag="fault", frozen=True, kw_only=True):
     """Only messages sent at this sim time or later (lockstep: just after the hold at which
     the fault was injected, whenever a receiver happens to read them)."""
     issued: float = 0.0
-    lifetime: Annotated[float, msgspec.Meta(gt=0.0, le=86400.0)] = 10.0
+    lifetime: Annotated[float, msgspec.Meta(gt=0.0, le=MAX_DIRECTIVE_LIFETIME)] = 10.0
+    """Bounded: a directive that is not renewed heals within a minute at the most, so one
+    forged directive cannot stop a fleet for long (a longer one is malformed, dropped)."""
 
     @classmethod
     def of(

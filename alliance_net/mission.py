@@ -97,6 +97,9 @@ class MissionSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     robot_args: dict[str, dict[str, Scalar]] = msgspec.field(default_factory=dict)
     extensions: Extensions = msgspec.field(default_factory=Extensions)
     learning: LearningSpec = msgspec.field(default_factory=LearningSpec)
+    open_team: bool = False
+    """Whether a robot the world does not name may join as a teammate (its broadcasts heard
+    and acted on). Off: broadcasts in the name of an unknown robot are counted and dropped."""
     silence_timeout: Positive = 1.0
     """Wall seconds without a sensor frame after which an agent stops its body and waits."""
     event_copies: Annotated[int, msgspec.Meta(ge=1, le=10)] = 1

@@ -3,16 +3,26 @@ events. The launcher, an attached chaos controller and viewers keep one each."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from alliance_net.bus.base import Bus
 from alliance_net.messages import Activity, BusStats, Clock, WorldEvent, WorldState, WorldTruth
 
+FUTURE_TOLERANCE = 5.0
+"""Sim seconds a robot's broadcast may be stamped ahead of the clock this observer has
+seen; one stamped later (forged, or a broken clock) shows as unknown, not as working."""
+
 
 class FleetWatch:
-    def __init__(self, status_keys: Sequence[str] = ()) -> None:
+    def __init__(
+        self, status_keys: Sequence[str] = (), robots: Collection[str] | None = None
+    ) -> None:
         self.status_keys = tuple(status_keys)
         """Ground-truth keys the status line shows (empty: every key)."""
+        self.robots = None if robots is None else frozenset(robots)
+        """The robots to follow (None: whoever broadcasts); the others are counted."""
+        self.refused = 0
+        """Broadcasts not followed: from robots not in :attr:`robots`."""
         self.sim_time = 0.0
         self.truth: WorldTruth | None = None
         self.active: dict[str, tuple[str, float]] = {}
@@ -60,6 +70,9 @@ class FleetWatch:
         self.bodies = {b.id: (b.x, b.y, b.heading) for b in w.bodies}
 
     def on_activity(self, a: Activity) -> None:
+        if self.robots is not None and a.robot not in self.robots:
+            self.refused += 1  # a robot of no one's: it would show as working for ever
+            return
         self.active[a.robot] = (a.task, a.sim_time)
 
     def at(self) -> str:
@@ -70,7 +83,9 @@ class FleetWatch:
         """One line: sim time, each robot's task (or idle), the mission's progress."""
         robots = []
         for r, (task, at) in sorted(self.active.items()):
-            robots.append(f"{r}: {task if self.sim_time - at < 1.0 else 'idle'}")
+            age = self.sim_time - at
+            doing = "?" if age < -FUTURE_TOLERANCE else task if age < 1.0 else "idle"
+            robots.append(f"{r}: {doing}")
         progress = ""
         if self.truth is not None:
             shown = self.status_keys or tuple(sorted(self.truth.progress))

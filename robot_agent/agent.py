@@ -55,6 +55,13 @@ from robot_agent.memory import Memory, load_memory, save_memory
 
 log = logging.getLogger(__name__)
 
+FUTURE_TOLERANCE = 5.0
+"""Sim seconds a teammate's message may be stamped ahead of this robot's clock when it is
+applied (in lockstep never ahead; in real time by the transport's lag times the time
+scale); later ones are refused."""
+MAX_INBOX = 20_000
+"""Teammate messages kept for later steps (lockstep) at the most; the furthest ahead go."""
+
 
 class Agent:
     def __init__(
@@ -100,6 +107,10 @@ class Agent:
         self._heard_reported: dict[str, int] = {}
         self._joins: dict[str, int] = {}
         self._joins_reported: dict[str, int] = {}
+        self._boot_reported = self.boot
+        self._rejoining = False
+        """Lockstep, after a stop: not yet counted live again by the world (no broadcasts)."""
+        self._held_events: list[MissionEvent] = []
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
@@ -108,8 +119,11 @@ class Agent:
             "frames": 0,
             "stale_frames": 0,
             "spoofed": 0,
+            "strangers": 0,
+            "from_the_future": 0,
             "event_copies": 0,
         }
+        self._team = set(mission.robots)
 
         learning = mission.spec.learning
         self.knowledge_path = (
@@ -152,11 +166,25 @@ class Agent:
         seq = origin.seq if origin is not None else 0
         self._inbox.append((sent, m.robot, seq, m))
 
+    def _refuse(self, why: str) -> None:
+        """Count a refused message here and in the bus counters (the record has those)."""
+        self.counters[why] += 1
+        self.bus.counters[f"refused_{why}"] += 1
+
+    def _stranger(self, robot: str) -> bool:
+        """A robot the world does not name, in a mission that does not let robots join."""
+        if self.mission.spec.open_team or robot in self._team:
+            return False
+        self._refuse("strangers")
+        return True
+
     def _on_activity(self, key: str, m: Activity, _sender: str) -> None:
         if m.robot == self.robot:
             return
         if key != self.bus.keys.activity(m.robot):
-            self.counters["spoofed"] += 1
+            self._refuse("spoofed")
+            return
+        if self._stranger(m.robot):
             return
         self._queue(m)
 
@@ -164,9 +192,22 @@ class Agent:
         if m.robot == self.robot:
             return
         if key != self.bus.keys.event(m.robot):
-            self.counters["spoofed"] += 1
+            self._refuse("spoofed")
+            return
+        if self._stranger(m.robot):
             return
         self._queue(m)
+
+    def _from_the_future(self, sent: float, m: Activity | MissionEvent, now: float) -> bool:
+        """A message due now whose stamps (sent, its sim time, an activity's start) are
+        later than this robot's clock by more than FUTURE_TOLERANCE: no teammate is that
+        far ahead (in lockstep a message is due only once its step is past), so it is a
+        forgery or a broken clock; kept, it would be a claim that never grows stale."""
+        stamp = max(sent, m.sim_time, m.since if isinstance(m, Activity) else 0.0)
+        if stamp > now + FUTURE_TOLERANCE:
+            self._refuse("from_the_future")
+            return True
+        return False
 
     def _apply_inbox(self, now: float, lockstep: bool) -> None:
         """Apply the teammates' messages due at a tick at ``now`` (in lockstep: those sent
@@ -174,9 +215,15 @@ class Agent:
         if not self._inbox:
             return
         due = [e for e in self._inbox if not lockstep or e[0] < now]
+        self._inbox = [e for e in self._inbox if lockstep and e[0] >= now]
+        if len(self._inbox) > MAX_INBOX:  # stamped far ahead, never due: forged
+            self._inbox.sort(key=lambda e: e[0])
+            for _ in self._inbox[MAX_INBOX:]:
+                self._refuse("from_the_future")
+            del self._inbox[MAX_INBOX:]
+        due = [e for e in due if not self._from_the_future(e[0], e[3], now)]
         if not due:
             return
-        self._inbox = [e for e in self._inbox if lockstep and e[0] >= now]
         due.sort(key=lambda e: (e[0], e[1], isinstance(e[3], MissionEvent), e[2]))
         for _sent, _robot, _seq, m in due:
             if isinstance(m, Activity):
@@ -223,12 +270,20 @@ class Agent:
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
         self.seq += 1
         m = MissionEvent(robot=self.robot, kind=kind, seq=self.seq, sim_time=self.now, data=data)
-        self.bus.publish(self.bus.keys.event(self.robot), m)
+        if self._rejoining:
+            self._held_events.append(m)  # sent once the teammates reach this robot again
+        else:
+            self.bus.publish(self.bus.keys.event(self.robot), m)
         spec = self.mission.spec
         for i in range(1, spec.event_copies):
             self._copies.append((self.now + i * spec.event_spacing, m))
 
     def _send_copies(self) -> None:
+        if self._rejoining:
+            return
+        for m in self._held_events:
+            self.bus.publish(self.bus.keys.event(self.robot), m)
+        self._held_events.clear()
         due = [c for c in self._copies if c[0] <= self.now]
         if due:
             self._copies = [c for c in self._copies if c[0] > self.now]
@@ -237,7 +292,7 @@ class Agent:
 
     def _on_frame(self, _key: str, frame: SensorFrame, _sender: str) -> None:
         if frame.robot != self.robot:
-            self.counters["spoofed"] += 1
+            self._refuse("spoofed")
             return
         if frame.sim_time < self.now or frame.seq <= self.last_seq:
             self.counters["stale_frames"] += 1  # old, or the same frame sent again
@@ -254,6 +309,12 @@ class Agent:
             # its counts from zero), as it counts a thawed robot's teammates from the thaw
             self.boot = max(self.boot + 1, time.time_ns() // 1000)
             self.bus.count_afresh(frame.sim_time)
+            # a teammate started again while this process was stopped may not reach it,
+            # nor it the teammate: declaring the token again shows the world when they
+            # do, and until the world counts this robot live again it broadcasts nothing
+            # (what it sent would be lost or not, as the OS has it)
+            self.bus.redeclare_alive()
+            self._rejoining = True
             missed = [e for e in self._inbox if e[0] < frame.sim_time]
             self._inbox = [e for e in self._inbox if e[0] >= frame.sim_time]
             self.counters["missed_while_stopped"] = self.counters.get(
@@ -270,6 +331,8 @@ class Agent:
         self._apply_inbox(frame.sim_time, frame.lockstep)
         if frame.alive is not None:
             self._follow_alive(frame.alive)
+        if self._rejoining and (frame.alive is None or self.robot in frame.alive):
+            self._rejoining = False
         self.now = frame.sim_time
         bus.sim_now = frame.sim_time
         self.tick_count += 1
@@ -329,7 +392,12 @@ class Agent:
                 command = c.adjust(ctx, command)
         keys = self.bus.keys
         task = trace.active_task
-        if self.schedule.due(self.now, task) and task is not None and trace.active is not None:
+        if (
+            not self._rejoining
+            and self.schedule.due(self.now, task)
+            and task is not None
+            and trace.active is not None
+        ):
             self.seq += 1
             self.bus.publish(
                 keys.activity(self.robot),
@@ -422,12 +490,15 @@ class Agent:
         """Lockstep: tell the world what has arrived from teammates since the last answer or
         report, when that changed. Returns whether it sent a report."""
         if not self.bus.lockstep or (
-            self.bus.peer_heard == self._heard_reported and self._joins == self._joins_reported
+            self.bus.peer_heard == self._heard_reported
+            and self._joins == self._joins_reported
+            and self.boot == self._boot_reported
         ):
             return False
         heard = dict(self.bus.peer_heard)
         self._heard_reported = heard
         self._joins_reported = dict(self._joins)
+        self._boot_reported = self.boot  # a new boot reports what it has seen, at once
         self.bus.publish(
             self.bus.keys.heard(self.robot),
             Heard(robot=self.robot, heard=heard, boot=self.boot, joins=dict(self._joins)),

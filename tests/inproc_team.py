@@ -8,6 +8,7 @@ fault injector, but with none of the timing of separate processes.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,7 @@ from alliance_net.bus.memory import MemoryBus, MemoryHub
 from alliance_net.core.trace import TickTrace
 from alliance_net.keys import Keys
 from alliance_net.messages import (
+    MAX_DIRECTIVE_LIFETIME,
     Activity,
     ActuatorCommand,
     FaultDirective,
@@ -67,6 +69,8 @@ class InProcessTeam:
         self.wbus.subscribe(self.keys.key("robot/*/activity"), Activity, self._on_activity)
         self.agents: dict[str, Agent] = {}
         self.frozen: set[str] = set()
+        self._in_force: dict[str, FaultDirective] = {}
+        self._renewed = time.monotonic()
         for rid in list(self.world.robots):
             self.start_agent(rid)
 
@@ -105,17 +109,31 @@ class InProcessTeam:
             scope=Scope(keys=keys),
             probability=probability,
             seed=seed,
-            lifetime=86400.0,
+            lifetime=MAX_DIRECTIVE_LIFETIME,
         )
-        self.wbus.publish(self.keys.chaos, d)
-        self._pump()
+        self._impose(d)
 
     def partition(self, *groups: tuple[str, ...], fault_id: str = "split") -> None:
-        d = FaultDirective(id=fault_id, kind="partition", groups=groups, lifetime=86400.0)
+        d = FaultDirective(
+            id=fault_id, kind="partition", groups=groups, lifetime=MAX_DIRECTIVE_LIFETIME
+        )
+        self._impose(d)
+
+    def _impose(self, d: FaultDirective) -> None:
+        """Send a directive and keep it in force (renewed, as the chaos controller does)."""
+        self._in_force[d.id] = d
         self.wbus.publish(self.keys.chaos, d)
         self._pump()
 
+    def _renew(self) -> None:
+        if self._in_force and time.monotonic() - self._renewed >= 5.0:
+            self._renewed = time.monotonic()
+            for d in self._in_force.values():
+                self.wbus.publish(self.keys.chaos, d)
+
     def heal(self, *ids: str) -> None:
+        for i in ids:
+            self._in_force.pop(i, None)
         self.wbus.publish(self.keys.chaos, HealDirective(ids=ids))
         self._pump()
 
@@ -152,6 +170,7 @@ class InProcessTeam:
             frames = w.frames_due()
             if not frames:
                 continue
+            self._renew()
             for frame in frames:
                 self.wbus.publish(self.keys.sense(frame.robot), frame)
             self._pump()

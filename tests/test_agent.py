@@ -105,6 +105,62 @@ def test_a_teammates_broadcast_reaches_the_core(tmp_path: Path) -> None:
     assert agent.counters["spoofed"] == 1
 
 
+def test_a_stranger_and_a_claim_from_the_future_are_refused_and_counted(tmp_path: Path) -> None:
+    agent, world, _got = setup(tmp_path)
+    keys = world.keys
+    ghost = MemoryBus(world._hub, keys, Member("agent", "ghost"))  # type: ignore[attr-defined]
+    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+    world.publish(keys.sense("r2-left"), frame(1, 0.1))
+    agent.bus.dispatch(0.0)
+    # a robot the world does not name, on its own key: not a teammate in box pushing
+    ghost.publish(
+        keys.activity("ghost"),
+        Activity(robot="ghost", task="push-right", behavior_set="push-right", sim_time=0.1),
+    )
+    # a real teammate's name, stamped a million seconds ahead: a claim that never goes stale
+    mate.publish(
+        keys.activity("r2-right"),
+        Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=1e6),
+    )
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(2, 0.2))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() == 0
+    assert agent.counters["strangers"] == 1
+    assert agent.counters["from_the_future"] == 1
+    stats = agent.bus.stats().counters
+    assert stats["refused_strangers"] == 1 and stats["refused_from_the_future"] == 1
+    # the same claim stamped now is heard
+    mate.publish(
+        keys.activity("r2-right"),
+        Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=0.2),
+    )
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(3, 0.3))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() >= 1
+
+
+def test_a_mission_with_an_open_team_hears_a_robot_it_does_not_know(tmp_path: Path) -> None:
+    hub, keys = MemoryHub(), Keys("agent-open")
+    world = MemoryBus(hub, keys, Member("world", "world"))
+    mission = load_mission("box_pushing")
+    mission.spec = msgspec.structs.replace(mission.spec, open_team=True)
+    agent = Agent(mission, "r2-left", MemoryBus(hub, keys, Member("agent", "r2-left")), tmp_path)
+    newcomer = MemoryBus(hub, keys, Member("agent", "r2-new"))
+    world.publish(keys.sense("r2-left"), frame(1, 0.1))
+    agent.bus.dispatch(0.0)
+    newcomer.publish(
+        keys.activity("r2-new"),
+        Activity(robot="r2-new", task="push-right", behavior_set="push-right", sim_time=0.1),
+    )
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), frame(2, 0.2))
+    agent.bus.dispatch(0.0)
+    assert agent.counters["strangers"] == 0
+    assert agent.core.claim_count() >= 1
+
+
 def test_a_silent_world_stops_the_body_and_knowledge_is_saved_on_exit(tmp_path: Path) -> None:
     agent, world, got = setup(tmp_path)
     keys = world.keys

@@ -100,7 +100,7 @@ def test_drop_directive_loses_about_its_fraction(fabric: Fabric) -> None:
     key = fabric.keys.activity("r1")
     b.call(op="subscribe", expr=key, type="Activity")
     connected(fabric, a, b, key)
-    d = FaultDirective(id="loss", kind="drop", probability=0.3, seed=3, lifetime=600.0)
+    d = FaultDirective(id="loss", kind="drop", probability=0.3, seed=3, lifetime=60.0)
     apply_fault(fabric, chaos, b, d)
     n = 4000
     a.call(op="publish_seq", key=key, type="Activity", msg=activity("r1"), count=n)
@@ -149,7 +149,7 @@ def test_partition_blocks_exactly_its_links_and_heal_restores(fabric: Fabric) ->
                 connected(fabric, s, r, fabric.keys.activity(s.member.id))
     for p in peers.values():
         p.call(op="received", clear=True)
-    cut = FaultDirective(id="cut", kind="partition", groups=(("r1", "r2"), ("r3",)), lifetime=600.0)
+    cut = FaultDirective(id="cut", kind="partition", groups=(("r1", "r2"), ("r3",)), lifetime=60.0)
     for p in peers.values():
         apply_fault(fabric, chaos, p, cut)
 
@@ -269,14 +269,12 @@ def test_delay_and_duplication_through_the_bus(fabric: Fabric) -> None:
     key = fabric.keys.activity("r1")
     b.call(op="subscribe", expr=key, type="Activity")
     connected(fabric, a, b, key)
-    apply_fault(
-        fabric, chaos, b, FaultDirective(id="slow", kind="delay", delay=0.3, lifetime=600.0)
-    )
+    apply_fault(fabric, chaos, b, FaultDirective(id="slow", kind="delay", delay=0.3, lifetime=60.0))
     apply_fault(
         fabric,
         chaos,
         b,
-        FaultDirective(id="twice", kind="duplicate", probability=1.0, lifetime=600.0),
+        FaultDirective(id="twice", kind="duplicate", probability=1.0, lifetime=60.0),
     )
     b.call(op="received", clear=True)
     sent_at = float(a.call(op="now"))  # type: ignore[arg-type]

@@ -101,3 +101,23 @@ def test_a_session_is_not_used_across_a_fork() -> None:
         assert wait_until(lambda: (bus.dispatch(0.01), got == [5])[1], 10.0)
     finally:
         bus.close()
+
+
+def test_a_token_declared_again_is_seen_to_leave_and_join_over_zenoh() -> None:
+    keys = Keys(f"redeclare-{os.getpid()}")
+    endpoint = free_tcp_endpoint()
+    a = ZenohBus(keys, Member("agent", "a"), BusConfig(listen=(endpoint,)))
+    b = ZenohBus(keys, Member("agent", "b"), BusConfig(connect=(endpoint,)))
+    try:
+        seen: list[tuple[str, str]] = []
+        b.watch_members(
+            lambda _r, m: seen.append(("join", m)), lambda _r, m: seen.append(("leave", m))
+        )
+        a.declare_alive()
+        assert wait_until(lambda: ("join", "a") in seen, 20.0, poll=b.dispatch)
+        a.redeclare_alive()
+        assert wait_until(lambda: seen.count(("join", "a")) == 2, 20.0, poll=b.dispatch)
+        assert seen == [("join", "a"), ("leave", "a"), ("join", "a")]
+    finally:
+        b.close()
+        a.close()

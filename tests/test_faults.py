@@ -158,7 +158,7 @@ def test_a_delay_on_the_bus_follows_the_buss_own_clock() -> None:
     b = MemoryBus(hub, keys, Member("agent", "r2"), clock=clock)
     got: list[int] = []
     b.subscribe(keys.activity("r1"), Activity, lambda _k, m, _s: got.append(m.seq))
-    a.publish(keys.chaos, FaultDirective(id="slow", kind="delay", delay=2.0, lifetime=100.0))
+    a.publish(keys.chaos, FaultDirective(id="slow", kind="delay", delay=2.0, lifetime=50.0))
     b.dispatch(0.0)
     a.publish(keys.activity("r1"), Activity(robot="r1", task="t", behavior_set="t", seq=7))
     b.dispatch(0.0)

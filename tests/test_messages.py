@@ -217,3 +217,17 @@ def test_a_directive_built_from_a_spec_carries_it_whole() -> None:
     d = FaultDirective.of("slow", spec, seed=3, issued=1.0, lifetime=5.0)
     assert d.spec() == spec and (d.id, d.seed, d.lifetime) == ("slow", 3, 5.0)
     assert Decoder(FaultDirective).decode(encode(d)) == d
+
+
+def test_a_fault_directive_cannot_live_longer_than_a_minute() -> None:
+    from alliance_net.messages import MAX_DIRECTIVE_LIFETIME, FaultDirective
+
+    ok = FaultDirective(id="d", kind="drop", probability=1.0, lifetime=MAX_DIRECTIVE_LIFETIME)
+    decoder = Decoder(FaultDirective)
+    assert decoder.decode(encode(ok)) == ok
+    # forged for a day: malformed, dropped (and counted by the bus that receives it)
+    forged = msgspec.msgpack.encode(
+        {**msgspec.structs.asdict(ok), "type": "fault", "lifetime": 86400.0}
+    )
+    assert decoder.decode(forged) is None
+    assert decoder.dropped["invalid"] == 1

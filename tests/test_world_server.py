@@ -256,3 +256,53 @@ def test_lockstep_accounting_of_stops_thaws_and_restarts() -> None:
     assert not server._reachable("r2-left")  # r2-right has not seen the new agent yet
     server._on_heard(keys.heard("r2-right"), Heard(robot="r2-right", joins={"r2-left": 2}), "x")
     assert server._reachable("r2-left")
+
+
+def test_a_thawed_robot_joins_once_every_teammate_has_seen_its_token_again() -> None:
+    """box_storm, seed 5: r2-right frozen at 175.78 s, r2-left started again at 178 s,
+    r2-right thawed at 180.78 s. A stopped process takes no part in Zenoh's handshake, so
+    the two connect only after the thaw: time waits until r2-left has seen r2-right's
+    token declared again (the thawed agent does that on its first frame)."""
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.messages import Heard, WorldControl
+
+    keys, hub = Keys("thaw"), MemoryHub()
+    bus = MemoryBus(hub, keys, Member("world", "world"))
+    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
+    ctl = keys.world_control
+    left = MemoryBus(hub, keys, Member("agent", "r2-left"))
+    left.declare_alive()
+    bus.dispatch(0.0)
+
+    def heard(robot: str, boot: int, joins: dict[str, int]) -> None:
+        server._on_heard(keys.heard(robot), Heard(robot=robot, boot=boot, joins=joins), "x")
+
+    heard("r2-left", 1, {"r2-right": 1})
+    heard("r2-right", 1, {"r2-left": 1})
+    server._on_control(ctl, WorldControl(gone=("r2-right",)), "launcher")  # frozen
+    server._on_control(ctl, WorldControl(gone=("r2-left",)), "launcher")  # killed
+    server._on_control(ctl, WorldControl(started=("r2-left",)), "launcher")
+    heard("r2-left", 2, {"r2-right": 1})  # the new process saw the stopped one's old token
+    server._answered["r2-left"] = 0
+    server._joining.pop("r2-left")  # it joined while r2-right was stopped
+    assert "r2-left" in server.live()
+    server._on_control(ctl, WorldControl(back=("r2-right",)), "launcher")  # thawed
+    assert "r2-right" in server._joining
+    assert not server._reachable("r2-right")  # the old token proves nothing
+    heard("r2-left", 2, {"r2-right": 2})  # it saw the token declared again
+    assert server._reachable("r2-right")
+
+
+def test_declaring_a_token_again_shows_a_leave_and_a_join() -> None:
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+
+    keys, hub = Keys("redeclare"), MemoryHub()
+    a = MemoryBus(hub, keys, Member("agent", "a"))
+    b = MemoryBus(hub, keys, Member("agent", "b"))
+    seen: list[tuple[str, str]] = []
+    b.watch_members(lambda _r, m: seen.append(("join", m)), lambda _r, m: seen.append(("leave", m)))
+    a.declare_alive()
+    b.dispatch(0.0)
+    a.redeclare_alive()
+    b.dispatch(0.0)
+    assert seen == [("join", "a"), ("leave", "a"), ("join", "a")]

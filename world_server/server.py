@@ -226,8 +226,17 @@ class WorldServer:
             # under a new boot number: see the agent). Only for one the world counts as
             # stopped: a "back" for a running agent changes nothing.
             back = [r for r in ctl.back if r in self.world.robots and r in self._gone]
-            for r in back:  # the same process: its teammates reach it as before
-                self._reach.pop(r, None)
+            for r in back:
+                # A stopped process takes no part in Zenoh's handshake: a teammate started
+                # again meanwhile may not reach it, nor it the teammate, until they connect.
+                # The thawed agent declares its token again on its first frame (see the
+                # agent); the join ends once every live teammate has seen that, counted
+                # from what each had seen of it now.
+                self._reach[r] = {
+                    t: (self._boot.get(t), seen.get(r, 0))
+                    for t, seen in self._joins.items()
+                    if t != r
+                }
             self._join(back, started=True)
         if ctl.started:
             self._join((r for r in ctl.started if r in self.world.robots), started=True)
@@ -388,6 +397,16 @@ class WorldServer:
                     self._reach.pop(rid, None)
                     self._pending.pop(rid, None)
                 elif now >= deadline:
+                    log.warning(
+                        "%s: join wait ended (answered %s, reachable %s; teammates had seen "
+                        "it %s, joins seen %s, boots %s)",
+                        rid,
+                        answered,
+                        self._reachable(rid),
+                        self._reach.get(rid),
+                        self._joins,
+                        self._boot,
+                    )
                     silent.append(rid)
                     del self._joining[rid]
                     self._pending.pop(rid, None)

@@ -152,6 +152,9 @@ class Bus(ABC):
     def _declare_token(self, key: str) -> object: ...
 
     @abstractmethod
+    def _undeclare_token(self, token: object) -> None: ...
+
+    @abstractmethod
     def _watch_liveliness(self, key_expr: str) -> object: ...
 
     @abstractmethod
@@ -238,6 +241,15 @@ class Bus(ABC):
         """Declare this member's liveliness token: others see it join now and leave when
         this process closes, dies, or stops answering for a lease."""
         self._token = self._declare_token(self.keys.alive(self.member.role, self.member.id))
+
+    def redeclare_alive(self) -> None:
+        """Withdraw this member's token and declare it again: every member connected to
+        this one sees it leave and join (lockstep: an agent thawed after a stop does this,
+        so the world knows when its teammates reach it again; see the world server)."""
+        token = getattr(self, "_token", None)
+        if token is not None:
+            self._undeclare_token(token)
+        self.declare_alive()
 
     def watch_members(
         self, on_join: MemberHandler | None = None, on_leave: MemberHandler | None = None

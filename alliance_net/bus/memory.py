@@ -54,6 +54,15 @@ class MemoryHub:
             cb(key, True)
         return handle
 
+    def undeclare_token(self, handle: int) -> None:
+        with self._lock:
+            entry = self._tokens.pop(handle, None)
+            watchers = [(expr, cb) for expr, cb in self._watchers.values()]
+        if entry is not None:
+            for expr, cb in watchers:
+                if key_matches(expr, entry[0]):
+                    cb(entry[0], False)
+
     def watch(self, key_expr: str, cb: Callable[[str, bool], None]) -> int:
         with self._lock:
             handle = self._id()
@@ -109,6 +118,10 @@ class MemoryBus(Bus):
 
     def _declare_token(self, key: str) -> object:
         return self._hub.declare_token(key, self)
+
+    def _undeclare_token(self, token: object) -> None:
+        assert isinstance(token, int)
+        self._hub.undeclare_token(token)
 
     def _watch_liveliness(self, key_expr: str) -> object:
         handle = self._hub.watch(key_expr, self._deliver_member)

@@ -96,6 +96,9 @@ class ZenohBus(Bus):
         self._handles.append(token)
         return token
 
+    def _undeclare_token(self, token: object) -> None:
+        self._undeclare(token)
+
     def _watch_liveliness(self, key_expr: str) -> object:
         self._check_process()
         member = self._deliver_member
