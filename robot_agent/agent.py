@@ -247,7 +247,7 @@ class Agent:
         # (its token comes after its subscriptions: from now on what this robot sends
         # reaches it; the world waits for that before a restarted teammate's first step)
         if role == "agent" and member != self.robot:
-            self._joins[member] = self._joins.get(member, 0) + 1
+            self._joins[member] = self.bus.token_puts[(role, member)]
 
     def _on_leave(self, role: str, member: str) -> None:
         if role == "agent" and not self.bus.lockstep:  # in lockstep, frames say who is alive
@@ -489,6 +489,10 @@ class Agent:
     def report_heard(self) -> bool:
         """Lockstep: tell the world what has arrived from teammates since the last answer or
         report, when that changed. Returns whether it sent a report."""
+        # every arrival of a teammate's token counts, also one for a teammate already seen
+        self._joins = {
+            m: n for (r, m), n in self.bus.token_puts.items() if r == "agent" and m != self.robot
+        }
         if not self.bus.lockstep or (
             self.bus.peer_heard == self._heard_reported
             and self._joins == self._joins_reported

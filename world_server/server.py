@@ -111,6 +111,10 @@ class WorldServer:
         self._gone: set[str] = set()
         self._joins: dict[str, dict[str, int]] = {}
         """Per robot: how often it has seen each teammate's agent come onto the bus."""
+        self._saw: dict[str, dict[str, tuple[int | None, int]]] = {}
+        """Per robot stopped: for each teammate, (its boot, its tokens the robot had seen)."""
+        self._thawed: set[str] = set()
+        """Robots declared back (the same process after a stop), until their join ends."""
         self._reach: dict[str, dict[str, tuple[int | None, int]]] = {}
         """Per robot started again: for each teammate, (its boot, the joins it had seen of
         this robot) when this robot went; it is reachable once that count grows."""
@@ -217,6 +221,11 @@ class WorldServer:
                         for t, seen in self._joins.items()
                         if t != rid
                     }
+                    # and what it had seen of them (for a thaw: see _sees_again)
+                    mine = self._joins.get(rid, {})
+                    self._saw[rid] = {
+                        t: (b, mine.get(t, 0)) for t, b in self._boot.items() if t != rid
+                    }
             self._gone.update(ctl.gone)
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
@@ -237,6 +246,7 @@ class WorldServer:
                     for t, seen in self._joins.items()
                     if t != r
                 }
+                self._thawed.add(r)
             self._join(back, started=True)
         if ctl.started:
             self._join((r for r in ctl.started if r in self.world.robots), started=True)
@@ -392,17 +402,22 @@ class WorldServer:
             now = self.clock.now()
             for rid, (joined, deadline) in list(self._joining.items()):
                 answered = self._commanders.get(rid, -math.inf) > joined
-                if rid not in w.robots or (answered and self._reachable(rid)):
+                if rid not in w.robots or (
+                    answered and self._reachable(rid) and self._sees_again(rid)
+                ):
                     del self._joining[rid]
                     self._reach.pop(rid, None)
+                    self._saw.pop(rid, None)
+                    self._thawed.discard(rid)
                     self._pending.pop(rid, None)
                 elif now >= deadline:
                     log.warning(
-                        "%s: join wait ended (answered %s, reachable %s; teammates had seen "
-                        "it %s, joins seen %s, boots %s)",
+                        "%s: join wait ended (answered %s, reachable %s, sees again %s; "
+                        "teammates had seen it %s, tokens seen %s, boots %s)",
                         rid,
                         answered,
                         self._reachable(rid),
+                        self._sees_again(rid),
                         self._reach.get(rid),
                         self._joins,
                         self._boot,
@@ -434,6 +449,23 @@ class WorldServer:
             boot, n = before.get(t, (None, 0))
             seen = self._joins.get(t, {}).get(rid, 0)
             if seen < (n + 1 if boot == self._boot.get(t) else 1):
+                return False
+        return True
+
+    def _sees_again(self, rid: str) -> bool:
+        """For a robot thawed (the same process, stopped meanwhile): it has seen the token
+        of every live teammate started again while it was stopped. With the teammates
+        seeing its own token declared again (:meth:`_reachable`), the two processes are
+        connected both ways, and what each sends reaches the other."""
+        if rid not in self._thawed:
+            return True
+        saw = self._saw.get(rid, {})
+        mine = self._joins.get(rid, {})
+        for t in self.live():
+            if t == rid or t in self._joining:
+                continue
+            boot_then, n = saw.get(t, (None, 0))
+            if self._boot.get(t) != boot_then and mine.get(t, 0) < n + 1:
                 return False
         return True
 

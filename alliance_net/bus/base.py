@@ -98,6 +98,10 @@ class Bus(ABC):
         self.keys = keys
         self.member = member
         self.counters: Counter[str] = Counter()
+        self.token_puts: Counter[tuple[str, str]] = Counter()
+        """(role, id) → how many times a member's token has arrived, including a token that
+        came again for a member already seen (after this process was stopped, its peers'
+        new tokens come that way: no leave was seen in between)."""
         self.injector = FaultInjector(member.id) if faults else None
         # queue.Queue, not SimpleQueue: a signal arriving during SimpleQueue.get(timeout)
         # could leave the main thread waiting forever in C, its handler never run.
@@ -409,6 +413,8 @@ class Bus(ABC):
         except ValueError:
             self.counters["dropped_malformed"] += 1
             return 0
+        if joined:
+            self.token_puts[member] += 1
         if joined and member not in self._members:
             self._members.add(member)
             for cb in self._on_join:
