@@ -19,13 +19,14 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import msgspec
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from alliance_app import arena
 from alliance_app.scene import load_scene
-from alliance_net.messages import BusStats, MotivationTrace, WorldTruth
+from alliance_net.messages import BusStats, Clock, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 
 
@@ -188,7 +189,7 @@ def draw(directory: str | Path) -> Path:
         figures.insert(1, ("arena.gif", "The whole run from above (animated)."))
 
     page = d / "report.html"
-    page.write_text(_html(d, figures, faults, stats))
+    page.write_text(_html(d, figures, faults, stats, foreign_control(rec)))
     return page
 
 
@@ -244,11 +245,41 @@ def _counters(stats: dict[tuple[str, str], BusStats]) -> list[tuple[str, int, in
     ]
 
 
+CONTROLLERS = ("launcher",)
+"""Senders of the fleet's own control messages: the launcher's controller; an attached
+controller is ``chaos-<pid>``."""
+CONTROL_KEYS = ("chaos/transport", "chaos/world", "world/control")
+
+
+def foreign_control(rec: Record) -> list[tuple[float, str, str, str]]:
+    """(sim time, sender, key, what) of every control message (fault and heal directives,
+    world faults, world control) that the chaos controller did not send: a rogue's faults.
+    The sender is the one the message names (members are not authenticated)."""
+    out: list[tuple[float, str, str, str]] = []
+    sim = 0.0
+    control = {rec.keys.key(k) for k in CONTROL_KEYS}
+    clock = rec.keys.clock
+    for e in rec.entries():
+        if e.kind != "msg" or (e.key not in control and e.key != clock):
+            continue
+        m = rec.decode(e)
+        if e.key == clock:
+            if isinstance(m, Clock):
+                sim = max(sim, m.sim_time)
+            continue
+        if e.sender in CONTROLLERS or e.sender.startswith("chaos-"):
+            continue
+        what = "undecodable" if m is None else _figure(msgspec.to_builtins(m))
+        out.append((sim, e.sender, rec.keys.relative(e.key), what))
+    return out
+
+
 def _html(
     d: Path,
     figures: list[tuple[str, str]],
     faults: list[dict[str, Any]],
     stats: dict[tuple[str, str], BusStats],
+    foreign: list[tuple[float, str, str, str]] | None = None,
 ) -> str:
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>run report</title>",
@@ -300,6 +331,19 @@ def _html(
                 f"<tr><td>{at:.2f}</td><td>{html.escape(str(f.get('kind', '')))}</td>"
                 f"<td>{html.escape(str(f.get('robot') or ''))}</td>"
                 f"<td>{html.escape(_figure(rest))}</td></tr>"
+            )
+        parts.append("</table>")
+    if foreign:
+        parts.append(
+            "<h2>Control messages not from the chaos controller</h2>"
+            f"<p class='fail'>{len(foreign)} fault, heal or world-control messages came from "
+            "others than the chaos controller (by the sender they name):</p>"
+            "<table><tr><th>sim time (s)</th><th>sender</th><th>key</th><th>message</th></tr>"
+        )
+        for t, sender, key, what in foreign[:200]:
+            parts.append(
+                f"<tr><td>{t:.2f}</td><td>{html.escape(sender)}</td><td>{html.escape(key)}</td>"
+                f"<td>{html.escape(what)}</td></tr>"
             )
         parts.append("</table>")
     counters = _counters(stats)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
@@ -52,4 +53,37 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
         lines.append(line)
     if record.undecodable:
         lines.append(f"  {record.undecodable} recorded messages could not be decoded")
+    lines.extend(f"  warning: {w}" for w in missing_traffic(directory, record))
+    from alliance_app.report import foreign_control
+
+    foreign = foreign_control(record)
+    if foreign:
+        senders = ", ".join(sorted({s for _t, s, _k, _w in foreign}))
+        lines.append(
+            f"  warning: {len(foreign)} control messages not from the chaos controller "
+            f"(senders {senders}): see the report"
+        )
     return "\n".join(lines)
+
+
+def missing_traffic(directory: Path, record: Record) -> list[str]:
+    """A member the fleet started whose traffic never reached the record (its robot's keys
+    hold nothing): the recorder could not hear it, and the record says nothing of it."""
+    meta = directory / "fleet.json"
+    if not meta.exists():
+        return []
+    try:
+        processes = json.loads(meta.read_text()).get("processes") or []
+    except ValueError:
+        return []
+    robots = {str(p["id"]) for p in processes if p.get("role") == "agent" and "id" in p}
+    heard: set[str] = set()
+    for e in record.entries():
+        if e.kind == "msg":
+            parts = e.key.split("/")
+            if len(parts) > 3 and parts[2] == "robot":
+                heard.add(parts[3])
+    return [
+        f"no message of agent {r} reached the record (could the recorder hear it?)"
+        for r in sorted(robots - heard)
+    ]

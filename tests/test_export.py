@@ -131,3 +131,53 @@ def test_the_report_has_arena_snapshots_and_an_animation(seize_run: Path) -> Non
     # world.json holds the world the run was in
     world = msgspec.json.decode((seize_run / "world.json").read_bytes())
     assert {r["id"] for r in world["robots"]} >= {"r2-left", "r2-right"}
+
+
+def test_the_report_shows_control_messages_that_the_controller_did_not_send(
+    seize_run: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from alliance_app.report import draw, foreign_control
+    from alliance_net.codec import encode
+    from alliance_net.messages import FaultDirective, Scope, WorldControl
+    from alliance_net.record import RecordWriter
+
+    assert foreign_control(Record(seize_run)) == []  # the controller's own are not listed
+    assert "not from the chaos controller" not in (seize_run / "report.html").read_text()
+    copy = tmp_path / "run"
+    shutil.copytree(seize_run, copy)
+    rec = Record(copy)
+    w = RecordWriter(copy)
+    forged = FaultDirective(
+        id="mute", kind="drop", probability=1.0, scope=Scope(keys="world/*/sense"), lifetime=60
+    )
+    w.append("msg", rec.keys.chaos, "rogue", encode(forged))
+    w.append("msg", rec.keys.world_control, "rogue", encode(WorldControl(paused=True)))
+    w.close()
+    found = foreign_control(Record(copy))
+    assert [(sender, key) for _t, sender, key, _w in found] == [
+        ("rogue", "chaos/transport"),
+        ("rogue", "world/control"),
+    ]
+    page = draw(copy).read_text()
+    assert "2 fault, heal or world-control messages came from others" in page
+    assert "rogue" in page and "world/*/sense" in page
+
+
+def test_the_summary_warns_of_an_agent_whose_traffic_never_reached_the_record(
+    seize_run: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from alliance_app.report_text import missing_traffic, summarize
+
+    assert missing_traffic(seize_run, Record(seize_run)) == []
+    copy = tmp_path / "run"
+    shutil.copytree(seize_run, copy)
+    meta = json.loads((copy / "fleet.json").read_text())
+    meta["processes"].append({"role": "agent", "id": "r9", "pid": 1, "argv": []})
+    (copy / "fleet.json").write_text(json.dumps(meta))
+    text = summarize(copy)
+    assert "warning: no message of agent r9 reached the record" in text
+    assert "r2-left reached" not in text
