@@ -9,6 +9,7 @@ import typer
 
 if TYPE_CHECKING:
     from alliance_net.bus.config import BusConfig
+    from alliance_net.bus.zenoh_bus import ZenohBus
 
 app = typer.Typer(
     help="ALLIANCE / L-ALLIANCE fault-tolerant multi-robot teams over Eclipse Zenoh.",
@@ -22,14 +23,37 @@ app.add_typer(bench_app, name="bench")
 def _bus_config(
     listen: list[str], connect: list[str], lease_ms: int, faults: bool = True
 ) -> BusConfig:
-    from alliance_net.bus.config import BusConfig
+    from alliance_net.bus.config import BusConfig, check_endpoint
 
+    try:
+        for e in listen:
+            check_endpoint(e, "--listen")
+        for e in connect:
+            check_endpoint(e, "--connect")
+    except ValueError as exc:
+        _fail(exc)
     return BusConfig(
         listen=tuple(listen) or ("tcp/127.0.0.1:0",),
         connect=tuple(connect),
         lease_ms=lease_ms,
         faults=faults,
     )
+
+
+def _open_bus(fleet: str, role: str, member: str, config: BusConfig) -> ZenohBus:
+    """The process's Zenoh bus, or a one-line error; with ``--connect``, a warning while
+    none of the endpoints can be reached (Zenoh keeps trying)."""
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
+    from alliance_net.keys import Keys
+
+    try:
+        bus = ZenohBus(Keys(fleet), Member(role, member), config)
+    except (BusOpenError, ValueError) as exc:
+        _fail(exc)
+    if config.connect:
+        bus.warn_until_connected()
+    return bus
 
 
 @app.command()
@@ -55,10 +79,7 @@ def world(
     """Run the world server process of a fleet."""
     import logging
 
-    from alliance_net.bus.base import Member
-    from alliance_net.bus.zenoh_bus import ZenohBus
     from alliance_net.errors import ConfigError
-    from alliance_net.keys import Keys
     from alliance_net.worlds.spec import find_world
     from world_server.server import WorldServer
 
@@ -69,7 +90,7 @@ def world(
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     config = _bus_config(listen, connect, lease_ms)
-    bus = ZenohBus(Keys(fleet), Member("world", "world"), config)
+    bus = _open_bus(fleet, "world", "world", config)
     try:
         server = WorldServer(
             spec,
@@ -105,10 +126,7 @@ def agent(
     """Run one robot's agent process."""
     import logging
 
-    from alliance_net.bus.base import Member
-    from alliance_net.bus.zenoh_bus import ZenohBus
     from alliance_net.errors import ConfigError
-    from alliance_net.keys import Keys
     from robot_agent.agent import Agent
     from robot_agent.mission import load_mission
 
@@ -119,7 +137,7 @@ def agent(
     except ConfigError as exc:
         _fail(exc)
     config = _bus_config(listen, connect, lease_ms)
-    bus = ZenohBus(Keys(fleet), Member("agent", robot), config)
+    bus = _open_bus(fleet, "agent", robot, config)
     try:
         a = Agent(m, robot, bus, knowledge, seed=seed)
         a.install_signal_handlers()
@@ -139,14 +157,11 @@ def record(
     """Run the recorder process: everything on the fleet's key space, to OUT/record.bin."""
     import logging
 
-    from alliance_net.bus.base import Member
-    from alliance_net.bus.zenoh_bus import ZenohBus
-    from alliance_net.keys import Keys
     from alliance_net.recorder import Recorder
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s recorder %(message)s")
     config = _bus_config(listen, connect, lease_ms, faults=False)
-    bus = ZenohBus(Keys(fleet), Member("recorder", "recorder"), config)
+    bus = _open_bus(fleet, "recorder", "recorder", config)
     try:
         r = Recorder(bus, out)
         r.install_signal_handlers()

@@ -231,3 +231,28 @@ def test_a_fault_directive_cannot_live_longer_than_a_minute() -> None:
     )
     assert decoder.decode(forged) is None
     assert decoder.dropped["invalid"] == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "ok"),
+    [
+        ("tcp/127.0.0.1:7447", True),
+        ("tcp/0.0.0.0:0", True),
+        ("tcp/[::1]:7447", True),
+        ("udp/10.0.0.2:9000", True),
+        ("tcp/robot-a.local:7447", True),
+        ("bogus/x", False),
+        ("tcp", False),
+        ("tcp/", False),
+        ("tcp/127.0.0.1", False),
+        ("tcp/127.0.0.1:70000", False),
+    ],
+)
+def test_endpoints_are_checked(text: str, ok: bool) -> None:
+    from alliance_net.bus.config import check_endpoint
+
+    if ok:
+        assert check_endpoint(text, "--listen") == text
+    else:
+        with pytest.raises(ValueError, match=r"--listen"):
+            check_endpoint(text, "--listen")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 from typing import Annotated, Literal
 
@@ -41,6 +42,28 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             "transport/link/tx/lease": str(self.lease_ms),
             "transport/link/tx/keep_alive": str(self.keep_alive),
         }
+
+
+PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe", "vsock", "serial")
+"""The link protocols a Zenoh endpoint may name."""
+_HOST_PORT = re.compile(r"^(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d{1,5})(#.*)?$")
+
+
+def check_endpoint(text: str, option: str) -> str:
+    """``text`` if it is a Zenoh endpoint (``tcp/192.168.1.10:7447``); else a ValueError
+    that names the option, the value and what was expected."""
+    proto, sep, address = text.partition("/")
+    expected = (
+        "expected <protocol>/<address>, e.g. tcp/192.168.1.10:7447 or tcp/0.0.0.0:0 "
+        f"(protocols: {', '.join(PROTOCOLS)})"
+    )
+    if not sep or not address or proto not in PROTOCOLS:
+        raise ValueError(f"{option} {text!r}: {expected}")
+    if proto in ("tcp", "udp", "tls", "quic", "ws"):
+        m = _HOST_PORT.match(address)
+        if m is None or int(m.group(2)) > 65535:
+            raise ValueError(f"{option} {text!r}: expected {proto}/<host>:<port>, port 0 to 65535")
+    return text
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:

@@ -9,7 +9,10 @@ sessions do not survive one (start children with spawn or as fresh interpreters)
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import threading
+import time
 from typing import Any
 
 import zenoh
@@ -19,12 +22,25 @@ from alliance_net.bus.config import BusConfig
 from alliance_net.clock import WALL, Clock
 from alliance_net.keys import Keys
 
+log = logging.getLogger(__name__)
+
+
+class BusOpenError(RuntimeError):
+    """The Zenoh session could not be opened (a bad endpoint, a port in use, ...)."""
+
 
 def open_session(config: BusConfig) -> zenoh.Session:
     zc = zenoh.Config()
     for key, value in config.zenoh_settings().items():
         zc.insert_json5(key, value)
-    return zenoh.open(zc)
+    try:
+        return zenoh.open(zc)
+    except zenoh.ZError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BusOpenError(
+            f"cannot open the Zenoh session (listen {', '.join(config.listen)}; "
+            f"connect {', '.join(config.connect) or 'none'}): {first}"
+        ) from None
 
 
 class ZenohBus(Bus):
@@ -41,6 +57,43 @@ class ZenohBus(Bus):
         self._publishers: dict[str, Any] = {}
         self._handles: list[Any] = []
         super().__init__(keys, member, faults=self.config.faults, clock=clock)
+
+    def connected(self) -> bool:
+        """Whether this session has a link to at least one other peer or router."""
+        info = self._session.info
+        return bool(list(info.peers_zid()) or list(info.routers_zid()))
+
+    def warn_until_connected(self, first: float = 3.0, every: float = 10.0) -> None:
+        """Log a warning if no peer or router is reached within ``first`` wall seconds,
+        again every ``every`` seconds while none is, and once when one is (Zenoh keeps
+        trying the ``connect`` endpoints meanwhile). Runs in a thread of its own."""
+
+        def watch() -> None:
+            start = time.monotonic()
+            warned_at = None
+            while not self.closed:
+                try:
+                    reached = self.connected()
+                except Exception:  # closed meanwhile
+                    return
+                if reached:
+                    if warned_at is not None:
+                        log.warning(
+                            "reached the fleet at last (%s)", ", ".join(self.config.connect)
+                        )
+                    return
+                now = time.monotonic()
+                due = first if warned_at is None else warned_at + every - start
+                if now - start >= due:
+                    log.warning(
+                        "cannot reach %s after %.0f s; still trying",
+                        ", ".join(self.config.connect),
+                        now - start,
+                    )
+                    warned_at = now
+                time.sleep(0.25)
+
+        threading.Thread(target=watch, name="zenoh-connect-watch", daemon=True).start()
 
     @property
     def session(self) -> zenoh.Session:
