@@ -105,13 +105,17 @@ def lockstep_cost(scenario: str, runs: int, echo: Callable[[str], None] = print)
     the ratio (printed last)."""
     with_b: list[float] = []
     without: list[float] = []
-    with tempfile.TemporaryDirectory(prefix="lockstep-") as tmp:
+    with (
+        tempfile.TemporaryDirectory(prefix="lockstep-") as tmp,
+        count_bar("lockstep", 2 * runs, echo) as (say, advance),
+    ):
         for i in range(runs):
             for on, into in ((True, with_b), (False, without)):
                 args = [] if on else ["--no-peer-barrier"]
                 code, wall, verdict = one_run(scenario, Path(tmp) / f"{i}-{on}", *args)
                 into.append(wall)
-                echo(
+                advance()
+                say(
                     f"run {i + 1} {'barrier   ' if on else 'no barrier'}: {wall:5.1f} s wall, "
                     f"{'PASSED' if verdict.get('passed') else f'FAILED (exit {code})'}"
                 )
