@@ -23,7 +23,7 @@ app.add_typer(bench_app, name="bench")
 def _bus_config(
     listen: list[str], connect: list[str], lease_ms: int, faults: bool = True
 ) -> BusConfig:
-    from alliance_net.bus.config import BusConfig, check_endpoint
+    from alliance_net.bus.config import BusConfig, check_endpoint, default_listen
 
     try:
         for e in listen:
@@ -33,7 +33,7 @@ def _bus_config(
     except ValueError as exc:
         _fail(exc)
     return BusConfig(
-        listen=tuple(listen) or ("tcp/127.0.0.1:0",),
+        listen=tuple(listen) or (default_listen(connect),),
         connect=tuple(connect),
         lease_ms=lease_ms,
         faults=faults,

@@ -256,3 +256,33 @@ def test_endpoints_are_checked(text: str, ok: bool) -> None:
     else:
         with pytest.raises(ValueError, match=r"--listen"):
             check_endpoint(text, "--listen")
+
+
+def test_the_default_listen_endpoint_is_loopback_alone_and_the_route_to_another_host(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import socket
+
+    from alliance_net.bus import config
+
+    assert config.default_listen([]) == "tcp/127.0.0.1:0"
+    assert config.default_listen(["tcp/127.0.0.1:7447", "tcp/localhost:1"]) == "tcp/127.0.0.1:0"
+
+    class Route:
+        def __init__(self, *_a: object) -> None: ...
+        def __enter__(self) -> Route:
+            return self
+
+        def __exit__(self, *_a: object) -> None: ...
+        def connect(self, addr: tuple[str, int]) -> None:
+            assert addr == ("10.1.2.3", 7447)
+
+        def getsockname(self) -> tuple[str, int]:
+            return ("10.1.2.99", 40000)  # this machine's address toward 10.1.2.3
+
+    monkeypatch.setattr(config.socket, "socket", Route)
+    assert config.default_listen(["tcp/10.1.2.3:7447"]) == "tcp/10.1.2.99:0"
+    monkeypatch.setattr(
+        config.socket, "getaddrinfo", lambda *_a, **_k: (_ for _ in ()).throw(socket.gaierror())
+    )
+    assert config.default_listen(["tcp/no-such-host:7447"]) == "tcp/0.0.0.0:0"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import re
 import socket
@@ -64,6 +65,34 @@ def check_endpoint(text: str, option: str) -> str:
         if m is None or int(m.group(2)) > 65535:
             raise ValueError(f"{option} {text!r}: expected {proto}/<host>:<port>, port 0 to 65535")
     return text
+
+
+def default_listen(connect: tuple[str, ...] | list[str]) -> str:
+    """Where a process listens when not told: on loopback for a fleet on this machine;
+    with an endpoint on another host to connect to, on the address this machine uses to
+    reach that host (so that peers there can connect back to it), or on every interface
+    when that cannot be told. Port 0: a free one."""
+    for endpoint in connect:
+        proto, _, address = endpoint.partition("/")
+        m = _HOST_PORT.match(address)
+        if proto not in ("tcp", "tls", "quic") or m is None:
+            continue
+        host, port = m.group(1).strip("[]"), int(m.group(2))
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+        except OSError:
+            return f"{proto}/0.0.0.0:0"
+        family, _t, _p, _c, sockaddr = infos[0]
+        if ipaddress.ip_address(sockaddr[0]).is_loopback:
+            continue
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as s:
+                s.connect(sockaddr)  # no packet is sent: this only picks the route
+                local = s.getsockname()[0]
+        except OSError:
+            return f"{proto}/0.0.0.0:0"
+        return f"{proto}/[{local}]:0" if ":" in local else f"{proto}/{local}:0"
+    return "tcp/127.0.0.1:0"
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
