@@ -122,6 +122,10 @@ def agent(
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     knowledge: Path | None = typer.Option(None, help="directory of learned L-ALLIANCE knowledge"),
     seed: int = typer.Option(0, help="the run's seed (each behavior set draws its own stream)"),
+    exit_without_world: float = typer.Option(
+        60.0,
+        help="stop when the world has been off the bus this many wall seconds (0: never)",
+    ),
 ) -> None:
     """Run one robot's agent process."""
     import logging
@@ -139,7 +143,7 @@ def agent(
     config = _bus_config(listen, connect, lease_ms)
     bus = _open_bus(fleet, "agent", robot, config)
     try:
-        a = Agent(m, robot, bus, knowledge, seed=seed)
+        a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
         a.install_signal_handlers()
         a.run()
     finally:
@@ -153,6 +157,10 @@ def record(
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    exit_without_world: float = typer.Option(
+        60.0,
+        help="stop when the world has been off the bus this many wall seconds (0: never)",
+    ),
 ) -> None:
     """Run the recorder process: everything on the fleet's key space, to OUT/record.bin."""
     import logging
@@ -163,7 +171,7 @@ def record(
     config = _bus_config(listen, connect, lease_ms, faults=False)
     bus = _open_bus(fleet, "recorder", "recorder", config)
     try:
-        r = Recorder(bus, out)
+        r = Recorder(bus, out, exit_without_world=exit_without_world)
         r.install_signal_handlers()
         r.run()
     finally:

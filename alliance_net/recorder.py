@@ -16,20 +16,28 @@ from alliance_net.bus.base import Bus
 from alliance_net.codec import encode
 from alliance_net.record import RecordWriter
 from alliance_net.stopflag import StopFlag
+from alliance_net.watch import WorldPresence
 
 log = logging.getLogger(__name__)
 
 
 class Recorder:
     def __init__(
-        self, bus: Bus, directory: str | os.PathLike[str], flush_every: float = 0.5
+        self,
+        bus: Bus,
+        directory: str | os.PathLike[str],
+        flush_every: float = 0.5,
+        exit_without_world: float = 0.0,
     ) -> None:
         self.bus = bus
+        self.exit_without_world = exit_without_world
+        """Wall seconds after the world left the bus at which recording stops (0: never)."""
         self.writer = RecordWriter(directory, flush_every)
         self.stop_event = StopFlag()
         keys = bus.keys
         bus.subscribe_raw(keys.everything, self._on_message)
         bus.watch_members(self._on_join, self._on_leave)
+        self.world_presence = WorldPresence(bus, bus.clock)
         bus.declare_alive()
 
     def _on_message(self, key: str, payload: bytes, sender: str) -> None:
@@ -46,6 +54,10 @@ class Recorder:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
                 self.writer.maybe_flush()
+                limit = self.exit_without_world
+                if limit > 0 and self.world_presence.gone_for() > limit:
+                    log.warning("the world left the bus %.0f s ago; stopping", limit)
+                    break
         finally:
             # what has arrived is recorded before it goes (up to a second of it)
             deadline = time.monotonic() + 1.0

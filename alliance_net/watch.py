@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Collection, Sequence
 
 from alliance_net.bus.base import Bus
+from alliance_net.clock import Clock as WallClock
 from alliance_net.messages import Activity, BusStats, Clock, WorldEvent, WorldState, WorldTruth
 
 FUTURE_TOLERANCE = 5.0
@@ -96,3 +97,28 @@ class FleetWatch:
             + " | ".join(robots or ["(no activity yet)"])
             + (f" | {progress}" if progress else "")
         )
+
+
+class WorldPresence:
+    """Whether the fleet's world is on the bus, and how long it has been gone: a process
+    started by hand (across machines, without a launcher) stops when the world has left
+    for good, instead of waiting for ever in a split fleet."""
+
+    def __init__(self, bus: Bus, clock: WallClock) -> None:
+        self.clock = clock
+        self.seen = False
+        self.gone_since: float | None = None
+        bus.watch_members(self._on_join, self._on_leave)
+
+    def _on_join(self, role: str, _member: str) -> None:
+        if role == "world":
+            self.seen = True
+            self.gone_since = None
+
+    def _on_leave(self, role: str, _member: str) -> None:
+        if role == "world" and self.gone_since is None:
+            self.gone_since = self.clock.now()
+
+    def gone_for(self) -> float:
+        """Wall seconds since the world left (0 while it is there, or before it came)."""
+        return 0.0 if self.gone_since is None else self.clock.now() - self.gone_since

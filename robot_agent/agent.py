@@ -42,6 +42,7 @@ from alliance_net.messages import (
 )
 from alliance_net.mission import Mission
 from alliance_net.stopflag import StopFlag
+from alliance_net.watch import WorldPresence
 from robot_agent.behavior import (
     BEHAVIORS,
     COMPETENCES,
@@ -72,8 +73,11 @@ class Agent:
         knowledge_dir: Path | None = None,
         clock: Clock = WALL,
         seed: int = 0,
+        exit_without_world: float = 0.0,
     ) -> None:
         self.mission = mission
+        self.exit_without_world = exit_without_world
+        """Wall seconds after the world left the bus at which the agent stops (0: never)."""
         self.seed = seed
         self.robot = robot
         self.bus = bus
@@ -150,6 +154,7 @@ class Agent:
         bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity)
         bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event)
         bus.watch_members(on_join=self._on_join, on_leave=self._on_leave)
+        self.world_presence = WorldPresence(bus, clock)
         bus.declare_alive()
 
     # -- teammates ------------------------------------------------------------------------
@@ -509,12 +514,24 @@ class Agent:
         )
         return True
 
+    def world_gone(self) -> bool:
+        """Whether the world has been off the bus for ``exit_without_world`` wall seconds."""
+        limit = self.exit_without_world
+        return limit > 0 and self.world_presence.gone_for() > limit
+
     def run(self) -> None:
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
                 self.report_heard()
                 self.check_silence()
+                if self.world_gone():
+                    log.warning(
+                        "%s: the world left the bus %.0f s ago; stopping",
+                        self.robot,
+                        self.world_presence.gone_for(),
+                    )
+                    break
         finally:
             self.save_knowledge()
 

@@ -320,3 +320,40 @@ def test_after_a_gap_in_its_frames_an_agent_drops_what_teammates_said_meanwhile(
         agent.bus.dispatch(0.0)
         assert (agent.core.claim_count() > 0) is not gap
         assert agent.counters.get("missed_while_stopped", 0) == (1 if gap else 0)
+
+
+def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path: Path) -> None:
+    from alliance_net.recorder import Recorder
+    from alliance_net.testing.fake_clock import FakeClock
+
+    clock = FakeClock()
+    hub, keys = MemoryHub(), Keys("world-gone")
+    world = MemoryBus(hub, keys, Member("world", "world"), clock=clock)
+    world.declare_alive()
+    agent_bus = MemoryBus(hub, keys, Member("agent", "r2-left"), clock=clock)
+    agent = Agent(
+        load_mission("box_pushing"), "r2-left", agent_bus, tmp_path, clock, exit_without_world=60
+    )
+    rec_bus = MemoryBus(hub, keys, Member("recorder", "recorder"), clock=clock)
+    recorder = Recorder(rec_bus, tmp_path / "rec", exit_without_world=60)
+    patient = Agent(
+        load_mission("box_pushing"),
+        "r2-right",
+        MemoryBus(hub, keys, Member("agent", "r2-right"), clock=clock),
+        tmp_path,
+        clock,
+    )
+    for b in (agent_bus, rec_bus, patient.bus):
+        b.dispatch(0.0)
+    assert agent.world_presence.seen and not agent.world_gone()
+    world.close()  # the world process ends; nobody starts it again
+    for b in (agent_bus, rec_bus, patient.bus):
+        b.dispatch(0.0)
+    clock.advance(59.0)
+    assert not agent.world_gone()
+    clock.advance(2.0)
+    assert agent.world_gone()
+    assert not patient.world_gone()  # 0: waits for ever, as a launcher's agents do
+    agent.run()  # returns at once: the world has been gone for 61 s
+    recorder.run()
+    assert (tmp_path / "rec" / "record.bin").exists()
