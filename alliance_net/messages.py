@@ -71,6 +71,10 @@ class SensorFrame(Message, tag="sense", frozen=True, kw_only=True):
     alive: tuple[str, ...] | None = None
     """Lockstep: the robots the world counts as live at this step (the step at which a
     teammate is seen gone depends on the scenario, not on the operating system)."""
+    joining: bool = False
+    """Lockstep: a join frame (time waits for this robot's first answer and, after a stop,
+    for it and its teammates to reach each other again); a robot back from a stop sends no
+    broadcast in answer to one."""
     ir: tuple[float, ...] = ()
     """IR ranges in metres, one per ray, in the body type's order; inf means nothing seen."""
     bump: tuple[bool, ...] = ()

@@ -113,7 +113,7 @@ class Agent:
         self._joins_reported: dict[str, int] = {}
         self._boot_reported = self.boot
         self._rejoining = False
-        """Lockstep, after a stop: not yet counted live again by the world (no broadcasts)."""
+        """Lockstep, after a stop: the world's join of it not yet over (no broadcasts)."""
         self._held_events: list[MissionEvent] = []
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
@@ -336,8 +336,8 @@ class Agent:
         self._apply_inbox(frame.sim_time, frame.lockstep)
         if frame.alive is not None:
             self._follow_alive(frame.alive)
-        if self._rejoining and (frame.alive is None or self.robot in frame.alive):
-            self._rejoining = False
+        if self._rejoining and not frame.joining:
+            self._rejoining = False  # the world has ended its join: time goes on
         self.now = frame.sim_time
         bus.sim_now = frame.sim_time
         self.tick_count += 1

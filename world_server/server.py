@@ -111,6 +111,8 @@ class WorldServer:
         self._gone: set[str] = set()
         self._joins: dict[str, dict[str, int]] = {}
         """Per robot: how often it has seen each teammate's agent come onto the bus."""
+        self._stopped_boot: dict[str, int] = {}
+        """Per robot declared gone: the boot its agent had then (its later word is stale)."""
         self._saw: dict[str, dict[str, tuple[int | None, int]]] = {}
         """Per robot stopped: for each teammate, (its boot, its tokens the robot had seen)."""
         self._thawed: set[str] = set()
@@ -142,11 +144,18 @@ class WorldServer:
             # on when the operating system let that stop through
             self.bus.counters["lockstep_stops_ignored"] += 1
             return
-        if cmd.seq >= 0 and self._current(cmd.robot, cmd.boot):
+        current = self._current(cmd.robot, cmd.boot)
+        if current:
             self._answered[cmd.robot] = max(self._answered.get(cmd.robot, -1), cmd.seq)
             self._sent[cmd.robot] = max(self._sent.get(cmd.robot, 0), cmd.sent)
             self._merge_heard(cmd.robot, cmd.heard)
             self._task[cmd.robot] = cmd.task
+        elif self.lockstep:
+            # from before the agent's stop (its answer to a frame of before the freeze,
+            # flushed at the thaw) or from an earlier start: in lockstep it neither moves
+            # the wheels nor counts as the answer its join waits for
+            self.bus.counters["lockstep_stale_answers_ignored"] += 1
+            return
         if self.world.command(cmd):
             self._commanders[cmd.robot] = self.clock.now()
 
@@ -163,10 +172,12 @@ class WorldServer:
         what its teammates had sent by then is its baseline (it cannot hear those)."""
         known = self._boot.get(robot)
         if known == boot:
-            return True
+            # (not the word of the agent as it was before the world's "gone")
+            return self._stopped_boot.get(robot) != boot
         if known is not None and boot < known:
             return False  # a late word of an earlier start
         self._boot[robot] = boot
+        self._stopped_boot.pop(robot, None)
         self._offset[robot] = self._offset.get(robot, 0) + self._sent.pop(robot, 0)
         self._heard[robot] = {}
         self._joins[robot] = {}
@@ -226,6 +237,11 @@ class WorldServer:
                     self._saw[rid] = {
                         t: (b, mine.get(t, 0)) for t, b in self._boot.items() if t != rid
                     }
+            for rid in ctl.gone:
+                if rid not in self._gone and rid in self._boot:
+                    # what its agent says from now on, until it starts afresh (a new boot:
+                    # a restart, or a thaw), is from before the stop; see _current
+                    self._stopped_boot[rid] = self._boot[rid]
             self._gone.update(ctl.gone)
             for rid in ctl.gone:
                 self._joining.pop(rid, None)
@@ -430,7 +446,8 @@ class WorldServer:
             for rid in self._joining:
                 frame = self._pending.get(rid)
                 if frame is None or frame.sim_time != w.sim_time:
-                    frame = self._pending[rid] = self._frame(rid)
+                    join_frame = msgspec.structs.replace(self._frame(rid), joining=True)
+                    frame = self._pending[rid] = join_frame
                 self.bus.publish(self.bus.keys.sense(rid), frame)
                 self._last_frame[rid] = frame.seq
             self.bus.dispatch(0.1)
