@@ -357,3 +357,40 @@ def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path:
     agent.run()  # returns at once: the world has been gone for 61 s
     recorder.run()
     assert (tmp_path / "rec" / "record.bin").exists()
+
+
+def test_an_agent_back_from_a_stop_declares_its_token_again_and_is_quiet_while_joining(
+    tmp_path: Path,
+) -> None:
+    import msgspec as _msgspec
+
+    sent: dict[bool, int] = {}
+    for joining in (False, True):
+        agent, world, got = setup(tmp_path / str(joining))
+        keys = world.keys
+        watcher = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+        seen: list[str] = []
+        watcher.watch_members(
+            lambda _r, m, seen=seen: seen.append(f"join {m}"),
+            lambda _r, m, seen=seen: seen.append(f"leave {m}"),
+        )
+        for i in range(1, 16):  # pushing at its end by now, and broadcasting
+            world.publish(keys.sense("r2-left"), lockstep_frame(i, i * 0.1))
+            agent.bus.dispatch(0.0)
+            world.dispatch(0.0)
+        assert agent.core.active is not None
+        watcher.dispatch(0.0)
+        seen.clear()
+        before = len(got["activity"])
+        # stopped meanwhile: the next frame jumps in number (a join frame, or, to compare,
+        # the same frame without the flag)
+        nxt = _msgspec.structs.replace(lockstep_frame(16 + 5, 1.6), joining=joining)
+        world.publish(keys.sense("r2-left"), nxt)
+        agent.bus.dispatch(0.0)
+        world.dispatch(0.0)
+        watcher.dispatch(0.0)
+        assert seen == ["leave r2-left", "join r2-left"]  # its token declared again
+        assert got["cmd"][-1].seq == 21  # the frame is answered either way
+        sent[joining] = len(got["activity"]) - before
+        assert agent._rejoining is joining
+    assert sent[False] == 1 and sent[True] == 0  # nothing broadcast in answer to a join frame
