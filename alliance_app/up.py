@@ -347,9 +347,13 @@ class FleetRun:
         """The recorder died: start it again, the world paused meanwhile; it appends to the
         same record, so nothing written before is lost (what went by while it was down is)."""
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        member = ("recorder", "recorder")
+        # the dead recorder's token may still be listed (until its lease runs out): wait
+        # for the new one's token, or the run could go on, and end, before it records
+        before = {member: self.bus.token_puts[member]}
         try:
             self.fleet.start("recorder", "recorder", self._recorder_argv)
-            self.wait_alive([("recorder", "recorder")])
+            _wait_alive(self.bus, self.fleet, [member], self.plan.start_timeout, self.stop, before)
         finally:
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
         self.echo(f"{self.at()} the recorder exited with code {code}; started it again")
@@ -385,8 +389,16 @@ def _wait_alive(
     members: list[tuple[str, str]],
     timeout: float,
     stop: StopFlag,
+    tokens_before: dict[tuple[str, str], int] | None = None,
 ) -> None:
-    """Until every member is alive on the bus; a child that exits, or a stop, ends it."""
+    """Until every member is alive on the bus (with ``tokens_before``: until a token of it
+    has come since those counts); a child that exits, or a stop, ends it."""
+    before = tokens_before or {}
+
+    def up(m: tuple[str, str]) -> bool:
+        if m in before:
+            return bus.token_puts[m] > before[m]
+        return m in bus.members()
 
     def ready() -> bool:
         if stop.is_set():
@@ -397,10 +409,10 @@ def _wait_alive(
                 raise RuntimeError(
                     f"{role} {member} exited with code {c.proc.returncode} (see {fleet.out}/logs)"
                 )
-        return all(m in bus.members() for m in members)
+        return all(up(m) for m in members)
 
     if not wait_until(ready, timeout, bus.dispatch):
-        missing = [m for m in members if m not in bus.members()]
+        missing = [m for m in members if not up(m)]
         raise RuntimeError(f"not alive after {timeout} s: {missing} (see {fleet.out}/logs)")
 
 
