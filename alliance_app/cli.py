@@ -547,11 +547,14 @@ def bench_replay(
     runs: int = typer.Option(5, min=1, help="how many runs"),
     hog: bool = typer.Option(False, help="a busy loop on every core during every other run"),
     seed: int | None = typer.Option(None, help="the seed of every run (default: the scenario's)"),
+    out: Path | None = typer.Option(
+        None, help="keep every run's record under this folder (run-1, run-2, ...), for diff"
+    ),
 ) -> None:
     """Run a scenario N times with one seed; the decision digests must all be the same."""
     from alliance_app.bench import replay
 
-    digests = replay.replay(scenario, runs, hog, seed, echo=typer.echo)
+    digests = replay.replay(scenario, runs, hog, seed, echo=typer.echo, out=out)
     raise typer.Exit(0 if len(set(digests)) == 1 and all(digests) else 1)
 
 
