@@ -26,7 +26,6 @@ from alliance_app.scene import IDLE_COLOUR, Scene, corners, layout
 
 MAX_PANELS = 12
 MAX_FRAMES = 150
-IDLE = IDLE_COLOUR
 
 
 def pick_moments(scene: Scene, most: int = MAX_PANELS) -> list[tuple[float, str]]:
@@ -48,7 +47,7 @@ def _trail(scene: Scene, robot: str, upto: int) -> list[tuple[float, float, str]
         if b is None:
             continue
         task = scene.task_of(robot, scene.active_at(robot, t))
-        out.append((b.x, b.y, scene.colour_of_task(task) if task else IDLE))
+        out.append((b.x, b.y, scene.colour_of_task(task) if task else IDLE_COLOUR))
     return out
 
 
@@ -75,7 +74,7 @@ def _draw_panel(ax: Any, scene: Scene, t: float, title: str) -> None:
             for (xa, ya, _), (xb, yb, c) in itertools.pairwise(trail):
                 ax.plot([xa, xb], [ya, yb], color=c, lw=1.6, solid_capstyle="round")
             task = scene.task_of(body.id, scene.active_at(body.id, t))
-            colour = scene.colour_of_task(task) if task else IDLE
+            colour = scene.colour_of_task(task) if task else IDLE_COLOUR
             ax.add_patch(Polygon(pts, closed=True, color=colour, ec="k", lw=0.6))
             nose = (
                 body.x + math.cos(body.heading) * length * 0.7,
@@ -117,7 +116,7 @@ def snapshots(scene: Scene, out: Path) -> Path | None:
     handles = [
         Rectangle((0, 0), 1, 1, color=scene.colour_of_task(task), label=task)
         for task in scene.tasks
-    ] + [Rectangle((0, 0), 1, 1, color=IDLE, label="(none active)")]
+    ] + [Rectangle((0, 0), 1, 1, color=IDLE_COLOUR, label="(none active)")]
     fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=8)
     fig.suptitle("the arena at the moments that matter (trails: the task active there)")
     fig.tight_layout(rect=(0, 0.05, 1, 0.97))
@@ -168,7 +167,7 @@ def animation(scene: Scene, out: Path, width_px: int = 480) -> Path | None:
             for b in scene.frames[j].values():
                 if scene.is_robot(b):
                     task = scene.task_of(b.id, scene.active_at(b.id, t))
-                    colour = scene.colour_of_task(task) if task else IDLE
+                    colour = scene.colour_of_task(task) if task else IDLE_COLOUR
                     p = px(b.x, b.y)
                     if b.id in where:
                         d.line((*where[b.id], *p), fill=_rgb(colour), width=2)
@@ -182,7 +181,7 @@ def animation(scene: Scene, out: Path, width_px: int = 480) -> Path | None:
             pts = [px(*p) for p in corners(b.x, b.y, b.heading, length, width)]
             if scene.is_robot(b):
                 task = scene.task_of(b.id, scene.active_at(b.id, t))
-                colour = scene.colour_of_task(task) if task else IDLE
+                colour = scene.colour_of_task(task) if task else IDLE_COLOUR
                 draw.polygon(pts, fill=_rgb(colour), outline="black")
                 nose = px(
                     b.x + math.cos(b.heading) * length * 0.7,

@@ -24,7 +24,7 @@ coloured by the task of its active set and labelled with it) and ``/foxglove/tf`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +73,6 @@ class Exported:
     """Entries of the record written (messages and membership changes)."""
     undecoded: int = 0
     derived: int = 0
-    per_topic: dict[str, int] = field(default_factory=dict)
 
 
 def _ns(seconds: float) -> int:
@@ -118,7 +117,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
         ch = _Channels(writer)
         seq: dict[int, int] = {}
 
-        def put(channel: int, sim: float, wall: float, data: bytes, topic: str) -> None:
+        def put(channel: int, sim: float, wall: float, data: bytes) -> None:
             seq[channel] = seq.get(channel, 0) + 1
             writer.add_message(
                 channel_id=channel,
@@ -128,7 +127,6 @@ def export(directory: str | Path, out: str | Path) -> Exported:
                 sequence=seq[channel],
             )
             result.messages += 1
-            result.per_topic[topic] = result.per_topic.get(topic, 0) + 1
 
         clock = 0.0
         membership_topic = f"/{rec.keys.prefix}/membership"
@@ -143,7 +141,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
                 except ValueError:
                     role, member = "", ""
                 body = {"kind": e.kind, "key": e.key, "role": role, "id": member}
-                put(cid, clock, e.t, msgspec.json.encode(body), membership_topic)
+                put(cid, clock, e.t, msgspec.json.encode(body))
                 result.from_record += 1
                 continue
             if e.kind != "msg":
@@ -153,7 +151,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
             m = rec.decode(e) if type_ is not None else None
             if m is None:
                 cid = ch.channel(topic, "msgpack", 0)
-                put(cid, clock, e.t, e.payload, topic)
+                put(cid, clock, e.t, e.payload)
                 result.undecoded += 1
                 result.from_record += 1
                 continue
@@ -162,7 +160,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
             name = f"alliance.{type(m).__name__}"
             sid = ch.schema(name, "jsonschema", msgspec.json.encode(msgspec.json.schema(type_)))
             cid = ch.channel(topic, "json", sid)
-            put(cid, _sim_of(m, clock), e.t, msgspec.json.encode(m), topic)
+            put(cid, _sim_of(m, clock), e.t, msgspec.json.encode(m))
             result.from_record += 1
         result.derived = _foxglove(load_scene(d), ch, put)
         writer.finish()  # type: ignore[no-untyped-call]
@@ -264,8 +262,8 @@ def _foxglove(scene: Scene, ch: _Channels, put: Any) -> int:
                     rotation=_quat(b.heading),
                 )
             )
-        put(scene_cid, t, 0.0, SceneUpdate(entities=entities).encode(), "/foxglove/scene")
-        put(tf_cid, t, 0.0, FrameTransforms(transforms=transforms).encode(), "/foxglove/tf")
+        put(scene_cid, t, 0.0, SceneUpdate(entities=entities).encode())
+        put(tf_cid, t, 0.0, FrameTransforms(transforms=transforms).encode())
         n += 2
     return n
 

@@ -24,6 +24,24 @@ def wanted(stream: Any = None) -> bool:
     return bool(getattr(stream, "isatty", lambda: False)())
 
 
+def _bar(*middle: TextColumn) -> tuple[Progress, Echo]:
+    """A transient bar (label, bar, ``middle``, time elapsed) and an echo printing above it."""
+    console = Console()
+    bar = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        *middle,
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    )
+
+    def say(line: str) -> None:
+        console.print(line, markup=False, highlight=False)
+
+    return bar, say
+
+
 @contextlib.contextmanager
 def run_bar(
     label: str, echo: Echo, on: bool | None = None
@@ -32,15 +50,9 @@ def run_bar(
     if not (wanted() if on is None else on):
         yield echo, None
         return
-    console = Console()
-    bar = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
+    bar, say = _bar(
         TextColumn("sim {task.completed:6.1f} / {task.total:.0f} s"),
         TextColumn("{task.fields[measure]}"),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
     )
     task = bar.add_task(label, total=1.0, measure="")
 
@@ -49,9 +61,6 @@ def run_bar(
             f"{k} {100 * v:.0f} %" for k, v in sorted(truth.items()) if k.endswith("progress")
         )
         bar.update(task, completed=min(sim, duration), total=duration, measure=measure)
-
-    def say(line: str) -> None:
-        console.print(line, markup=False, highlight=False)
 
     with bar:
         yield say, update
@@ -63,19 +72,7 @@ def count_bar(label: str, total: int, echo: Echo) -> Iterator[tuple[Echo, Callab
     if not wanted():
         yield echo, lambda: None
         return
-    console = Console()
-    bar = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.0f} of {task.total:.0f} runs"),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    )
+    bar, say = _bar(TextColumn("{task.completed:.0f} of {task.total:.0f} runs"))
     task = bar.add_task(label, total=total)
-
-    def say(line: str) -> None:
-        console.print(line, markup=False, highlight=False)
-
     with bar:
         yield say, lambda: bar.advance(task)

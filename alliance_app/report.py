@@ -25,18 +25,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from alliance_app import arena
-from alliance_app.scene import load_scene
+from alliance_app.scene import faults_of, load_scene
 from alliance_net.messages import BusStats, Clock, MotivationTrace, WorldTruth
 from alliance_net.record import Record
-
-
-def _faults(directory: Path) -> list[dict[str, Any]]:
-    meta = directory / "fleet.json"
-    if not meta.exists():
-        return []
-    data = json.loads(meta.read_text())
-    out: list[dict[str, Any]] = data.get("injections") or data.get("faults") or []
-    return out
 
 
 def _mark_faults(ax: Any, faults: list[dict[str, Any]]) -> None:
@@ -60,7 +51,7 @@ def draw(directory: str | Path) -> Path:
     """Draw every figure of the run in ``directory``; returns the HTML page's path."""
     d = Path(directory)
     rec = Record(d)
-    faults = _faults(d)
+    faults = faults_of(d)
     traces: dict[str, list[MotivationTrace]] = defaultdict(list)
     truths: list[WorldTruth] = []
     stats: dict[tuple[str, str], BusStats] = {}  # each member's last counters

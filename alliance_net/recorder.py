@@ -30,14 +30,14 @@ class Recorder:
         exit_without_world: float = 0.0,
     ) -> None:
         self.bus = bus
-        self.exit_without_world = exit_without_world
-        """Wall seconds after the world left the bus at which recording stops (0: never)."""
         self.writer = RecordWriter(directory, flush_every)
         self.stop_event = StopFlag()
         keys = bus.keys
         bus.subscribe_raw(keys.everything, self._on_message)
         bus.watch_members(self._on_join, self._on_leave)
-        self.world_presence = WorldPresence(bus, bus.clock)
+        self.world_presence = WorldPresence(bus, bus.clock, exit_without_world)
+        """Recording stops once the world has been off the bus ``exit_without_world`` wall
+        seconds (0: never)."""
         bus.declare_alive()
 
     def _on_message(self, key: str, payload: bytes, sender: str) -> None:
@@ -54,9 +54,11 @@ class Recorder:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
                 self.writer.maybe_flush()
-                limit = self.exit_without_world
-                if limit > 0 and self.world_presence.gone_for() > limit:
-                    log.warning("the world left the bus %.0f s ago; stopping", limit)
+                if self.world_presence.gone_for_good():
+                    log.warning(
+                        "the world left the bus %.0f s ago; stopping",
+                        self.world_presence.gone_for(),
+                    )
                     break
         finally:
             # what has arrived is recorded before it goes (up to a second of it)

@@ -21,9 +21,7 @@ class FleetWatch:
         self.status_keys = tuple(status_keys)
         """Ground-truth keys the status line shows (empty: every key)."""
         self.robots = None if robots is None else frozenset(robots)
-        """The robots to follow (None: whoever broadcasts); the others are counted."""
-        self.refused = 0
-        """Broadcasts not followed: from robots not in :attr:`robots`."""
+        """The robots to follow (None: whoever broadcasts)."""
         self.sim_time = 0.0
         self.truth: WorldTruth | None = None
         self.active: dict[str, tuple[str, float]] = {}
@@ -72,8 +70,7 @@ class FleetWatch:
 
     def on_activity(self, a: Activity) -> None:
         if self.robots is not None and a.robot not in self.robots:
-            self.refused += 1  # a robot of no one's: it would show as working for ever
-            return
+            return  # a robot of no one's: it would show as working for ever
         self.active[a.robot] = (a.task, a.sim_time)
 
     def at(self) -> str:
@@ -104,8 +101,11 @@ class WorldPresence:
     started by hand (across machines, without a launcher) stops when the world has left
     for good, instead of waiting for ever in a split fleet."""
 
-    def __init__(self, bus: Bus, clock: WallClock) -> None:
+    def __init__(self, bus: Bus, clock: WallClock, limit: float = 0.0) -> None:
         self.clock = clock
+        self.limit = limit
+        """Wall seconds after the world left at which :meth:`gone_for_good` says so (0:
+        never)."""
         self.seen = False
         self.gone_since: float | None = None
         bus.watch_members(self._on_join, self._on_leave)
@@ -122,3 +122,7 @@ class WorldPresence:
     def gone_for(self) -> float:
         """Wall seconds since the world left (0 while it is there, or before it came)."""
         return 0.0 if self.gone_since is None else self.clock.now() - self.gone_since
+
+    def gone_for_good(self) -> bool:
+        """Whether the world has been gone for longer than :attr:`limit`."""
+        return self.limit > 0 and self.gone_for() > self.limit

@@ -42,7 +42,7 @@ from alliance_net.messages import (
 )
 from alliance_net.mission import Mission
 from alliance_net.stopflag import StopFlag
-from alliance_net.watch import WorldPresence
+from alliance_net.watch import FUTURE_TOLERANCE, WorldPresence
 from robot_agent.behavior import (
     BEHAVIORS,
     COMPETENCES,
@@ -56,10 +56,6 @@ from robot_agent.memory import Memory, load_memory, save_memory
 
 log = logging.getLogger(__name__)
 
-FUTURE_TOLERANCE = 5.0
-"""Sim seconds a teammate's message may be stamped ahead of this robot's clock when it is
-applied (in lockstep never ahead; in real time by the transport's lag times the time
-scale); later ones are refused."""
 MAX_INBOX = 20_000
 """Teammate messages kept for later steps (lockstep) at the most; the furthest ahead go."""
 
@@ -76,8 +72,6 @@ class Agent:
         exit_without_world: float = 0.0,
     ) -> None:
         self.mission = mission
-        self.exit_without_world = exit_without_world
-        """Wall seconds after the world left the bus at which the agent stops (0: never)."""
         self.seed = seed
         self.robot = robot
         self.bus = bus
@@ -153,8 +147,10 @@ class Agent:
         bus.subscribe(keys.sense(robot), SensorFrame, self._on_frame)
         bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity)
         bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event)
-        bus.watch_members(on_join=self._on_join, on_leave=self._on_leave)
-        self.world_presence = WorldPresence(bus, clock)
+        bus.watch_members(on_leave=self._on_leave)
+        self.world_presence = WorldPresence(bus, clock, exit_without_world)
+        """The agent stops once the world has been off the bus ``exit_without_world`` wall
+        seconds (0: never)."""
         bus.declare_alive()
 
     # -- teammates ------------------------------------------------------------------------
@@ -247,12 +243,6 @@ class Agent:
         if len(self._seen_events) > 512:
             del self._seen_events[next(iter(self._seen_events))]
         self._events.append((m.sim_time, m.robot, m.kind, dict(m.data)))
-
-    def _on_join(self, role: str, member: str) -> None:
-        # (its token comes after its subscriptions: from now on what this robot sends
-        # reaches it; the world waits for that before a restarted teammate's first step)
-        if role == "agent" and member != self.robot:
-            self._joins[member] = self.bus.token_puts[(role, member)]
 
     def _on_leave(self, role: str, member: str) -> None:
         if role == "agent" and not self.bus.lockstep:  # in lockstep, frames say who is alive
@@ -495,6 +485,8 @@ class Agent:
         """Lockstep: tell the world what has arrived from teammates since the last answer or
         report, when that changed. Returns whether it sent a report."""
         # every arrival of a teammate's token counts, also one for a teammate already seen
+        # (its token comes after its subscriptions: from then on what this robot sends
+        # reaches it; the world waits for that before a restarted teammate's first step)
         self._joins = {
             m: n for (r, m), n in self.bus.token_puts.items() if r == "agent" and m != self.robot
         }
@@ -516,8 +508,7 @@ class Agent:
 
     def world_gone(self) -> bool:
         """Whether the world has been off the bus for ``exit_without_world`` wall seconds."""
-        limit = self.exit_without_world
-        return limit > 0 and self.world_presence.gone_for() > limit
+        return self.world_presence.gone_for_good()
 
     def run(self) -> None:
         try:
