@@ -142,6 +142,7 @@ class Agent:
         if learning.apply:
             self.core.apply_learned(self.learner.rates())
         self._next_save = learning.save_every
+        self._activated_at = 0.0
 
         keys = bus.keys
         bus.subscribe(keys.sense(robot), SensorFrame, self._on_frame)
@@ -363,8 +364,11 @@ class Agent:
         if trace.deactivated is not None:
             reason = trace.end_reason.value if trace.end_reason else "unknown"
             self.sets[trace.deactivated].deactivate(ctx, reason)
+            if trace.end_reason in (EndReason.ACQUIESCE_PSI, EndReason.ACQUIESCE_LAMBDA):
+                self._own_attempt(trace.deactivated, done=False)  # given up: a failed trial
         if trace.activated is not None:
             self.sets[trace.activated].activate(ctx)
+            self._activated_at = self.now
             self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
 
         active = self.sets.get(trace.active) if trace.active else None
@@ -380,6 +384,7 @@ class Agent:
                 trace = self.core.finish(EndReason.DONE if done else EndReason.FAILED)
                 active.deactivate(ctx, step.status.value)
                 self._feedback[active.name] = False
+                self._own_attempt(active.name, done=done)
                 if done:
                     self._completed(active.task)
         for c in self.competences:
@@ -452,6 +457,10 @@ class Agent:
             self.memory_path,
             Memory(fleet=self.bus.keys.fleet, robot=self.robot, sim_time=self.now, memory=memory),
         )
+
+    def _own_attempt(self, name: str, done: bool) -> None:
+        """One of this robot's own activations ended, with its task done or not."""
+        self.learner.own_attempt(name, self.now - self._activated_at, done)
 
     def _completed(self, task: str) -> None:
         """The task was seen done: a trial for the learner, and new rates if they apply."""

@@ -171,8 +171,9 @@ class BehaviorSet:
     """Base of every behavior set (see the module's docstring for the contract)."""
 
     registry_name: ClassVar[str] = ""
-    suppresses: ClassVar[tuple[str, ...]] = ()
-    """Competences switched off while this set is active."""
+    suppresses: tuple[str, ...] = ()
+    """Competences switched off while this set is active (read every tick: a set may
+    change it between phases)."""
     blackboard: ClassVar[type[Blackboard]] = Blackboard
     """The mission's blackboard class, which the agent makes one of per robot."""
 

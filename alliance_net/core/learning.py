@@ -21,6 +21,15 @@ With no knowledge every value keeps its configured setting and every task is cat
 A trial is recorded only when one robot alone worked on the task from its start to its
 observed completion; efforts shared with, or handed over to, teammates are dropped, since
 what changed cannot be attributed to one robot.
+
+A robot also keeps its own trials per behavior set, for a task that two of its sets serve
+(find-locations by wall following or by wandering): ψ and δ_fast of a set come from that
+set's own trials when it has any, else from the task's. One of its own attempts that ends
+without the task done (the set failed, or was given up through ψ or λ) is recorded as a
+trial of ``failure_factor`` times the time spent on it, so that a set that keeps failing
+for this robot (BLUE's wall following with dead side IRs) is learned to be slow for it
+(``failure_factor = 0``: failures are not recorded, as in the paper's monitors, which
+record completions only).
 """
 
 from __future__ import annotations
@@ -47,6 +56,14 @@ class LearningParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Shortest time to reach θ at the fast rate (s)."""
     max_delay: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
     """Longest time to reach θ at the fast rate (s)."""
+    failure_factor: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 2.0
+    """A failed or given-up attempt of one of the robot's own sets counts as a trial of this
+    many times the time spent on it (0: not recorded)."""
+    floor_at_configured: bool = False
+    """Extension: a learned φ and ψ is never shorter, and a learned δ_slow never faster, than
+    the mission configures, so that a teammate measured a few times on a short task is not
+    taken over (or given up on) as soon as it is a little slower than usual. Off: the
+    paper's values."""
     strict_categories: bool = False
     """Extension: give category-1 tasks the delays [min_delay, mid] (longest first) and
     category-2 tasks [mid, max_delay] (shortest first), mid halfway, so that a robot
@@ -62,6 +79,9 @@ class Knowledge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     robot: str
     trials: dict[str, dict[str, list[float]]]
     """robot → task → completion times of its most recent trials, oldest first."""
+    sets: dict[str, list[float]] = msgspec.field(default_factory=dict)
+    """The robot's own behavior set → times of its own most recent trials with that set
+    (failures counted with ``failure_factor``), oldest first."""
 
 
 def task_time(durations: Iterable[float]) -> float:
@@ -90,11 +110,16 @@ class Learner:
         self._tasks = {bs.task for bs in params.behavior_sets}
         self._trials: dict[tuple[str, str], deque[float]] = {}
         self._running: dict[str, dict[str, float]] = {}  # task → robot → start
+        self._set_names = {bs.name for bs in params.behavior_sets}
+        self._set_trials: dict[str, deque[float]] = {}
         if knowledge is not None:
             for robot, per_task in knowledge.trials.items():
                 for task, durations in per_task.items():
                     for d in durations:
                         self.record(robot, task, d)
+            for name, durations in knowledge.sets.items():
+                for d in durations:
+                    self.record_set(name, d)
 
     @property
     def robot(self) -> str:
@@ -112,6 +137,27 @@ class Learner:
         if q is None:
             q = self._trials[(robot, task)] = deque(maxlen=self._settings.trials)
         q.append(duration)
+
+    def record_set(self, name: str, duration: float) -> None:
+        """One trial of the robot's own behavior set ``name`` that took ``duration`` s."""
+        if name not in self._set_names or not (duration > 0.0 and math.isfinite(duration)):
+            return
+        q = self._set_trials.get(name)
+        if q is None:
+            q = self._set_trials[name] = deque(maxlen=self._settings.trials)
+        q.append(duration)
+
+    def own_attempt(self, name: str, duration: float, done: bool) -> None:
+        """One of the robot's own activations of set ``name`` ended after ``duration`` s,
+        with the task done or not (failed, given up): a trial of the set."""
+        if done:
+            self.record_set(name, duration)
+        elif self._settings.failure_factor > 0.0:
+            self.record_set(name, duration * self._settings.failure_factor)
+
+    def set_time(self, name: str) -> float | None:
+        q = self._set_trials.get(name)
+        return task_time(q) if q else None
 
     def started(self, robot: str, task: str, at: float) -> None:
         """``robot`` began work on ``task`` (its first claim, or r_i's own activation)."""
@@ -144,10 +190,12 @@ class Learner:
         theta = self._params.theta
         me = self._params.robot
         times = {key: task_time(q) for key, q in self._trials.items() if q}
+        set_times = {name: task_time(q) for name, q in self._set_trials.items() if q}
         s = self._settings
-        if times:
-            high = max(times.values())
-            low = min(times.values())
+        every = [*times.values(), *set_times.values()]
+        if every:
+            high = max(every)
+            low = min(every)
             scale = (s.max_delay - s.min_delay) / (high - low) if high > low else 0.0
         else:
             low = scale = 0.0
@@ -156,15 +204,20 @@ class Learner:
         out: dict[str, LearnedRates] = {}
         for bs in self._params.behavior_sets:
             task = bs.task
-            mine = times.get((me, task))
+            mine = set_times.get(bs.name, times.get((me, task)))
             others = {r: t for (r, tk), t in times.items() if tk == task and r != me}
-            phi = dict(others)
-            slow = {r: theta / t for r, t in others.items()}
+            if s.floor_at_configured:
+                phi = {r: max(t, bs.phi) for r, t in others.items()}
+                slow = {r: min(theta / t, bs.delta_slow) for r, t in others.items()}
+            else:
+                phi = dict(others)
+                slow = {r: theta / t for r, t in others.items()}
             if mine is None:
                 unknown = None
                 out[bs.name] = LearnedRates(delta_fast_cat2=unknown, phi=phi, delta_slow=slow)
                 continue
             best = knows_team and all(mine < t * (1.0 - 1e-9) for t in others.values())
+            psi = max(mine, bs.psi) if s.floor_at_configured else mine
             if s.strict_categories:
                 mid = (s.min_delay + s.max_delay) / 2.0
                 cat2_delay = mid + (mine - low) * scale / 2.0
@@ -176,7 +229,7 @@ class Learner:
                 best=best,
                 delta_fast_cat1=theta / cat1_delay,
                 delta_fast_cat2=theta / cat2_delay,
-                psi=mine,
+                psi=psi,
                 phi=phi,
                 delta_slow=slow,
             )
@@ -189,4 +242,7 @@ class Learner:
         for (robot, task), q in sorted(self._trials.items()):
             if q:
                 trials.setdefault(robot, {})[task] = list(q)
-        return Knowledge(schema=KNOWLEDGE_SCHEMA, robot=self._params.robot, trials=trials)
+        sets = {name: list(q) for name, q in sorted(self._set_trials.items()) if q}
+        return Knowledge(
+            schema=KNOWLEDGE_SCHEMA, robot=self._params.robot, trials=trials, sets=sets
+        )

@@ -1,0 +1,625 @@
+"""Behavior sets of the hazardous waste cleanup mission (seed 000, section IV).
+
+Every robot starts at the room's entrance knowing only, qualitatively, where things are:
+the spills lie in the left and right halves of the front third of the room, the goal site
+at the back centre. ``find-locations`` measures the room (by following its walls with the
+side IRs, ``methodical``, or by wandering west, north, east and south for a fixed time,
+``wander``), computes the three places from the extremes of the robot's positions, and
+broadcasts them in a ``locations`` event. ``move-spill(left)`` and ``move-spill(right)``
+carry one spill object per activation from its site to the goal: go to the site, sweep it
+with the front IRs, home on an object, grasp it (obstacle avoidance off), carry it, set it
+down and back away; ``delivered`` tells the team. A sweep that finds nothing says
+``site-empty``. ``report-progress`` goes to the entrance and sends a ``report`` event; the
+team as a whole owes one every ``report_interval`` sim seconds.
+
+The sensory feedback of each set, and the reading this mission takes of it:
+
+- find-locations: the locations are not known yet.
+- move-spill(site): the locations are known, the site is not believed empty (a sweep
+  that found nothing, the robot's own or a teammate's, is believed for ``recheck`` s), and
+  the robot does not hold an object of the other site. A teammate's ``delivered`` for the
+  site is one instance of the task done: the feedback drops for that tick, so that a new
+  need cycle starts (ALLIANCE.md R1: a mover's claim is aged per object, not per spill),
+  and the learner sees the teammate's trial end.
+- report-progress: no report, the robot's own or a teammate's, for ``report_lead`` s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from robot_agent.behavior import (
+    BehaviorSet,
+    Blackboard,
+    Command,
+    Competence,
+    Context,
+    Step,
+    behavior,
+    competence,
+)
+
+SITES = ("left", "right")
+CLEARANCE = 0.3
+"""How far the robot's centre stays from a wall it follows or reaches (m): added to the
+extremes of its positions to estimate the room."""
+GRIP_REACH = 0.235
+"""From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _pose(ctx: Context) -> tuple[float, float, float] | None:
+    p = ctx.frame.pose
+    return None if p is None else (p.x, p.y, p.heading)
+
+
+def steer(ctx: Context, target: tuple[float, float], speed: float) -> Command:
+    """Turn toward ``target`` and drive to it (turning in place when far off course)."""
+    pose = _pose(ctx)
+    if pose is None:
+        return Command.stop()
+    x, y, h = pose
+    err = _wrap(math.atan2(target[1] - y, target[0] - x) - h)
+    if abs(err) > 0.6:
+        return ctx.drive(0.0, math.copysign(1.2, err))
+    return ctx.drive(speed, max(-1.5, min(1.5, 2.5 * err)))
+
+
+class Navigator:
+    """Go to a point round what stands in the way: with something close ahead, veer away
+    from it for a while (``detour`` s) before heading for the point again, so that steering
+    and obstacle avoidance do not undo each other in front of an obstacle."""
+
+    def __init__(self, detour: float = 2.0) -> None:
+        self.detour = detour
+        self.until = -math.inf
+        self.turn = 0.0
+
+    def go(self, ctx: Context, target: tuple[float, float], speed: float) -> Command:
+        pose = _pose(ctx)
+        if pose is None:
+            return Command.stop()
+        if ctx.now < self.until:
+            return ctx.drive(0.6 * speed, self.turn)
+        left, right = ctx.ahead("left"), ctx.ahead("right")
+        near = min(left, right)
+        if near < 0.3 and math.dist(pose[:2], target) > near + 0.15:
+            self.turn = -1.0 if left < right else 1.0
+            self.until = ctx.now + self.detour
+            return ctx.drive(0.0, self.turn)
+        return steer(ctx, target, speed)
+
+
+def turn_to(ctx: Context, heading: float) -> tuple[Command, bool]:
+    """Turn in place to a heading; (command, whether it is there)."""
+    pose = _pose(ctx)
+    if pose is None:
+        return Command.stop(), False
+    err = _wrap(heading - pose[2])
+    if abs(err) < 0.08:
+        return Command.stop(), True
+    return ctx.drive(0.0, max(-1.2, min(1.2, 3.0 * err))), False
+
+
+class Bounds:
+    """The extremes of a robot's positions while it measures the room."""
+
+    def __init__(self) -> None:
+        self.lo = [math.inf, math.inf]
+        self.hi = [-math.inf, -math.inf]
+
+    def see(self, x: float, y: float) -> None:
+        self.lo = [min(self.lo[0], x), min(self.lo[1], y)]
+        self.hi = [max(self.hi[0], x), max(self.hi[1], y)]
+
+    def locations(self) -> dict[str, float]:
+        """The spill sites and the goal, from the room the extremes imply (the room's
+        sides parallel to the axes, the entrance in its front wall, y at its least), as
+        a ``locations`` event carries them."""
+        x0, y0 = self.lo[0] - CLEARANCE, self.lo[1] - CLEARANCE
+        x1, y1 = self.hi[0] + CLEARANCE, self.hi[1] + CLEARANCE
+        w, h = x1 - x0, y1 - y0
+        return {
+            "left_x": x0 + 0.25 * w,
+            "left_y": y0 + 0.25 * h,
+            "right_x": x0 + 0.75 * w,
+            "right_y": y0 + 0.25 * h,
+            "goal_x": x0 + 0.5 * w,
+            "goal_y": y1 - 0.19 * h,
+            "room_x0": x0,
+            "room_y0": y0,
+            "room_x1": x1,
+            "room_y1": y1,
+        }
+
+
+class Site(Blackboard):
+    """What a robot believes about the spills, the goal and the team's progress."""
+
+    def __init__(self) -> None:
+        self.home: tuple[float, float] = (0.0, 0.0)
+        """Where the robot started: the entrance, from which progress is reported."""
+        self.places: dict[str, tuple[float, float]] = {}
+        """left, right, goal: once found (own work or a teammate's ``locations``)."""
+        self.room: tuple[float, float, float, float] | None = None
+        self.found_by = ""
+        self.empty_at: dict[str, float] = {}
+        """When a sweep of each site last found nothing."""
+        self.delivered: dict[str, int] = {s: 0 for s in SITES}
+        self.delivery_tick: dict[str, int] = {}
+        """The tick at which a teammate's delivery from a site was heard."""
+        self.last_report = 0.0
+        self.reports = 0
+        self.recheck = 150.0
+
+    def start(self, ctx: Context) -> None:
+        pose = _pose(ctx)
+        if pose is not None:
+            self.home = (pose[0], pose[1])
+        self.last_report = ctx.now
+        self.recheck = float(ctx.args.get("recheck", 150.0))
+
+    def known(self) -> bool:
+        return "goal" in self.places
+
+    def learn_places(self, data: dict[str, Any], by: str) -> None:
+        """Believe the first well-formed ``locations`` report (own or a teammate's)."""
+        if self.known():
+            return
+        try:
+            places = {k: (float(data[k + "_x"]), float(data[k + "_y"])) for k in (*SITES, "goal")}
+            room = tuple(float(data["room_" + k]) for k in ("x0", "y0", "x1", "y1"))
+        except (KeyError, TypeError, ValueError):
+            return  # a malformed report of places: not believed
+        self.places = places
+        self.room = (room[0], room[1], room[2], room[3])
+        self.found_by = by
+
+    def empty(self, site: str, now: float) -> bool:
+        at = self.empty_at.get(site)
+        return at is not None and now - at < self.recheck
+
+    def update(self, ctx: Context) -> None:
+        for t, robot, kind, data in ctx.events:
+            site = str(data.get("site", ""))
+            if kind == "locations":
+                self.learn_places(data, robot)
+            elif kind == "delivered" and site in SITES:
+                self.delivered[site] += 1
+                self.delivery_tick[site] = ctx.tick
+                self.empty_at.pop(site, None)
+            elif kind == "site-empty" and site in SITES:
+                self.empty_at[site] = max(self.empty_at.get(site, -math.inf), t)
+            elif kind == "report":
+                self.last_report = max(self.last_report, t)
+
+    def total_delivered(self) -> int:
+        return sum(self.delivered.values())
+
+    def report_of_places(self) -> dict[str, float]:
+        if not self.known() or self.room is None:
+            return {}
+        out = {f"{k}_{a}": v for k, p in self.places.items() for a, v in zip("xy", p, strict=True)}
+        out.update(zip(("room_x0", "room_y0", "room_x1", "room_y1"), self.room, strict=True))
+        return out
+
+    def remember(self) -> dict[str, Any] | None:
+        return {
+            "places": self.report_of_places(),
+            "found_by": self.found_by,
+            "empty_at": dict(self.empty_at),
+            "delivered": dict(self.delivered),
+            "last_report": self.last_report,
+            "home": list(self.home),
+        }
+
+    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+        places = memory.get("places")
+        if isinstance(places, dict):
+            self.learn_places(places, str(memory.get("found_by", "")))
+        for k, v in (memory.get("empty_at") or {}).items():
+            if k in SITES:
+                self.empty_at[k] = float(v)
+        for k, v in (memory.get("delivered") or {}).items():
+            if k in SITES:
+                self.delivered[k] = max(self.delivered[k], int(v))
+        self.last_report = max(self.last_report, float(memory.get("last_report", 0.0)))
+        home = memory.get("home")
+        if isinstance(home, list) and len(home) == 2:
+            self.home = (float(home[0]), float(home[1]))
+
+
+@competence("avoid-obstacles-ahead")
+class AvoidObstaclesAhead(Competence):
+    """Turn away from anything close ahead, and back off when bumped in front, as
+    avoid-obstacles does, with two differences for robots that turn in place often and
+    work close to each other: it acts only on a command that drives forward (never on a
+    turn in place, which it would undo with its own turn), and once it turns one way it
+    keeps turning that way for ``hold`` s (a robot facing a teammate or a pile, near on
+    both sides, would otherwise turn left and right on alternate ticks and stay where it
+    is)."""
+
+    def __init__(self, args: dict[str, Any]) -> None:
+        super().__init__(args)
+        self.near = float(args.get("near", 0.15))
+        self.hold = float(args.get("hold", 1.0))
+        self.until = -math.inf
+        self.way = 1.0
+
+    def adjust(self, ctx: Context, command: Command) -> Command:
+        if command.left + command.right <= 0.02:
+            return command
+        if any(ctx.frame.bump[:1]):
+            return Command(-0.05, -0.1, command.gripper)
+        left, right = ctx.ahead("left"), ctx.ahead("right")
+        if ctx.now < self.until:
+            return Command(-0.1 * self.way, 0.1 * self.way, command.gripper)
+        if min(left, right) < self.near:
+            self.way = -1.0 if left < right else 1.0  # away from the nearer side
+            self.until = ctx.now + self.hold
+            return Command(-0.1 * self.way, 0.1 * self.way, command.gripper)
+        return command
+
+
+# -- find-locations ------------------------------------------------------------------------
+
+
+class FindLocations(BehaviorSet):
+    blackboard = Site
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.speed = float(args.get("speed", 0.2))
+        self.max_time = float(args.get("max_time", 240.0))
+        self.bounds = Bounds()
+        self.began = 0.0
+
+    def applicable(self, ctx: Context) -> bool:
+        board: Site = ctx.board
+        return not board.known()
+
+    def activate(self, ctx: Context) -> None:
+        self.bounds = Bounds()
+        self.began = ctx.now
+
+    def _finish(self, ctx: Context) -> Step:
+        board: Site = ctx.board
+        places = self.bounds.locations()
+        board.learn_places(places, ctx.robot)
+        ctx.emit("locations", {**places, "by": self.name})
+        return Step.done()
+
+    def _timed_out(self, ctx: Context) -> bool:
+        return ctx.now - self.began > self.max_time
+
+
+@behavior("find-locations-methodical")
+class FindLocationsMethodical(FindLocations):
+    """Drive to the front wall (behind the robot as it enters), then follow the walls with
+    the wall on the left (side IRs) all round the room, back to where the wall was found,
+    tracking the extremes of its positions."""
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.gap = float(args.get("gap", 0.15))
+        self.phase = "to-wall"
+        self.found: tuple[float, float] | None = None
+        self.travelled = 0.0
+        self.turned = 0.0
+        """The heading change since the wall was found (rad; a loop round the room with
+        the wall on the left is a full turn clockwise, -2π)."""
+        self.last: tuple[float, float, float] | None = None
+
+    def activate(self, ctx: Context) -> None:
+        super().activate(ctx)
+        self.phase = "to-wall"
+        self.found = None
+        self.travelled = 0.0
+        self.turned = 0.0
+        self.last = None
+
+    def step(self, ctx: Context) -> Step:
+        if self._timed_out(ctx):
+            return Step.failed()
+        pose = _pose(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        x, y, h = pose
+        ahead = min(ctx.ahead("left"), ctx.ahead("right"))
+        if self.phase == "to-wall":
+            cmd, there = turn_to(ctx, -math.pi / 2)
+            if not there and self.last is None:
+                return Step.running(cmd)
+            self.last = (x, y, h)
+            if ahead < 0.3 or any(ctx.frame.bump):
+                self.phase = "follow"
+                self.found = (x, y)
+                return Step.running(Command.stop())
+            return Step.running(ctx.drive(self.speed, _wrap(-math.pi / 2 - h)))
+        self.bounds.see(x, y)
+        if self.last is not None:
+            self.travelled += math.dist(self.last[:2], (x, y))
+            self.turned += _wrap(h - self.last[2])
+        self.last = (x, y, h)
+        if (
+            self.found is not None
+            and self.turned < -1.75 * math.pi
+            and math.dist(self.found, (x, y)) < 0.4
+        ):
+            return self._finish(ctx)
+        if ahead < 0.3:
+            return Step.running(ctx.drive(0.0, -1.0))  # a corner: turn right, away from it
+        front = ctx.ir.get("side:left:front", math.inf)
+        rear = ctx.ir.get("side:left:rear", math.inf)
+        if math.isinf(front) and math.isinf(rear):
+            return Step.running(ctx.drive(0.12, 0.9))  # lost the wall: arc toward it
+        side = min(front, rear)
+        skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
+        omega = 3.0 * (side - self.gap) + 4.0 * skew
+        return Step.running(ctx.drive(self.speed, max(-1.2, min(1.2, omega))))
+
+
+@behavior("find-locations-wander")
+class FindLocationsWander(FindLocations):
+    """Wander west, north, east and south, ``leg`` sim seconds each (obstacle avoidance
+    on), tracking the extremes; needs no side IRs, and is less reliable."""
+
+    HEADINGS = (math.pi, math.pi / 2, 0.0, -math.pi / 2)
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.leg = float(args.get("leg", 25.0))
+        self.index = 0
+        self.leg_began: float | None = None
+
+    def activate(self, ctx: Context) -> None:
+        super().activate(ctx)
+        self.index = 0
+        self.leg_began = None
+
+    def step(self, ctx: Context) -> Step:
+        if self._timed_out(ctx):
+            return Step.failed()
+        pose = _pose(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        self.bounds.see(pose[0], pose[1])
+        heading = self.HEADINGS[self.index]
+        if self.leg_began is None:
+            cmd, there = turn_to(ctx, heading)
+            if not there:
+                return Step.running(cmd)
+            self.leg_began = ctx.now
+        if ctx.now - self.leg_began >= self.leg:
+            self.index += 1
+            self.leg_began = None
+            if self.index == len(self.HEADINGS):
+                return self._finish(ctx)
+            return Step.running(Command.stop())
+        if min(ctx.ahead("left"), ctx.ahead("right")) < 0.25:
+            return Step.running(Command.stop())  # at a wall: wait out the leg
+        err = _wrap(heading - pose[2])
+        return Step.running(ctx.drive(self.speed, max(-1.0, min(1.0, 2.0 * err))))
+
+
+# -- move-spill ------------------------------------------------------------------------------
+
+
+@behavior("move-spill")
+class MoveSpill(BehaviorSet):
+    """Carry one object of the spill at ``site`` (left/right) to the goal."""
+
+    blackboard = Site
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.site = str(args.get("site", "left"))
+        if self.site not in SITES:
+            raise ValueError(f"move-spill: site must be one of {SITES}, not {self.site!r}")
+        self.speed = float(args.get("speed", 0.2))
+        self.half = (float(args.get("site_width", 1.0)) / 2, float(args.get("site_depth", 0.7)) / 2)
+        self.phase = "go"
+        self.lanes: list[tuple[float, float]] = []
+        self.target: tuple[float, float] | None = None
+        self.rejected: list[tuple[float, float]] = []
+        self.since = 0.0
+        self.nav = Navigator()
+        self.carrying = False
+        """This set's robot holds an object of this site."""
+
+    def applicable(self, ctx: Context) -> bool:
+        board: Site = ctx.board
+        if ctx.frame.beam and ctx.frame.gripper == "closed":
+            # holding an object: this set's (being grasped or carried) or the other site's
+            return self.carrying or self.phase == "grasp"
+        self.carrying = False
+        if not board.known() or board.empty(self.site, ctx.now):
+            return False
+        return board.delivery_tick.get(self.site) != ctx.tick
+
+    def _enter(self, ctx: Context, phase: str) -> None:
+        self.phase = phase
+        self.since = ctx.now
+        self.suppresses = ("avoid-obstacles-ahead",) if phase in ("approach", "grasp") else ()
+
+    def activate(self, ctx: Context) -> None:
+        board: Site = ctx.board
+        cx, cy = board.places[self.site]
+        hx, hy = self.half
+        rows = (cy - hy * 0.6, cy, cy + hy * 0.6)
+        self.lanes = []
+        for i, ry in enumerate(rows):
+            xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
+            self.lanes += [(xs[0], ry), (xs[1], ry)]
+        self.rejected = []
+        self.target = None
+        self._enter(ctx, "carry" if self.carrying else "go")
+
+    def deactivate(self, ctx: Context, reason: str) -> None:
+        self.suppresses = ()
+        self.phase = "go"
+
+    def _plausible(self, ctx: Context, p: tuple[float, float]) -> bool:
+        """A spill object, not a wall, a crate far off or one already given up on."""
+        board: Site = ctx.board
+        cx, cy = board.places[self.site]
+        if abs(p[0] - cx) > self.half[0] + 0.2 or abs(p[1] - cy) > self.half[1] + 0.2:
+            return False
+        if board.room is not None:
+            x0, y0, x1, y1 = board.room
+            if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.2:
+                return False
+        return all(math.dist(p, r) > 0.15 for r in self.rejected)
+
+    def _spot(self, ctx: Context) -> tuple[float, float] | None:
+        """The nearest plausible object a front or finger IR sees."""
+        pose = _pose(ctx)
+        if pose is None:
+            return None
+        x, y, h = pose
+        best: tuple[float, tuple[float, float]] | None = None
+        for ray in ctx.body.sensors.ir:
+            if abs(ray.angle) > 30.0:
+                continue
+            d = ctx.ir.get(ray.name, math.inf)
+            if not d < 0.45:
+                continue
+            ox = x + ray.offset[0] * math.cos(h) - ray.offset[1] * math.sin(h)
+            oy = y + ray.offset[0] * math.sin(h) + ray.offset[1] * math.cos(h)
+            a = h + math.radians(ray.angle)
+            p = (ox + (d + 0.05) * math.cos(a), oy + (d + 0.05) * math.sin(a))
+            if self._plausible(ctx, p) and (best is None or d < best[0]):
+                best = (d, p)
+        return None if best is None else best[1]
+
+    def step(self, ctx: Context) -> Step:
+        board: Site = ctx.board
+        pose = _pose(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        x, y, h = pose
+        holding = ctx.frame.beam and ctx.frame.gripper == "closed"
+        if self.phase == "go":
+            cx, cy = board.places[self.site]
+            if math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
+                self._enter(ctx, "sweep")
+            else:
+                return Step.running(self.nav.go(ctx, (cx, cy), self.speed))
+        if self.phase == "sweep":
+            spot = self._spot(ctx)
+            if spot is not None:
+                self.target = spot
+                self._enter(ctx, "approach")
+            else:
+                while self.lanes and math.dist((x, y), self.lanes[0]) < 0.15:
+                    self.lanes.pop(0)
+                if not self.lanes:
+                    board.empty_at[self.site] = ctx.now
+                    ctx.emit("site-empty", {"site": self.site})
+                    return Step.done()
+                return Step.running(steer(ctx, self.lanes[0], 0.12))
+        if self.phase == "approach":
+            if ctx.frame.beam:
+                self._enter(ctx, "grasp")
+                return Step.running(Command(gripper="close"))
+            spot = self._spot(ctx)
+            if spot is not None and self.target is not None and math.dist(spot, self.target) < 0.3:
+                self.target = spot
+            if self.target is None or ctx.now - self.since > 15.0:
+                if self.target is not None:
+                    self.rejected.append(self.target)
+                self._enter(ctx, "sweep")
+                return Step.running(ctx.drive(-0.1, 0.0))
+            return Step.running(steer(ctx, self.target, 0.06))
+        if self.phase == "grasp":
+            if holding:
+                self.carrying = True
+                self._enter(ctx, "carry")
+            elif ctx.now - self.since > 1.0:
+                self._enter(ctx, "sweep")
+                return Step.running(Command(gripper="open"))
+            else:
+                return Step.running(Command(gripper="close"))
+        if self.phase == "carry":
+            if not holding:
+                self.carrying = False
+                self._enter(ctx, "go")  # dropped on the way
+                return Step.running(Command(gripper="open"))
+            gx, gy = board.places["goal"]
+            n = board.total_delivered()
+            drop = (gx + ((n % 5) - 2) * 0.25, gy)
+            grip = (x + GRIP_REACH * math.cos(h), y + GRIP_REACH * math.sin(h))
+            if math.dist(grip, drop) < 0.15:
+                self._enter(ctx, "release")
+                return Step.running(Command(gripper="open"))
+            aim = (drop[0] - 0.2 * math.cos(h), drop[1] - 0.2 * math.sin(h))
+            return Step.running(self.nav.go(ctx, aim, self.speed))
+        if self.phase == "release":
+            if ctx.frame.gripper == "closed":
+                return Step.running(Command(gripper="open"))
+            self.carrying = False
+            self._enter(ctx, "back")
+        if self.phase == "back":
+            if ctx.now - self.since < 2.0:
+                return Step.running(ctx.drive(-0.12, 0.0))
+            board.delivered[self.site] += 1
+            ctx.emit("delivered", {"site": self.site, "count": board.delivered[self.site]})
+            return Step.done()
+        return Step.running(Command.stop())
+
+
+# -- report-progress -------------------------------------------------------------------------
+
+
+@behavior("report-progress")
+class ReportProgress(BehaviorSet):
+    """Go to the entrance and report what the team has done."""
+
+    blackboard = Site
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.lead = float(args.get("report_lead", 60.0))
+        self.report_time = float(args.get("report_time", 4.0))
+        self.speed = float(args.get("speed", 0.2))
+        self.arrived: float | None = None
+        self.nav = Navigator()
+
+    def applicable(self, ctx: Context) -> bool:
+        board: Site = ctx.board
+        return ctx.now - board.last_report >= self.lead
+
+    def activate(self, ctx: Context) -> None:
+        self.arrived = None
+
+    def step(self, ctx: Context) -> Step:
+        board: Site = ctx.board
+        pose = _pose(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        if self.arrived is None:
+            if math.dist((pose[0], pose[1]), board.home) < 0.25:
+                self.arrived = ctx.now
+            else:
+                return Step.running(self.nav.go(ctx, board.home, self.speed))
+        if ctx.now - self.arrived < self.report_time:
+            return Step.running(Command.stop())
+        board.last_report = ctx.now
+        board.reports += 1
+        ctx.emit(
+            "report",
+            {
+                "delivered": board.total_delivered(),
+                "left": board.delivered["left"],
+                "right": board.delivered["right"],
+                "locations_known": board.known(),
+                "found_by": board.found_by,
+                "empty": ",".join(s for s in SITES if board.empty(s, ctx.now)),
+            },
+        )
+        return Step.done()
+
