@@ -68,7 +68,8 @@ class LearningParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Extension: give category-1 tasks the delays [min_delay, mid] (longest first) and
     category-2 tasks [mid, max_delay] (shortest first), mid halfway, so that a robot
     takes every task it is best at before any other, as the selection algorithm of
-    section 5 says; tasks of unknown own time get max_delay. Off: the paper's formulas,
+    section 5 says; tasks of unknown own time keep their configured rate. Off: the
+    paper's formulas,
     in which both categories share [min_delay, max_delay]."""
 
 
@@ -216,7 +217,14 @@ class Learner:
                 unknown = None
                 out[bs.name] = LearnedRates(delta_fast_cat2=unknown, phi=phi, delta_slow=slow)
                 continue
-            best = knows_team and all(mine < t * (1.0 - 1e-9) for t in others.values())
+            # better than every teammate seen at the task, and at least one was seen: with
+            # none seen, nothing says the robot is better (a robot whose own attempts all
+            # failed would otherwise be "best", and its longest task first)
+            best = (
+                knows_team
+                and bool(others)
+                and all(mine < t * (1.0 - 1e-9) for t in others.values())
+            )
             psi = max(mine, bs.psi) if s.floor_at_configured else mine
             if s.strict_categories:
                 mid = (s.min_delay + s.max_delay) / 2.0

@@ -46,6 +46,10 @@ CLEARANCE = 0.3
 extremes of its positions to estimate the room."""
 GRIP_REACH = 0.235
 """From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+DROP_BOX = (0.55, 0.45)
+"""An object is set down once it is within these distances (x, y) of the goal's centre
+as the robot computed it: the middle of the goal site, where objects set down earlier do
+not stand in the way of the next."""
 
 
 def _wrap(a: float) -> float:
@@ -74,8 +78,10 @@ class Navigator:
     from it for a while (``detour`` s) before heading for the point again, so that steering
     and obstacle avoidance do not undo each other in front of an obstacle."""
 
-    def __init__(self, detour: float = 2.0) -> None:
+    def __init__(self, detour: float = 2.0, close: float = 0.0) -> None:
         self.detour = detour
+        self.close = close
+        """Within this distance of the point, no detours (what is near is the point's)."""
         self.until = -math.inf
         self.turn = 0.0
 
@@ -87,7 +93,7 @@ class Navigator:
             return ctx.drive(0.6 * speed, self.turn)
         left, right = ctx.ahead("left"), ctx.ahead("right")
         near = min(left, right)
-        if near < 0.3 and math.dist(pose[:2], target) > near + 0.15:
+        if near < 0.3 and math.dist(pose[:2], target) > max(near + 0.15, self.close):
             self.turn = -1.0 if left < right else 1.0
             self.until = ctx.now + self.detour
             return ctx.drive(0.0, self.turn)
@@ -427,7 +433,7 @@ class MoveSpill(BehaviorSet):
         self.target: tuple[float, float] | None = None
         self.rejected: list[tuple[float, float]] = []
         self.since = 0.0
-        self.nav = Navigator()
+        self.nav = Navigator(close=0.8)
         self.carrying = False
         """This set's robot holds an object of this site."""
 
@@ -505,12 +511,16 @@ class MoveSpill(BehaviorSet):
         holding = ctx.frame.beam and ctx.frame.gripper == "closed"
         if self.phase == "go":
             cx, cy = board.places[self.site]
-            if math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
+            spot = self._spot(ctx)
+            if spot is not None:
+                self.target = spot
+                self._enter(ctx, "approach")
+            elif math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
                 self._enter(ctx, "sweep")
             else:
                 return Step.running(self.nav.go(ctx, (cx, cy), self.speed))
         if self.phase == "sweep":
-            spot = self._spot(ctx)
+            spot = self._spot(ctx)  # (go found none)
             if spot is not None:
                 self.target = spot
                 self._enter(ctx, "approach")
@@ -550,14 +560,14 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "go")  # dropped on the way
                 return Step.running(Command(gripper="open"))
             gx, gy = board.places["goal"]
-            n = board.total_delivered()
-            drop = (gx + ((n % 5) - 2) * 0.25, gy)
             grip = (x + GRIP_REACH * math.cos(h), y + GRIP_REACH * math.sin(h))
-            if math.dist(grip, drop) < 0.15:
-                self._enter(ctx, "release")
+            if abs(grip[0] - gx) < DROP_BOX[0] and abs(grip[1] - gy) < DROP_BOX[1]:
+                self._enter(ctx, "release")  # anywhere in the middle of the goal site
                 return Step.running(Command(gripper="open"))
-            aim = (drop[0] - 0.2 * math.cos(h), drop[1] - 0.2 * math.sin(h))
-            return Step.running(self.nav.go(ctx, aim, self.speed))
+            # aim at a spot of its own along the goal's width, so that objects set down
+            # earlier do not stand in front of the next
+            lane = ((board.total_delivered() % 5) - 2) * 0.2
+            return Step.running(self.nav.go(ctx, (gx + lane, gy - GRIP_REACH), self.speed))
         if self.phase == "release":
             if ctx.frame.gripper == "closed":
                 return Step.running(Command(gripper="open"))
