@@ -126,6 +126,9 @@ def agent(
         60.0,
         help="stop when the world has been off the bus this many wall seconds (0: never)",
     ),
+    formulas: str = typer.Option(
+        "mission", help="L-ALLIANCE's δ_fast formulas: mission (as its file says), paper, strict"
+    ),
 ) -> None:
     """Run one robot's agent process."""
     import logging
@@ -136,9 +139,9 @@ def agent(
 
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s agent {robot} %(message)s")
     try:
-        m = load_mission(mission)
+        m = load_mission(mission).with_formulas(formulas)
         m.robot_params(robot)
-    except ConfigError as exc:
+    except (ConfigError, ValueError) as exc:
         _fail(exc)
     config = _bus_config(listen, connect, lease_ms)
     bus = _open_bus(fleet, "agent", robot, config)
@@ -202,7 +205,7 @@ def up(
     from alliance_app import runs
     from alliance_app.up import FleetRun, Plan, parse_at, up_scenario
     from alliance_net.errors import ConfigError
-    from alliance_net.missions import default_package
+    from alliance_net.missions import default_package, package_of
     from chaos.scenario import check_against
     from robot_agent.mission import load_mission
 
@@ -210,8 +213,10 @@ def up(
         if mission is None:
             mission = default_package().name
         m = load_mission(mission)
+        pkg = package_of(m.name)
         plan = Plan(
             mission=mission,
+            seed_knowledge=pkg.knowledge_path() if pkg is not None else None,
             fleet=fleet,
             time_scale=time_scale,
             seed=seed,
@@ -231,6 +236,56 @@ def up(
     done = "complete" if verdict.completed else "not complete"
     typer.echo(f"mission {m.name}: {done}")
     raise typer.Exit(0 if verdict.completed else 1)
+
+
+@app.command()
+def trials(
+    mission: str = typer.Argument(..., help="an installed mission's name, or a mission file"),
+    trials: int = typer.Option(8, "--trials", min=1, max=100, help="how many trials in a row"),
+    scenario: str | None = typer.Option(
+        None, help="run this scenario (its faults in every trial) instead of the plain mission"
+    ),
+    out: Path | None = typer.Option(
+        None, help="directory of the trials (default: runs/trials-<mission>)"
+    ),
+    seed: int | None = typer.Option(None, help="the one seed of every trial"),
+    formulas: str = typer.Option(
+        "mission", help="L-ALLIANCE's δ_fast formulas: mission (as its file says), paper, strict"
+    ),
+    degrade: str | None = typer.Option(
+        None, help="ROBOT:SENSOR@K: that sensor dead from trial K on (green:ir:side@3)"
+    ),
+    from_shipped: bool = typer.Option(
+        False, help="start from the knowledge the mission ships (default: from none)"
+    ),
+) -> None:
+    """Run trials of a mission in a row, the robots' learned knowledge carried from one to
+    the next, and show what the team learned.
+
+    Each trial runs in lockstep from the same world. Prints a table per trial, draws
+    learning.png and trials.html, and ends with the line
+    ``trial completion: first <s> s, last <s> s, optimal <s> s``. Exit status 0 when the
+    last trial completed."""
+    from alliance_app import trials as trials_mod
+    from alliance_net.errors import ConfigError
+
+    try:
+        d = trials_mod.Degrade.parse(degrade) if degrade else None
+        directory = out or Path("runs") / f"trials-{Path(mission).stem}"
+        result = trials_mod.run(
+            mission,
+            trials,
+            directory,
+            typer.echo,
+            scenario=scenario,
+            seed=seed,
+            formulas=formulas,
+            degrade=d,
+            from_shipped=from_shipped,
+        )
+    except (ConfigError, ValueError, RuntimeError) as exc:
+        _fail(exc)
+    raise typer.Exit(0 if result.trials and result.trials[-1].completed else 1)
 
 
 @app.command()

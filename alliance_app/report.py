@@ -15,6 +15,7 @@ from __future__ import annotations
 import html
 import json
 from collections import defaultdict
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,7 @@ def draw(directory: str | Path) -> Path:
     d = Path(directory)
     rec = Record(d)
     faults = faults_of(d)
+    label = _labels(d)
     traces: dict[str, list[MotivationTrace]] = defaultdict(list)
     truths: list[WorldTruth] = []
     stats: dict[tuple[str, str], BusStats] = {}  # each member's last counters
@@ -82,7 +84,7 @@ def draw(directory: str | Path) -> Path:
             spans = _active_spans(traces[robot])
             for i, (name, task) in enumerate(sets):
                 ax.broken_barh(spans.get(name, []), (i - 0.35, 0.7), color=colour[task])
-            ax.set_yticks(range(len(sets)), [name for name, _ in sets], fontsize=8)
+            ax.set_yticks(range(len(sets)), [label(name) for name, _ in sets], fontsize=8)
             ax.set_ylim(-0.6, len(sets) - 0.4)
             ax.set_ylabel(robot, rotation=0, ha="right", va="center")
             _mark_faults(ax, faults)
@@ -107,7 +109,7 @@ def draw(directory: str | Path) -> Path:
         spans = _active_spans(ms)
         for i, name in enumerate(names):
             ys = [min(top, next(s.motivation for s in m.trace.sets if s.name == name)) for m in ms]
-            ax.plot(times, ys, label=name, color=f"C{i}", linewidth=1)
+            ax.plot(times, ys, label=label(name), color=f"C{i}", linewidth=1)
             for start, length in spans.get(name, []):
                 ax.axvspan(start, start + length, color=f"C{i}", alpha=0.12, linewidth=0)
             resets = [
@@ -182,6 +184,23 @@ def draw(directory: str | Path) -> Path:
     page = d / "report.html"
     page.write_text(_html(d, figures, faults, stats, foreign_control(rec)))
     return page
+
+
+def _labels(d: Path) -> Callable[[str], str]:
+    """The names the figures give behavior sets: the mission package's ``labels`` (the
+    paper's abbreviations), else the sets' own names."""
+    from alliance_net.missions import package_of
+
+    meta = d / "fleet.json"
+    labels: Mapping[str, str] = {}
+    try:
+        data = json.loads(meta.read_text()) if meta.exists() else {}
+        pkg = package_of(str(data.get("mission", "")))
+        if pkg is not None:
+            labels = pkg.labels
+    except (OSError, ValueError):
+        pass
+    return lambda name: labels.get(name, name)
 
 
 def _active_spans(ms: list[MotivationTrace]) -> dict[str, list[tuple[float, float]]]:

@@ -12,6 +12,7 @@ from alliance_app.report_text import summarize
 from alliance_app.up import Plan
 from alliance_app.view import Live, ViewServer
 from alliance_net.mission import Mission
+from alliance_net.missions import package_of
 from chaos.controller import Controller, Verdict, format_verdict
 from chaos.fleet import Fleet
 from chaos.scenario import Scenario
@@ -81,13 +82,16 @@ def plan_for(
     restart_recorder: bool = False,
 ) -> Plan:
     """The fleet a scenario runs on when the command line starts it."""
+    pkg = package_of(scenario.mission)
+    shipped = pkg.knowledge_path() if pkg is not None and scenario.knowledge == "shipped" else None
     return Plan(
         mission=scenario.mission,
         time_scale=scenario.time_scale,
         seed=scenario.seed,
         duration=scenario.duration,
         out=out,
-        knowledge=out / "knowledge" if out is not None else Path("knowledge"),
+        knowledge=None,  # in the run directory: every run starts from the same knowledge
+        seed_knowledge=shipped,
         peer_barrier=peer_barrier,
         restart_recorder=restart_recorder,
     )

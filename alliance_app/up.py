@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 import sys
 import time
@@ -52,7 +53,12 @@ class Plan:
     seed: int | None = None
     duration: float | None = None
     out: Path | None = None
-    knowledge: Path = Path("knowledge")
+    knowledge: Path | None = Path("knowledge")
+    """Where the robots keep their learned knowledge (None: in the run directory, so that
+    every run starts from the same knowledge)."""
+    seed_knowledge: Path | None = None
+    """A folder of knowledge files copied into ``knowledge`` before the fleet starts, for
+    each robot whose file is not there yet (a mission's shipped knowledge)."""
     kill: list[tuple[str, float]] = field(default_factory=list)
     seize: list[tuple[str, float]] = field(default_factory=list)
     """Kill the agent and take its body out of the arena (the paper's "seizing")."""
@@ -60,6 +66,8 @@ class Plan:
     start_timeout: float = 60.0
     restart_recorder: bool = False
     """Start the recorder again when it dies (the record goes on in the same file)."""
+    formulas: str = "mission"
+    """L-ALLIANCE's δ_fast formulas for every agent (see Mission.with_formulas)."""
     peer_barrier: bool = True
     """Lockstep: the world waits for the robots' messages to each other, not only their
     answers (off only to measure what that costs)."""
@@ -93,6 +101,23 @@ def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
     return out
 
 
+def seed_knowledge(plan: Plan, mission: Mission) -> list[str]:
+    """Copy the knowledge files of ``plan.seed_knowledge`` into ``plan.knowledge`` for the
+    mission's robots that have none there yet; returns those robots."""
+    source = plan.seed_knowledge
+    if source is None or plan.knowledge is None or not source.is_dir():
+        return []
+    done = []
+    for robot in mission.robots:
+        name = f"{mission.spec.name}-{robot}.json"
+        src, dst = source / name, plan.knowledge / name
+        if src.is_file() and not dst.exists():
+            plan.knowledge.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            done.append(robot)
+    return done
+
+
 class FleetRun:
     """A running fleet this process started: its processes, its bus, what it has seen.
 
@@ -108,8 +133,12 @@ class FleetRun:
         self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
         self.out = plan.out or Path("runs") / self.name
         self.out.mkdir(parents=True, exist_ok=True)
+        if plan.knowledge is None:
+            plan.knowledge = self.out / "knowledge"
         # the world the run is in, for the viewers and snapshots of its record
         (self.out / WORLD_FILE).write_bytes(msgspec.json.encode(mission.world))
+        self.seeded = seed_knowledge(plan, mission)
+        """The robots whose knowledge came from ``plan.seed_knowledge`` in this run."""
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
         self.endpoint = free_tcp_endpoint()
@@ -142,6 +171,7 @@ class FleetRun:
                 str(plan.knowledge),
                 "--seed",
                 str(self.seed),
+                *(("--formulas", plan.formulas) if plan.formulas != "mission" else ()),
             )
             for r in mission.robots
         }

@@ -202,6 +202,20 @@ class Mission:
     def name(self) -> str:
         return self.spec.name
 
+    def with_formulas(self, formulas: str) -> Mission:
+        """The mission with L-ALLIANCE's δ_fast formulas chosen: ``paper`` (section 5 as
+        written), ``strict`` (the strict-category reading) or ``mission`` (as its file says)."""
+        if formulas == "mission":
+            return self
+        if formulas not in ("paper", "strict"):
+            raise ValueError(f"formulas: expected mission, paper or strict, not {formulas!r}")
+        learning = self.spec.learning
+        params = msgspec.structs.replace(learning.params, strict_categories=formulas == "strict")
+        spec = msgspec.structs.replace(
+            self.spec, learning=msgspec.structs.replace(learning, params=params)
+        )
+        return Mission(spec, self.types, self.sets, self.world, self.source)
+
     @property
     def robots(self) -> list[str]:
         """Every robot of the world, spares included."""

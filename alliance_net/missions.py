@@ -54,6 +54,16 @@ class MissionPackage:
     """The mission ``alliance up`` runs when none is named."""
     default_scenario: str = ""
     """The scenario ``alliance chaos`` runs when none is named (of the default mission)."""
+    knowledge: str = ""
+    """A folder (relative to ``root``) of L-ALLIANCE knowledge the mission ships: what its
+    robots learned in earlier trials, one ``<mission>-<robot>.json`` each. A fleet starts
+    with it unless its knowledge directory already holds that robot's file (or the
+    scenario says ``knowledge = "none"``)."""
+    labels: Mapping[str, str] = field(default_factory=dict)
+    """Behavior set → the label the report's figures give it (a paper's abbreviations)."""
+    trial_duration: float = 900.0
+    """Sim seconds a trial of ``alliance trials`` may last (it ends at the mission's
+    completion)."""
 
     @property
     def mission_path(self) -> Path:
@@ -61,6 +71,9 @@ class MissionPackage:
 
     def world_paths(self) -> dict[str, Path]:
         return {name: self.root / f for name, f in self.worlds.items()}
+
+    def knowledge_path(self) -> Path | None:
+        return self.root / self.knowledge if self.knowledge else None
 
     def scenario_paths(self) -> dict[str, Path]:
         folder = self.root / self.scenarios

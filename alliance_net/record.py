@@ -187,6 +187,26 @@ class Record:
                 out.append((t.now, m.robot, t.activated, t.active_task))
         return out
 
+    def spans(self) -> list[ActiveSpan]:
+        """Every activation of a behavior set, from its start to its end and why it ended
+        (``running``: still active when the record ends), in order of start."""
+        open_: dict[str, tuple[str, str, float]] = {}
+        out: list[ActiveSpan] = []
+        last: dict[str, float] = {}
+        for _e, m in self.messages(MotivationTrace):
+            assert isinstance(m, MotivationTrace)
+            t = m.trace
+            last[m.robot] = t.now
+            if t.deactivated is not None and m.robot in open_:
+                name, task, t0 = open_.pop(m.robot)
+                reason = t.end_reason.value if t.end_reason is not None else "unknown"
+                out.append(ActiveSpan(m.robot, name, task, t0, t.now, reason))
+            if t.activated is not None and t.active_task is not None:
+                open_[m.robot] = (t.activated, t.active_task, t.now)
+        for robot, (name, task, t0) in open_.items():
+            out.append(ActiveSpan(robot, name, task, t0, last.get(robot, t0), "running"))
+        return sorted(out, key=lambda s: (s.start, s.robot))
+
     def membership(self) -> Iterator[tuple[float, str, str, str]]:
         """(time, "join"/"leave", role, id)."""
         for e in self.entries():
@@ -196,6 +216,24 @@ class Record:
                 except ValueError:
                     continue
                 yield e.t, e.kind, role, member
+
+
+@dataclass(frozen=True)
+class ActiveSpan:
+    """One activation of a behavior set by a robot, as its traces in a record show it."""
+
+    robot: str
+    behavior_set: str
+    task: str
+    start: float
+    end: float
+    reason: str
+    """Why it ended: done, failed, feedback, acquiesce_psi, tie_break, ... (running: it was
+    active when the record ends)."""
+
+    @property
+    def length(self) -> float:
+        return self.end - self.start
 
 
 def _fleet_of(directory: Path) -> str:

@@ -266,6 +266,9 @@ class Scenario(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     seed: int | None = None
     time_scale: NonNegative = 0.0
     stop_on_complete: bool = False
+    knowledge: Literal["shipped", "none"] = "shipped"
+    """The L-ALLIANCE knowledge the robots start with: what their mission package ships
+    (its ``knowledge`` folder, when it has one), or none."""
     faults: list[Fault] = msgspec.field(default_factory=list)
     expect: list[Expect] = msgspec.field(default_factory=list)
 

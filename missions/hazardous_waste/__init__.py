@@ -18,10 +18,18 @@ from alliance_net.missions import MissionPackage
 MISSION = MissionPackage(
     name="hazardous_waste",
     root=Path(__file__).parent,
-    description="GREEN, BLUE and GOLD find two spills, carry them to the goal and report (seed 000)",
+    description="GREEN, BLUE and GOLD find two spills, carry them to the goal, report (seed 000)",
     worlds={"hazardous_waste": "world.toml"},
     modules=("missions.hazardous_waste.behaviors",),
     checks="missions.hazardous_waste.checks",
     status_keys=("spill.delivered", "spill.total"),
     default_scenario="waste_nofault",
+    knowledge="knowledge",
+    labels={
+        "find-locations-methodical": "FLM",
+        "find-locations-wander": "FLW",
+        "move-spill-left": "MS(L)",
+        "move-spill-right": "MS(R)",
+        "report-progress": "RP",
+    },
 )

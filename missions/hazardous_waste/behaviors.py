@@ -26,6 +26,7 @@ The sensory feedback of each set, and the reading this mission takes of it:
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -46,6 +47,8 @@ CLEARANCE = 0.3
 extremes of its positions to estimate the room."""
 GRIP_REACH = 0.235
 """From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+LARGE = 0.2
+"""Two IR hits further apart than this (m) are on something larger than a spill object."""
 DROP_BOX = (0.55, 0.45)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
@@ -74,30 +77,61 @@ def steer(ctx: Context, target: tuple[float, float], speed: float) -> Command:
 
 
 class Navigator:
-    """Go to a point round what stands in the way: with something close ahead, veer away
-    from it for a while (``detour`` s) before heading for the point again, so that steering
-    and obstacle avoidance do not undo each other in front of an obstacle."""
+    """Go to a point round what stands in the way.
 
-    def __init__(self, detour: float = 2.0, close: float = 0.0) -> None:
+    With something close ahead it veers away for ``detour`` s before heading for the point
+    again, so that steering and obstacle avoidance do not undo each other; a detour begun
+    soon after the last one veers the same way, so that the robot goes round a cluster
+    (a spill, a pile at the goal) instead of bouncing between its sides. Points to keep
+    clear of (the other spill) are passed on the room's side, by a waypoint ``around`` m
+    beyond them."""
+
+    def __init__(self, detour: float = 2.0, close: float = 0.0, around: float = 0.9) -> None:
         self.detour = detour
         self.close = close
         """Within this distance of the point, no detours (what is near is the point's)."""
+        self.around = around
         self.until = -math.inf
         self.turn = 0.0
 
-    def go(self, ctx: Context, target: tuple[float, float], speed: float) -> Command:
+    def go(
+        self,
+        ctx: Context,
+        target: tuple[float, float],
+        speed: float,
+        keep_clear: tuple[tuple[float, float], ...] = (),
+    ) -> Command:
         pose = _pose(ctx)
         if pose is None:
             return Command.stop()
+        here = (pose[0], pose[1])
+        for c in keep_clear:
+            if _passes_near(here, target, c, 0.7) and math.dist(here, c) > 0.5:
+                via = (c[0], c[1] + self.around)
+                if math.dist(here, via) > 0.3:
+                    target = via
+                break
         if ctx.now < self.until:
             return ctx.drive(0.6 * speed, self.turn)
         left, right = ctx.ahead("left"), ctx.ahead("right")
         near = min(left, right)
-        if near < 0.3 and math.dist(pose[:2], target) > max(near + 0.15, self.close):
-            self.turn = -1.0 if left < right else 1.0
+        if near < 0.3 and math.dist(here, target) > max(near + 0.15, self.close):
+            if ctx.now - self.until > 8.0:
+                self.turn = -1.0 if left < right else 1.0
             self.until = ctx.now + self.detour
             return ctx.drive(0.0, self.turn)
         return steer(ctx, target, speed)
+
+
+def _passes_near(
+    a: tuple[float, float], b: tuple[float, float], c: tuple[float, float], r: float
+) -> bool:
+    """Whether the segment a→b passes within r of c."""
+    ax, ay = a
+    dx, dy = b[0] - ax, b[1] - ay
+    n = dx * dx + dy * dy
+    t = 0.0 if n == 0 else max(0.0, min(1.0, ((c[0] - ax) * dx + (c[1] - ay) * dy) / n))
+    return math.dist((ax + t * dx, ay + t * dy), c) < r
 
 
 def turn_to(ctx: Context, heading: float) -> tuple[Command, bool]:
@@ -161,6 +195,8 @@ class Site(Blackboard):
         self.last_report = 0.0
         self.reports = 0
         self.recheck = 150.0
+        self.relocated = 0
+        """How many times the robot forgot locations found wrong."""
 
     def start(self, ctx: Context) -> None:
         pose = _pose(ctx)
@@ -202,6 +238,23 @@ class Site(Blackboard):
                 self.empty_at[site] = max(self.empty_at.get(site, -math.inf), t)
             elif kind == "report":
                 self.last_report = max(self.last_report, t)
+        self.check_places(ctx.now)
+
+    def check_places(self, now: float) -> None:
+        """Locations under which both spill sites were swept and found empty, with never an
+        object delivered from either, are wrong (a finder that measured the room badly):
+        forget them, so that find-locations is needed again and the next report of
+        locations is believed."""
+        if (
+            self.known()
+            and all(self.empty(site, now) for site in SITES)
+            and self.total_delivered() == 0
+        ):
+            self.places = {}
+            self.room = None
+            self.found_by = ""
+            self.empty_at.clear()
+            self.relocated += 1
 
     def total_delivered(self) -> int:
         return sum(self.delivered.values())
@@ -406,8 +459,10 @@ class FindLocationsWander(FindLocations):
             if self.index == len(self.HEADINGS):
                 return self._finish(ctx)
             return Step.running(Command.stop())
-        if min(ctx.ahead("left"), ctx.ahead("right")) < 0.25:
-            return Step.running(Command.stop())  # at a wall: wait out the leg
+        left, right = ctx.ahead("left"), ctx.ahead("right")
+        if min(left, right) < 0.3:
+            # a wall, a crate or a teammate: veer off along it and go on with the leg
+            return Step.running(ctx.drive(0.05, -1.0 if left < right else 1.0))
         err = _wrap(heading - pose[2])
         return Step.running(ctx.drive(self.speed, max(-1.0, min(1.0, 2.0 * err))))
 
@@ -426,8 +481,9 @@ class MoveSpill(BehaviorSet):
         self.site = str(args.get("site", "left"))
         if self.site not in SITES:
             raise ValueError(f"move-spill: site must be one of {SITES}, not {self.site!r}")
+        self.other = SITES[1 - SITES.index(self.site)]
         self.speed = float(args.get("speed", 0.2))
-        self.half = (float(args.get("site_width", 1.0)) / 2, float(args.get("site_depth", 0.7)) / 2)
+        self.half = (float(args.get("site_width", 1.2)) / 2, float(args.get("site_depth", 1.0)) / 2)
         self.phase = "go"
         self.lanes: list[tuple[float, float]] = []
         self.target: tuple[float, float] | None = None
@@ -456,7 +512,9 @@ class MoveSpill(BehaviorSet):
         board: Site = ctx.board
         cx, cy = board.places[self.site]
         hx, hy = self.half
-        rows = (cy - hy * 0.6, cy, cy + hy * 0.6)
+        # the site's rows, and one beyond it on the room's side, where objects that robots
+        # passing by have shoved end up
+        rows = (cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4)
         self.lanes = []
         for i, ry in enumerate(rows):
             xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
@@ -473,21 +531,27 @@ class MoveSpill(BehaviorSet):
         """A spill object, not a wall, a crate far off or one already given up on."""
         board: Site = ctx.board
         cx, cy = board.places[self.site]
-        if abs(p[0] - cx) > self.half[0] + 0.2 or abs(p[1] - cy) > self.half[1] + 0.2:
+        if abs(p[0] - cx) > self.half[0] + 0.15 or not (
+            -self.half[1] - 0.15 < p[1] - cy < self.half[1] * 1.4 + 0.3
+        ):
             return False
         if board.room is not None:
             x0, y0, x1, y1 = board.room
-            if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.2:
+            if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.3:
                 return False
         return all(math.dist(p, r) > 0.15 for r in self.rejected)
 
     def _spot(self, ctx: Context) -> tuple[float, float] | None:
-        """The nearest plausible object a front or finger IR sees."""
+        """The nearest plausible spill object the front or finger IRs see.
+
+        Two rays that both see something, at points further apart than a spill object is
+        wide, see something large (a wall, a crate, a teammate): not a spill object, and
+        neither point is taken (the paper's "reject non-spill object")."""
         pose = _pose(ctx)
         if pose is None:
             return None
         x, y, h = pose
-        best: tuple[float, tuple[float, float]] | None = None
+        hits: list[tuple[float, tuple[float, float]]] = []
         for ray in ctx.body.sensors.ir:
             if abs(ray.angle) > 30.0:
                 continue
@@ -497,10 +561,28 @@ class MoveSpill(BehaviorSet):
             ox = x + ray.offset[0] * math.cos(h) - ray.offset[1] * math.sin(h)
             oy = y + ray.offset[0] * math.sin(h) + ray.offset[1] * math.cos(h)
             a = h + math.radians(ray.angle)
-            p = (ox + (d + 0.05) * math.cos(a), oy + (d + 0.05) * math.sin(a))
-            if self._plausible(ctx, p) and (best is None or d < best[0]):
-                best = (d, p)
+            hits.append((d, (ox + (d + 0.05) * math.cos(a), oy + (d + 0.05) * math.sin(a))))
+        if any(math.dist(p, q) > LARGE for (_, p), (_, q) in itertools.combinations(hits, 2)):
+            return None
+        best = min((hit for hit in hits if self._plausible(ctx, hit[1])), default=None)
         return None if best is None else best[1]
+
+    def _home(self, ctx: Context, target: tuple[float, float]) -> Command:
+        """Zero in on an object: face it (turning in place), then creep at it with the
+        gripper's axis on it (the finger IRs, once they see it, say which way it lies)."""
+        pose = _pose(ctx)
+        if pose is None:
+            return Command.stop()
+        x, y, h = pose
+        fl, fr = ctx.ir.get("finger:left", math.inf), ctx.ir.get("finger:right", math.inf)
+        if fl < 0.2 or fr < 0.2:
+            if abs(fl - fr) < 0.03 or (fl < 0.2 and fr < 0.2):
+                return ctx.drive(0.05, 0.0)
+            return ctx.drive(0.03, 0.5 if fl < fr else -0.5)
+        err = _wrap(math.atan2(target[1] - y, target[0] - x) - h)
+        if abs(err) > 0.2:
+            return ctx.drive(0.0, math.copysign(0.8, err))
+        return ctx.drive(0.06, 2.0 * err)
 
     def step(self, ctx: Context) -> Step:
         board: Site = ctx.board
@@ -518,7 +600,8 @@ class MoveSpill(BehaviorSet):
             elif math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
                 self._enter(ctx, "sweep")
             else:
-                return Step.running(self.nav.go(ctx, (cx, cy), self.speed))
+                other = board.places[self.other]
+                return Step.running(self.nav.go(ctx, (cx, cy), self.speed, (other,)))
         if self.phase == "sweep":
             spot = self._spot(ctx)  # (go found none)
             if spot is not None:
@@ -544,7 +627,7 @@ class MoveSpill(BehaviorSet):
                     self.rejected.append(self.target)
                 self._enter(ctx, "sweep")
                 return Step.running(ctx.drive(-0.1, 0.0))
-            return Step.running(steer(ctx, self.target, 0.06))
+            return Step.running(self._home(ctx, self.target))
         if self.phase == "grasp":
             if holding:
                 self.carrying = True
@@ -567,7 +650,8 @@ class MoveSpill(BehaviorSet):
             # aim at a spot of its own along the goal's width, so that objects set down
             # earlier do not stand in front of the next
             lane = ((board.total_delivered() % 5) - 2) * 0.2
-            return Step.running(self.nav.go(ctx, (gx + lane, gy - GRIP_REACH), self.speed))
+            aim = (gx + lane, gy - GRIP_REACH)
+            return Step.running(self.nav.go(ctx, aim, self.speed, (board.places[self.other],)))
         if self.phase == "release":
             if ctx.frame.gripper == "closed":
                 return Step.running(Command(gripper="open"))
@@ -632,4 +716,3 @@ class ReportProgress(BehaviorSet):
             },
         )
         return Step.done()
-
