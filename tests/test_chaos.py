@@ -37,6 +37,10 @@ SHIPPED = [
     "box_loss_events",
     "box_jitter",
     "box_storm",
+    "waste_nofault",
+    "waste_finder_obstructed",
+    "waste_mover_removed",
+    "waste_reporter_removed",
 ]
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
@@ -44,8 +48,9 @@ NOT_PASSING_YET: list[str] = []
 
 def test_every_shipped_scenario_is_listed_here() -> None:
     assert sorted(shipped("scenario")) == sorted(SHIPPED + NOT_PASSING_YET)
-    folder = Path(__file__).parent.parent / "missions" / "box_pushing" / "scenarios"
-    assert sorted(p.stem for p in folder.glob("*.toml")) == sorted(SHIPPED + NOT_PASSING_YET)
+    folder = Path(__file__).parent.parent / "missions"
+    files = [p.stem for p in folder.glob("*/scenarios/*.toml")]
+    assert sorted(files) == sorted(SHIPPED + NOT_PASSING_YET)
 
 
 def test_chaos_list_names_every_shipped_scenario() -> None:
@@ -221,7 +226,9 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
         page = out / "report.html"
         assert f"report: {page}" in text
         body = page.read_text()
-        for png in ("activity.png", "motivation-r2-left.png", "progress.png"):
+        motivation = sorted(p.name for p in out.glob("motivation-*.png"))
+        assert motivation, "no motivation figure"
+        for png in ("activity.png", motivation[0], "progress.png"):
             assert (out / png).stat().st_size > 10_000  # a drawn figure, not an empty file
             assert f"src='{png}'" in body
         assert "PASSED" in body

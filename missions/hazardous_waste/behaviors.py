@@ -47,9 +47,11 @@ CLEARANCE = 0.3
 extremes of its positions to estimate the room."""
 GRIP_REACH = 0.235
 """From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+TURN_TIMEOUT = 6.0
+"""Sim seconds a turn in place may take before the robot sets off as it is (wedged)."""
 LARGE = 0.2
 """Two IR hits further apart than this (m) are on something larger than a spill object."""
-DROP_BOX = (0.55, 0.45)
+DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
 not stand in the way of the next."""
@@ -175,6 +177,18 @@ class Bounds:
             "room_x1": x1,
             "room_y1": y1,
         }
+
+
+def _fits_the_entrance(places: dict[str, float], home: tuple[float, float]) -> bool:
+    """Whether a measured room can be the one the team is in: the robot started at its
+    entrance, in the middle of the front wall, so its start lies in the front third of
+    the room and in its middle third across (a room measured too small, by a robot that
+    did not reach the walls, fails this)."""
+    x0, y0, x1, y1 = (places[k] for k in ("room_x0", "room_y0", "room_x1", "room_y1"))
+    w, h = x1 - x0, y1 - y0
+    if w <= 0 or h <= 0:
+        return False
+    return 0.0 <= home[1] - y0 < h / 3 and x0 + w / 3 < home[0] < x1 - w / 3
 
 
 class Site(Blackboard):
@@ -348,6 +362,8 @@ class FindLocations(BehaviorSet):
     def _finish(self, ctx: Context) -> Step:
         board: Site = ctx.board
         places = self.bounds.locations()
+        if not _fits_the_entrance(places, board.home):
+            return Step.failed()  # a room measured wrong: not reported to the team
         board.learn_places(places, ctx.robot)
         ctx.emit("locations", {**places, "by": self.name})
         return Step.done()
@@ -391,7 +407,7 @@ class FindLocationsMethodical(FindLocations):
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         if self.phase == "to-wall":
             cmd, there = turn_to(ctx, -math.pi / 2)
-            if not there and self.last is None:
+            if not there and self.last is None and ctx.now - self.began < TURN_TIMEOUT:
                 return Step.running(cmd)
             self.last = (x, y, h)
             if ahead < 0.3 or any(ctx.frame.bump):
@@ -434,11 +450,14 @@ class FindLocationsWander(FindLocations):
         self.leg = float(args.get("leg", 25.0))
         self.index = 0
         self.leg_began: float | None = None
+        self.turn_began: float | None = None
+        self.veer = 0.0
 
     def activate(self, ctx: Context) -> None:
         super().activate(ctx)
         self.index = 0
         self.leg_began = None
+        self.turn_began = None
 
     def step(self, ctx: Context) -> Step:
         if self._timed_out(ctx):
@@ -450,9 +469,13 @@ class FindLocationsWander(FindLocations):
         heading = self.HEADINGS[self.index]
         if self.leg_began is None:
             cmd, there = turn_to(ctx, heading)
-            if not there:
+            if self.turn_began is None:
+                self.turn_began = ctx.now
+            if not there and ctx.now - self.turn_began < TURN_TIMEOUT:
                 return Step.running(cmd)
-            self.leg_began = ctx.now
+            self.leg_began = ctx.now  # (a robot wedged in a corner sets off as it is)
+            self.turn_began = None
+            self.veer = 0.0
         if ctx.now - self.leg_began >= self.leg:
             self.index += 1
             self.leg_began = None
@@ -461,8 +484,11 @@ class FindLocationsWander(FindLocations):
             return Step.running(Command.stop())
         left, right = ctx.ahead("left"), ctx.ahead("right")
         if min(left, right) < 0.3:
-            # a wall, a crate or a teammate: veer off along it and go on with the leg
-            return Step.running(ctx.drive(0.05, -1.0 if left < right else 1.0))
+            # a wall, a crate, a spill or a teammate: arc round it, always to the same side
+            # within a leg, and go on with the leg
+            if self.veer == 0.0:
+                self.veer = -1.0 if left < right else 1.0
+            return Step.running(ctx.drive(0.1, 0.9 * self.veer))
         err = _wrap(heading - pose[2])
         return Step.running(ctx.drive(self.speed, max(-1.0, min(1.0, 2.0 * err))))
 
@@ -537,9 +563,9 @@ class MoveSpill(BehaviorSet):
             return False
         if board.room is not None:
             x0, y0, x1, y1 = board.room
-            if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.3:
-                return False
-        return all(math.dist(p, r) > 0.15 for r in self.rejected)
+            if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.1:
+                return False  # the wall itself (an object shoved against it is taken)
+        return all(math.dist(p, r) > 0.25 for r in self.rejected)
 
     def _spot(self, ctx: Context) -> tuple[float, float] | None:
         """The nearest plausible spill object the front or finger IRs see.
@@ -622,7 +648,10 @@ class MoveSpill(BehaviorSet):
             spot = self._spot(ctx)
             if spot is not None and self.target is not None and math.dist(spot, self.target) < 0.3:
                 self.target = spot
-            if self.target is None or ctx.now - self.since > 15.0:
+            beside = math.dist((x, y), self.target) < 0.2 if self.target else False
+            if self.target is None or beside or ctx.now - self.since > 15.0:
+                # lost, beside the robot where the gripper cannot reach, or not got in
+                # time: given up on for this activation
                 if self.target is not None:
                     self.rejected.append(self.target)
                 self._enter(ctx, "sweep")

@@ -325,24 +325,10 @@ def _triples(xs: list[Span]) -> list[tuple[Span, Span, Span]]:
 REPORT_INTERVAL = 90.0
 
 
-def _mean(xs: list[float]) -> float:
-    return sum(xs) / len(xs)
-
-
 def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[str, Any] | None:
-    """The shortest completion a central allocator could plan, knowing every robot's task
-    times as the trials measured them (the mean of its activations that ended done).
-
-    The plan: one robot finds the locations (with its faster set) while the others wait;
-    then every spill object goes to one robot. The mission's rule that one robot at a time
-    works on a spill makes each spill a sequence, and a robot does one thing at a time, so
-    the moving takes at least the largest load of a robot or of a spill; a report every
-    ``interval`` s of the whole mission falls on one robot (the plan's reporter) in
-    addition to its objects. It is a lower bound: it counts no travel between tasks, no
-    wait for a motivation to reach θ, no interference at the goal. Exhaustive search over
-    finder, reporter and the robot of every object; a robot never measured at a task is
-    not given it.
-    """
+    """The best plan of a central allocator that knows every robot's task times as the
+    trials measured them (the median of its activations that ended done), over the
+    trials' records: see :func:`best_plan`."""
     times: dict[tuple[str, str], list[float]] = {}
     objects: dict[str, int] = {}
     for rec in records:
@@ -356,35 +342,59 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
             per_site[site] = per_site.get(site, 0) + 1
         for site, n in per_site.items():
             objects[site] = max(objects.get(site, 0), n)
-    mean = {k: _mean(v) for k, v in times.items()}
-    robots = sorted({r for r, _ in mean})
-    finders = [(r, name) for (r, name) in mean if name.startswith(FIND)]
+    return best_plan({k: _median(v) for k, v in times.items()}, objects, interval)
+
+
+def _median(xs: list[float]) -> float:
+    ys = sorted(xs)
+    mid = len(ys) // 2
+    return ys[mid] if len(ys) % 2 else (ys[mid - 1] + ys[mid]) / 2
+
+
+def best_plan(
+    times: dict[tuple[str, str], float], objects: dict[str, int], interval: float
+) -> dict[str, Any] | None:
+    """The shortest completion of a plan made with ``times`` ((robot, find set or task) →
+    sim s; a spill task's time is one object's), ``objects`` (spill task → its objects),
+    and a report owed every ``interval`` s.
+
+    The plan: one robot finds the locations (with its faster set) while the others wait;
+    then every spill object goes to one robot. The mission's rule that one robot at a time
+    works on a spill makes each spill a sequence, and a robot does one thing at a time, so
+    the moving takes at least the largest load of a robot or of a spill; the reports owed
+    while moving fall on one robot (the plan's reporter), in addition to its objects. It
+    counts no travel between tasks, no wait for a motivation to reach θ and no
+    interference at the goal. Exhaustive search over finder, reporter and the robot of
+    every object; a robot never measured at a task is not given it.
+    """
+    robots = sorted({r for r, _ in times})
+    finders = [(r, name) for (r, name) in times if name.startswith(FIND)]
     tasks = [site for site in MOVES for _ in range(objects.get(site, 0))]
     if not finders or not tasks:
         return None
-    reporters = [r for r in robots if (r, REPORT) in mean] or [""]
+    reporters = [r for r in robots if (r, REPORT) in times] or [""]
     best: tuple[float, tuple[str, str], str, tuple[str, ...]] | None = None
     for finder in finders:
-        t_find = mean[finder]
+        t_find = times[finder]
         for who in itertools.product(robots, repeat=len(tasks)):
-            if any((r, t) not in mean for r, t in zip(who, tasks, strict=True)):
+            if any((r, t) not in times for r, t in zip(who, tasks, strict=True)):
                 continue
             load = dict.fromkeys(robots, 0.0)
             spill = dict.fromkeys(MOVES, 0.0)
             for r, t in zip(who, tasks, strict=True):
-                load[r] += mean[(r, t)]
-                spill[t] += mean[(r, t)]
+                load[r] += times[(r, t)]
+                spill[t] += times[(r, t)]
             for rep in reporters:
                 moving = max(*load.values(), *spill.values())
                 for _ in range(3):  # the reports owed while moving, to a fixed point
                     owed = math.floor((t_find + moving) / interval) - math.floor(t_find / interval)
-                    extra = owed * mean[(rep, REPORT)] if rep else 0.0
+                    extra = owed * times[(rep, REPORT)] if rep else 0.0
                     moving = max(
                         *(v + (extra if r == rep else 0.0) for r, v in load.items()),
                         *spill.values(),
                     )
                 total = t_find + moving
-                if best is None or total < best[0]:
+                if best is None or total < best[0] - 1e-9:
                     best = (total, finder, rep, who)
     if best is None:
         return None
@@ -395,9 +405,9 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
     return {
         "time": round(total, 2),
         "finder": list(finder),
-        "find_time": round(mean[finder], 2),
+        "find_time": round(times[finder], 2),
         "reporter": rep,
         "assignment": assignment,
         "objects": objects,
-        "task_times": {f"{r}/{t}": round(v, 2) for (r, t), v in sorted(mean.items())},
+        "task_times": {f"{r}/{t}": round(v, 2) for (r, t), v in sorted(times.items())},
     }

@@ -1,0 +1,280 @@
+"""The hazardous waste cleanup mission (seed 000, section IV) and L-ALLIANCE over trials.
+
+Unit tests of the mission's beliefs and of its plan, a team in one process on the real
+physics, and ``alliance trials`` on real fleets (its learning under a sensor fault
+included). The four experiments run as scenarios in tests/test_chaos.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from alliance_net.core.learning import Learner, LearningParams
+from alliance_net.core.params import BehaviorSetParams, RobotParams
+from missions.hazardous_waste.behaviors import Bounds, Site
+from missions.hazardous_waste.checks import best_plan
+from tests.fleet_helpers import assert_no_fleet_process_left
+from tests.inproc_team import InProcessTeam
+
+
+def test_the_locations_come_from_the_extremes_of_the_positions() -> None:
+    b = Bounds()
+    for x, y in ((0.3, 0.3), (4.7, 0.3), (4.7, 3.7), (0.3, 3.7), (2.0, 1.0)):
+        b.see(x, y)
+    loc = b.locations()
+    # the room is the extremes plus the clearance the robot keeps from the walls
+    assert (loc["room_x0"], loc["room_y0"], loc["room_x1"], loc["room_y1"]) == pytest.approx(
+        (0.0, 0.0, 5.0, 4.0)
+    )
+    assert (loc["left_x"], loc["left_y"]) == pytest.approx((1.25, 1.0))  # left half, front
+    assert (loc["right_x"], loc["right_y"]) == pytest.approx((3.75, 1.0))
+    assert (loc["goal_x"], loc["goal_y"]) == pytest.approx((2.5, 4.0 - 0.19 * 4.0))  # back
+
+
+def _known(site: Site) -> None:
+    b = Bounds()
+    b.see(0.3, 0.3)
+    b.see(4.7, 3.7)
+    site.learn_places(dict(b.locations()), "green")
+
+
+def test_the_first_well_formed_report_of_the_locations_is_believed() -> None:
+    s = Site()
+    s.learn_places({"left_x": "nowhere"}, "rogue")
+    assert not s.known()
+    _known(s)
+    assert s.known() and s.found_by == "green"
+    s.learn_places({**{k: 0.0 for k in Bounds().locations()}}, "gold")
+    assert s.found_by == "green" and s.places["goal"][1] > 3.0
+
+
+def test_locations_under_which_both_spills_are_empty_from_the_start_are_forgotten() -> None:
+    s = Site()
+    _known(s)
+    s.empty_at["left"] = 10.0
+    s.check_places(11.0)
+    assert s.known()  # one empty site says nothing
+    s.empty_at["right"] = 12.0
+    s.check_places(13.0)
+    assert not s.known() and s.relocated == 1
+    _known(s)
+    s.delivered["left"] = 1  # once an object came from a site, the places were right
+    s.empty_at.update(left=20.0, right=21.0)
+    s.check_places(22.0)
+    assert s.known()
+
+
+def test_a_sweep_that_found_nothing_is_believed_for_a_while() -> None:
+    s = Site()
+    s.empty_at["left"] = 100.0
+    assert s.empty("left", 100.0 + s.recheck - 1)
+    assert not s.empty("left", 100.0 + s.recheck + 1)  # then a robot looks again
+    assert not s.empty("right", 100.0)
+
+
+def _params(**fields: object) -> RobotParams:
+    def bs(name: str, task: str) -> BehaviorSetParams:
+        return BehaviorSetParams(
+            name=name, task=task, delta_fast=1.0, delta_slow=0.1, phi=150, psi=150, lambda_=300
+        )
+
+    return RobotParams(
+        robot="blue",
+        theta=10.0,
+        rho=1.0,
+        tau=5.0,
+        tasks=["find", "move"],
+        teammates=["gold", "green"],
+        behavior_sets=[bs("methodical", "find"), bs("wander", "find"), bs("move", "move")],
+        **fields,  # type: ignore[arg-type]
+    )
+
+
+def test_a_set_that_keeps_failing_is_learned_slow_for_its_robot_alone() -> None:
+    """BLUE's wall following fails (its side IRs are dead): the failed attempts count
+    ``failure_factor`` times their length, and only against that set, not its task."""
+    lr = Learner(_params(), LearningParams(min_delay=1.0, max_delay=12.0, failure_factor=2.0))
+    lr.own_attempt("methodical", 150.0, done=False)
+    lr.record("gold", "find", 85.0)
+    lr.record("blue", "move", 25.0)
+    lr.own_attempt("move", 25.0, done=True)
+    assert lr.set_time("methodical") == pytest.approx(300.0)
+    assert lr.set_time("wander") is None
+    rates = lr.rates()
+    # the longest time known gets the longest delay: θ/δ_fast = max_delay
+    assert 10.0 / rates["methodical"].delta_fast_cat2 == pytest.approx(12.0)  # type: ignore[operator]
+    assert rates["wander"].delta_fast_cat2 is None  # unknown: the configured rate
+    assert not rates["methodical"].best  # slower than GOLD, which was seen at it
+    knowledge = lr.knowledge()
+    assert knowledge.sets["methodical"] == [300.0]
+    again = Learner(_params(), LearningParams(min_delay=1.0, max_delay=12.0), knowledge)
+    assert again.set_time("methodical") == pytest.approx(300.0)
+
+
+def test_no_robot_is_best_at_a_task_no_teammate_was_seen_at() -> None:
+    lr = Learner(_params(), LearningParams())
+    lr.own_attempt("methodical", 400.0, done=False)
+    lr.record("gold", "move", 30.0)  # a teammate is known, but not at find
+    assert not lr.rates()["methodical"].best
+
+
+def test_the_floor_keeps_phi_and_psi_at_least_as_configured() -> None:
+    lr = Learner(_params(), LearningParams(floor_at_configured=True))
+    lr.record("gold", "find", 20.0)
+    lr.own_attempt("methodical", 30.0, done=True)
+    r = lr.rates()["methodical"]
+    assert r.phi["gold"] == 150.0 and r.psi == 150.0
+    assert r.delta_slow["gold"] == pytest.approx(0.1)
+    lr2 = Learner(_params(), LearningParams(floor_at_configured=False))
+    lr2.record("gold", "find", 20.0)
+    lr2.own_attempt("methodical", 30.0, done=True)
+    r2 = lr2.rates()["methodical"]
+    assert r2.phi["gold"] == 20.0 and r2.psi == 30.0
+
+
+def test_the_best_plan_is_the_smallest_largest_load() -> None:
+    times = {
+        ("a", "find-locations-methodical"): 80.0,
+        ("b", "find-locations-methodical"): 90.0,
+        ("a", "move-spill-left"): 20.0,
+        ("b", "move-spill-left"): 30.0,
+        ("b", "move-spill-right"): 25.0,
+        ("c", "move-spill-right"): 20.0,
+        ("c", "report-progress"): 4.0,
+        ("a", "report-progress"): 10.0,
+    }
+    plan = best_plan(times, {"move-spill-left": 2, "move-spill-right": 2}, 90.0)
+    assert plan is not None
+    # a finds (80 s); a moves the left spill (2 x 20), c the right (2 x 20) and makes the
+    # one report owed while moving (80 + 44 s crosses 90 s once): 80 + 44
+    assert plan["time"] == pytest.approx(124.0)
+    assert plan["finder"] == ["a", "find-locations-methodical"]
+    assert plan["reporter"] == "c"
+    assert sorted(plan["assignment"]["a"]) == ["move-spill-left", "move-spill-left"]
+    # a spill is one sequence: with one robot fast at both, the spills still bound it
+    one = {**times, ("a", "move-spill-right"): 1.0, ("a", "move-spill-left"): 1.0}
+    plan1 = best_plan(one, {"move-spill-left": 2, "move-spill-right": 2}, 1000.0)
+    assert plan1 is not None and plan1["time"] == pytest.approx(80.0 + 4.0)
+
+
+def test_blue_alone_cannot_follow_the_walls_and_gives_up() -> None:
+    """With its side IRs dead BLUE never closes the loop round the room: its wall following
+    fails at its max_time; GREEN alone finds the locations that way."""
+    team = InProcessTeam("hazardous_waste", seed=3)
+    for other in ("green", "gold"):
+        team.kill(other, remove_body=True)
+    run = team.run(260.0, stop_on_complete=False)
+    ends = [
+        (t.now, t.deactivated, t.end_reason)
+        for t in run.traces["blue"]
+        if t.deactivated == "find-locations-methodical"
+    ]
+    assert ends and ends[0][2] is not None and ends[0][2].value == "failed", ends
+    assert not team.agents["blue"].board.known()
+
+    green = InProcessTeam("hazardous_waste", seed=3)
+    for other in ("blue", "gold"):
+        green.kill(other, remove_body=True)
+    green.run(200.0, stop_on_complete=False)
+    board = green.agents["green"].board
+    assert board.known() and board.found_by == "green"
+    assert math.dist(board.places["left"], (1.25, 1.1)) < 0.4
+    assert math.dist(board.places["right"], (3.75, 1.1)) < 0.4
+    assert math.dist(board.places["goal"], (2.5, 3.25)) < 0.4
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_team_without_knowledge_cleans_up_one_robot_a_spill(seed: int) -> None:
+    team = InProcessTeam("hazardous_waste", seed=seed)
+    run = team.run(900.0)
+    assert run.complete_at is not None, "the spills were not all delivered"
+    # one robot per spill at a time (beyond a simultaneous start that R4 settles)
+    on: dict[str, list[tuple[float, float, str]]] = {}
+    for robot, traces in run.traces.items():
+        start: tuple[float, str] | None = None
+        for t in traces:
+            if start is not None and (t.deactivated or t.now == traces[-1].now):
+                on.setdefault(start[1], []).append((start[0], t.now, robot))
+                start = None
+            if t.activated and t.active_task and t.active_task.startswith("move-spill"):
+                start = (t.now, t.active_task)
+    for task, spans in on.items():
+        for a0, a1, ra in spans:
+            for b0, b1, rb in spans:
+                if ra != rb:
+                    assert min(a1, b1) - max(a0, b0) <= 2.0, (task, ra, rb, a0, b0)
+
+
+def _trials(*args: str) -> tuple[int, str]:
+    out = subprocess.run(
+        [sys.executable, "-m", "alliance_app", "trials", "hazardous_waste", *args],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        check=False,
+    )
+    return out.returncode, out.stdout + out.stderr
+
+
+@pytest.mark.slow
+def test_trials_learn_and_end_with_the_comparison(tmp_path: Path) -> None:
+    out = tmp_path / "trials"
+    code, text = _trials("--trials", "3", "--out", str(out))
+    try:
+        assert code == 0, text
+        last = text.strip().splitlines()[-1]
+        assert last.startswith("trial completion: first "), last
+        r = json.loads((out / "trials.json").read_text())
+        times = [t["time"] for t in r["trials"]]
+        assert len(times) == 3 and all(t["completed"] for t in r["trials"]), times
+        # trial 1 starts from nothing: BLUE, first by the tie-break, tries wall following
+        # and gives it up; once that is learned the team is much faster
+        assert times[-1] < 0.8 * times[0], times
+        assert r["optimum"] and r["optimum"]["time"] <= times[-1] * 1.05, r["optimum"]
+        assert f"first {times[0]:.1f} s, last {times[-1]:.1f} s" in last
+        assert (out / "learning.png").stat().st_size > 10_000
+        assert "learning.png" in (out / "trials.html").read_text()
+        for k in ("green", "blue", "gold"):
+            knowledge = json.loads((out / "knowledge" / f"hazardous_waste-{k}.json").read_text())
+            assert knowledge["robot"] == k and knowledge["trials"]
+        assert "trial 1: complete" in text and "find-locations" in text
+        code2, text2 = _trials("--trials", "1", "--out", str(out))
+        assert code2 == 2 and "already holds trials" in text2, text2
+    finally:
+        for d in sorted(out.glob("trial-*")):
+            assert_no_fleet_process_left(d)
+
+
+@pytest.mark.slow
+def test_a_robot_that_degrades_is_learned_slow_and_its_task_shifts(tmp_path: Path) -> None:
+    """From the shipped knowledge GREEN finds the locations by following the walls; from
+    trial 2 on its side IRs are dead, its wall following fails, and in trial 3 another robot
+    finds the locations."""
+    out = tmp_path / "degrade"
+    code, text = _trials(
+        "--trials", "3", "--from-shipped", "--degrade", "green:ir:side@2", "--out", str(out)
+    )
+    try:
+        assert code in (0, 1), text
+        r = json.loads((out / "trials.json").read_text())
+        sets = [t["sets"] for t in r["trials"]]
+        assert sets[0]["green"].get("find-locations-methodical", 0) > 50, sets[0]
+        assert r["trials"][1]["degraded"] == "green:ir:side"
+        green = json.loads((out / "knowledge" / "hazardous_waste-green.json").read_text())
+        assert max(green["sets"]["find-locations-methodical"]) > 200, green["sets"]
+        finders = {
+            robot
+            for robot, per_set in sets[2].items()
+            if per_set.get("find-locations-methodical", 0) + per_set.get("find-locations-wander", 0)
+            > 50
+        }
+        assert finders and "green" not in finders, sets[2]
+    finally:
+        for d in sorted(out.glob("trial-*")):
+            assert_no_fleet_process_left(d)
