@@ -272,7 +272,19 @@ class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
     args: tuple[str, ...] = ()
 
 
-WorldFaultKind = Literal["sensor_off", "sensor_noise", "weaken", "hold", "remove_body", "add_body"]
+WorldFaultKind = Literal[
+    "sensor_off",
+    "sensor_noise",
+    "weaken",
+    "hold",
+    "remove_body",
+    "add_body",
+    "add_object",
+    "remove_object",
+]
+ObjectFaults = ("add_object", "remove_object")
+"""The world faults that act on an object rather than a robot."""
+MaybeId = Annotated[str, msgspec.Meta(max_length=128)]
 
 
 class WorldFaultSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -285,16 +297,23 @@ class WorldFaultSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     - ``hold``: the robot cannot move (interference);
     - ``remove_body``: the body ``robot`` leaves the world;
     - ``add_body``: a body ``robot`` of ``body_type`` appears at ``position``/``heading``
-      (a spare robot of the world file when ``body_type`` is empty).
+      (a spare robot of the world file when ``body_type`` is empty);
+    - ``add_object``: an object ``object`` appears at ``position``, of the kind, size and
+      mass of the object ``like`` (a spill grows);
+    - ``remove_object``: the object ``object`` leaves the world (a spill shrinks).
+
+    ``robot`` is required by every kind but the two object kinds, which take none.
     """
 
     kind: WorldFaultKind
-    robot: Id
+    robot: MaybeId = ""
     sensor: str = ""
     amount: float = 0.0
     body_type: str = ""
     position: tuple[float, float] | None = None
     heading: float = 0.0
+    object: MaybeId = ""
+    like: MaybeId = ""
 
 
 class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
@@ -302,12 +321,14 @@ class WorldFault(Message, tag="world_fault", frozen=True, kw_only=True):
 
     id: Id
     kind: WorldFaultKind
-    robot: Id
+    robot: MaybeId = ""
     sensor: str = ""
     amount: float = 0.0
     body_type: str = ""
     position: tuple[float, float] | None = None
     heading: float = 0.0
+    object: MaybeId = ""
+    like: MaybeId = ""
 
     @classmethod
     def of(cls, id: str, spec: WorldFaultSpec) -> WorldFault:

@@ -482,7 +482,18 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
                         )
         if isinstance(f, WorldChange):
             w = f.world
-            if w.kind == "add_body":
+            objects = {o.name for o in mission.world.objects}
+            if w.kind in ("add_object", "remove_object"):
+                if w.kind == "add_object":
+                    if w.like not in objects:
+                        fail(f"{at}.world.like", f"an object of the world {sorted(objects)}")
+                    if not w.object or w.object in objects:
+                        fail(f"{at}.world.object", "the name of a new object")
+                    if w.position is None:
+                        fail(f"{at}.world.position", "where the new object appears")
+                elif w.object not in objects:
+                    fail(f"{at}.world.object", f"an object of the world {sorted(objects)}")
+            elif w.kind == "add_body":
                 if w.robot not in robots and not w.body_type:
                     fail(f"{at}.world.body_type", "a body type for a robot the world lacks")
             else:

@@ -41,6 +41,7 @@ SHIPPED = [
     "waste_finder_obstructed",
     "waste_mover_removed",
     "waste_reporter_removed",
+    "waste_spill_changes",
 ]
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""

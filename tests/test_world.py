@@ -416,3 +416,49 @@ def test_a_body_that_comes_back_numbers_its_frames_on() -> None:
     w.heal(("out",))
     seqs.append(w.frame("r2-left").seq)
     assert seqs == sorted(set(seqs)) and len(seqs) == 4
+
+
+def test_a_spill_grows_and_shrinks_and_heals_back() -> None:
+    w = open_world(
+        objects=[
+            {
+                "name": "can",
+                "kind": "spill",
+                "position": [3.0, 2.0],
+                "size": [0.1, 0.1],
+                "mass": 0.3,
+                "graspable": True,
+            },
+            {
+                "name": "can2",
+                "kind": "spill",
+                "position": [1.25, 2.0],
+                "size": [0.1, 0.1],
+                "graspable": True,
+            },
+        ],
+        zones=[{"name": "goal", "kind": "goal", "center": [5.0, 2.0], "size": [1.0, 1.0]}],
+        objectives=[{"kind": "deliver", "name": "spill", "objects": "spill", "zone": "goal"}],
+    )
+    assert w.truth().progress["spill.total"] == 2.0
+    grow = WorldFault(id="g", kind="add_object", object="can3", like="can", position=(5.0, 2.1))
+    assert w.apply_fault(grow).event == "applied"
+    assert w.objects["can3"].spec.mass == 0.3 and w.objects["can3"].spec.graspable
+    assert w.truth().progress["spill.total"] == 3.0
+    assert w.truth().progress["spill.delivered"] == 1.0  # it appeared inside the goal
+    again = WorldFault(id="g2", kind="add_object", object="can3", like="can", position=(1, 1))
+    assert w.apply_fault(again).event == "rejected"
+    # an object held in a gripper is let go when it is taken away
+    w.command(ActuatorCommand(robot="r1", left=0.0, right=0.0, gripper="close"))
+    assert w.robots["r1"].held is w.objects["can2"]
+    shrink = WorldFault(id="s", kind="remove_object", object="can2")
+    assert w.apply_fault(shrink).event == "applied"
+    assert "can2" not in w.objects and w.robots["r1"].held is None
+    assert w.truth().progress["spill.total"] == 2.0
+    drive(w, 1.0)  # the physics goes on without it
+    assert w.apply_fault(WorldFault(id="x", kind="remove_object", object="nope")).event == (
+        "rejected"
+    )
+    w.heal(("s", "g"))
+    assert "can2" in w.objects and "can3" not in w.objects
+    assert w.truth().progress["spill.total"] == 2.0

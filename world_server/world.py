@@ -16,8 +16,10 @@ same seed and the same command sequence give the same run.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import msgspec
 import numpy as np
 import pymunk
 
@@ -553,6 +555,8 @@ class World:
 
         if f.id in self._faults:
             return event("rejected", "a fault with this id is in force")
+        if f.kind in ("add_object", "remove_object"):
+            return self._object_fault(f, event)
         if f.kind == "add_body":
             if f.robot in self.robots:
                 return event("rejected", "that body is already in the world")
@@ -598,6 +602,39 @@ class World:
         self._faults[f.id] = (f, undo)
         return event("applied")
 
+    def _object_fault(self, f: WorldFault, event: Callable[[str, str], WorldEvent]) -> WorldEvent:
+        if f.kind == "add_object":
+            like = self.objects.get(f.like)
+            if like is None or not f.object or f.position is None:
+                return event("rejected", "add_object needs object, position and like (an object)")
+            if f.object in self.objects:
+                return event("rejected", f"there is an object {f.object!r} already")
+            x, y = f.position
+            if not (0.0 <= x <= self.spec.arena.width and 0.0 <= y <= self.spec.arena.height):
+                return event("rejected", "position outside the arena")
+            spec = msgspec.structs.replace(
+                like.spec, name=f.object, position=(x, y), heading=f.heading
+            )
+            self._add_object(spec)
+            self._faults[f.id] = (f, None)
+            return event("applied", f"{f.object} like {f.like} at {f.position}")
+        o = self.objects.get(f.object)
+        if o is None or o.spec.static:
+            return event("rejected", f"no movable object {f.object!r} in the world")
+        for r in self.robots.values():
+            if r.held is o:
+                self._release(r)
+        self._remove_object(f.object)
+        pos = (o.body.position.x, o.body.position.y)
+        undo = msgspec.structs.replace(o.spec, position=pos, heading=math.degrees(o.body.angle))
+        self._faults[f.id] = (f, undo)
+        return event("applied", f"{f.object} removed")
+
+    def _remove_object(self, name: str) -> None:
+        o = self.objects.pop(name)
+        extra = [c for c in self.space.constraints if o.body in (c.a, c.b)]
+        self.space.remove(*extra, o.shape, *(() if o.spec.static else (o.body,)))
+
     def heal(self, ids: tuple[str, ...] = ()) -> list[WorldEvent]:
         names = list(ids) or list(self._faults)
         events = []
@@ -607,7 +644,15 @@ class World:
                 continue
             f, undo = entry
             r = self.robots.get(f.robot)
-            if f.kind == "add_body" and r is not None:
+            if f.kind == "add_object" and f.object in self.objects:
+                for holder in self.robots.values():
+                    if holder.held is self.objects[f.object]:
+                        self._release(holder)
+                self._remove_object(f.object)
+            elif f.kind == "remove_object" and isinstance(undo, WorldObject):
+                if undo.name not in self.objects:
+                    self._add_object(undo)
+            elif f.kind == "add_body" and r is not None:
                 self.remove_robot(f.robot)
             elif f.kind == "remove_body" and r is None and isinstance(undo, tuple):
                 body_type, pos, heading, disabled = undo

@@ -47,6 +47,8 @@ CLEARANCE = 0.3
 extremes of its positions to estimate the room."""
 GRIP_REACH = 0.235
 """From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+STUCK_AFTER = 8.0
+"""Sim seconds without headway after which a robot on its way backs off and tries again."""
 TURN_TIMEOUT = 6.0
 """Sim seconds a turn in place may take before the robot sets off as it is (wedged)."""
 LARGE = 0.2
@@ -95,6 +97,8 @@ class Navigator:
         self.around = around
         self.until = -math.inf
         self.turn = 0.0
+        self.detour_speed = 0.6
+        self.track: list[tuple[float, tuple[float, float]]] = []
 
     def go(
         self,
@@ -114,15 +118,36 @@ class Navigator:
                     target = via
                 break
         if ctx.now < self.until:
-            return ctx.drive(0.6 * speed, self.turn)
+            return ctx.drive(self.detour_speed * speed, self.turn)
+        if self._stuck(ctx, here):
+            # no headway for a while (wedged against a teammate or a pile): back off,
+            # turning, then try again
+            self.turn = -self.turn if self.turn else 1.0
+            self.until = ctx.now + self.detour
+            self.detour_speed = -0.5
+            return ctx.drive(-0.5 * speed, self.turn)
+        err = _wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
         left, right = ctx.ahead("left"), ctx.ahead("right")
         near = min(left, right)
-        if near < 0.3 and math.dist(here, target) > max(near + 0.15, self.close):
+        ahead_blocked = near < 0.3 and math.dist(here, target) > max(near + 0.15, self.close)
+        if ahead_blocked and abs(err) < 0.6:  # (far off course it turns in place first)
             if ctx.now - self.until > 8.0:
                 self.turn = -1.0 if left < right else 1.0
             self.until = ctx.now + self.detour
+            self.detour_speed = 0.6
             return ctx.drive(0.0, self.turn)
         return steer(ctx, target, speed)
+
+    def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
+        """Whether the robot has moved less than 5 cm in the last ``STUCK_AFTER`` s."""
+        self.track.append((ctx.now, here))
+        while self.track and ctx.now - self.track[0][0] > STUCK_AFTER:
+            self.track.pop(0)
+        t0, p0 = self.track[0]
+        if ctx.now - t0 < STUCK_AFTER * 0.9 or math.dist(p0, here) > 0.05:
+            return False
+        self.track.clear()
+        return True
 
 
 def _passes_near(
@@ -640,7 +665,7 @@ class MoveSpill(BehaviorSet):
                     board.empty_at[self.site] = ctx.now
                     ctx.emit("site-empty", {"site": self.site})
                     return Step.done()
-                return Step.running(steer(ctx, self.lanes[0], 0.12))
+                return Step.running(self.nav.go(ctx, self.lanes[0], 0.12))
         if self.phase == "approach":
             if ctx.frame.beam:
                 self._enter(ctx, "grasp")
