@@ -26,6 +26,7 @@ The sensory feedback of each set, and the reading this mission takes of it:
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 from typing import Any
@@ -47,6 +48,11 @@ CLEARANCE = 0.3
 extremes of its positions to estimate the room."""
 GRIP_REACH = 0.235
 """From the robot's centre to the centre of an object in its gripper (m, an R-2)."""
+CARRY_SILENCE = 10.0
+"""Sim seconds without a word from a teammate that was carrying an object after which the
+object counts as dropped where the teammate was last heard."""
+CARRY_EVERY = 3.0
+"""Sim seconds between two ``carrying`` events of a robot on its way to the goal."""
 STUCK_AFTER = 8.0
 """Sim seconds without headway after which a robot on its way backs off and tries again."""
 TURN_TIMEOUT = 6.0
@@ -236,6 +242,11 @@ class Site(Blackboard):
         self.recheck = 150.0
         self.relocated = 0
         """How many times the robot forgot locations found wrong."""
+        self.carried: dict[str, tuple[str, float, float, float]] = {}
+        """Teammate → (site, x, y, sim time) of the object it was last heard carrying."""
+        self.dropped: dict[str, list[tuple[float, float]]] = {s: [] for s in SITES}
+        """Where teammates that fell silent while carrying an object of each site were
+        last heard: the object lies there (a seized robot lets go of what it holds)."""
 
     def start(self, ctx: Context) -> None:
         pose = _pose(ctx)
@@ -277,7 +288,23 @@ class Site(Blackboard):
                 self.empty_at[site] = max(self.empty_at.get(site, -math.inf), t)
             elif kind == "report":
                 self.last_report = max(self.last_report, t)
+            elif kind == "carrying" and site in SITES:
+                with contextlib.suppress(KeyError, TypeError, ValueError):
+                    self.carried[robot] = (site, float(data["x"]), float(data["y"]), t)
+            if kind == "delivered":
+                self.carried.pop(robot, None)
+        self._silent_carriers(ctx)
         self.check_places(ctx.now)
+
+    def _silent_carriers(self, ctx: Context) -> None:
+        """A teammate heard carrying an object that has since fell silent on its task
+        dropped the object where it was last heard."""
+        for robot, (site, x, y, t) in list(self.carried.items()):
+            if ctx.now - t > CARRY_SILENCE and robot not in ctx.heard(
+                f"move-spill-{site}", CARRY_SILENCE
+            ):
+                del self.carried[robot]
+                self.dropped[site].append((x, y))
 
     def check_places(self, now: float) -> None:
         """Locations under which both spill sites were swept and found empty, with never an
@@ -541,6 +568,8 @@ class MoveSpill(BehaviorSet):
         self.rejected: list[tuple[float, float]] = []
         self.since = 0.0
         self.nav = Navigator(close=0.8)
+        self.looking: list[tuple[float, float]] = []
+        self.last_carrying = -math.inf
         self.carrying = False
         """This set's robot holds an object of this site."""
 
@@ -550,7 +579,9 @@ class MoveSpill(BehaviorSet):
             # holding an object: this set's (being grasped or carried) or the other site's
             return self.carrying or self.phase == "grasp"
         self.carrying = False
-        if not board.known() or board.empty(self.site, ctx.now):
+        if not board.known():
+            return False
+        if board.empty(self.site, ctx.now) and not board.dropped[self.site]:
             return False
         return board.delivery_tick.get(self.site) != ctx.tick
 
@@ -567,6 +598,8 @@ class MoveSpill(BehaviorSet):
         # passing by have shoved end up
         rows = (cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4)
         self.lanes = []
+        self.looking = list(board.dropped[self.site])
+        """Where a teammate dropped an object of this site: looked at first."""
         for i, ry in enumerate(rows):
             xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
             self.lanes += [(xs[0], ry), (xs[1], ry)]
@@ -582,6 +615,8 @@ class MoveSpill(BehaviorSet):
         """A spill object, not a wall, a crate far off or one already given up on."""
         board: Site = ctx.board
         cx, cy = board.places[self.site]
+        if any(math.dist(p, d) < 0.5 for d in self.looking):
+            return all(math.dist(p, r) > 0.25 for r in self.rejected)
         if abs(p[0] - cx) > self.half[0] + 0.15 or not (
             -self.half[1] - 0.15 < p[1] - cy < self.half[1] * 1.4 + 0.3
         ):
@@ -648,6 +683,15 @@ class MoveSpill(BehaviorSet):
             if spot is not None:
                 self.target = spot
                 self._enter(ctx, "approach")
+            elif self.looking:
+                d = self.looking[0]
+                if math.dist((x, y), d) < 0.3:  # nothing there (any more)
+                    self.looking.pop(0)
+                    if d in board.dropped[self.site]:
+                        board.dropped[self.site].remove(d)
+                    if not self.looking and board.empty(self.site, ctx.now):
+                        return Step.done()
+                return Step.running(self.nav.go(ctx, d, self.speed))
             elif math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
                 self._enter(ctx, "sweep")
             else:
@@ -685,6 +729,9 @@ class MoveSpill(BehaviorSet):
         if self.phase == "grasp":
             if holding:
                 self.carrying = True
+                for d in [d for d in board.dropped[self.site] if math.dist(d, (x, y)) < 0.6]:
+                    board.dropped[self.site].remove(d)
+                self.looking = [d for d in self.looking if math.dist(d, (x, y)) >= 0.6]
                 self._enter(ctx, "carry")
             elif ctx.now - self.since > 1.0:
                 self._enter(ctx, "sweep")
@@ -696,6 +743,10 @@ class MoveSpill(BehaviorSet):
                 self.carrying = False
                 self._enter(ctx, "go")  # dropped on the way
                 return Step.running(Command(gripper="open"))
+            if ctx.now - self.last_carrying >= CARRY_EVERY:
+                # where it is with the object, for a teammate to find it if it stops here
+                self.last_carrying = ctx.now
+                ctx.emit("carrying", {"site": self.site, "x": round(x, 3), "y": round(y, 3)})
             gx, gy = board.places["goal"]
             grip = (x + GRIP_REACH * math.cos(h), y + GRIP_REACH * math.sin(h))
             if abs(grip[0] - gx) < DROP_BOX[0] and abs(grip[1] - gy) < DROP_BOX[1]:

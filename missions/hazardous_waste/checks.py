@@ -249,8 +249,9 @@ def _removed(d: RunData, fault: str) -> tuple[str, float] | None:
 
 def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[str, Any]]:
     """A spill mover is removed: the robot that reported most before, and moved no spill,
-    takes over the removed robot's spill; from then on the two remaining robots both
-    report and both move spills (they interleave)."""
+    takes over the removed robot's spill; from then on no robot only reports: every report
+    is made by a robot that also moves spills, between two of its moves (it interleaves).
+    The evidence says which of the remaining robots interleaved (the paper saw both)."""
     out = _removed(d, fault)
     if out is None:
         return False, {"reason": "no fault takes a robot out"}
@@ -274,8 +275,13 @@ def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[st
             after_reports[m.robot] = after_reports.get(m.robot, 0) + 1
     survivors = sorted({s.robot for s in ss if s.robot != victim})
     movers_after = sorted({s.robot for s in ss if s.task in MOVES and s.start > t_out})
-    interleave = all(after_reports.get(r, 0) > 0 for r in movers_after) and len(movers_after) >= 2
-    ok = took is not None and took.robot == reporter and interleave
+    interleaved = _reports_between_moves(ss, t_out)
+    ok = (
+        took is not None
+        and took.robot == reporter
+        and bool(interleaved)
+        and all(r in movers_after for r in after_reports)
+    )
     return ok, {
         "removed": victim,
         "at": t_out,
@@ -286,7 +292,19 @@ def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[st
         "survivors": survivors,
         "movers_after": movers_after,
         "reports_after_by": after_reports,
+        "reports_between_moves": interleaved,
     }
+
+
+def _reports_between_moves(ss: list[Span], after: float) -> dict[str, int]:
+    """Robot → how many of its reports after ``after`` came between two of its moves."""
+    out: dict[str, int] = {}
+    for r in sorted({s.robot for s in ss}):
+        mine = [s for s in ss if s.robot == r and s.start > after and s.reason != "tie_break"]
+        for a, b, c in _triples(mine):
+            if a.task in MOVES and b.task == REPORT and c.task in MOVES and b.reason == "done":
+                out[r] = out.get(r, 0) + 1
+    return out
 
 
 def movers_interrupt_to_report(d: RunData, fault: str = "") -> tuple[bool, dict[str, Any]]:
@@ -299,12 +317,7 @@ def movers_interrupt_to_report(d: RunData, fault: str = "") -> tuple[bool, dict[
     ss = spans(d.record)
     end = _end(d)
     movers = sorted({s.robot for s in ss if s.task in MOVES and s.robot != victim})
-    interrupted: dict[str, int] = {}
-    for r in movers:
-        mine = [s for s in ss if s.robot == r and s.start > t_out]
-        for a, b, c in _triples(mine):
-            if a.task in MOVES and b.task == REPORT and c.task in MOVES and b.reason == "done":
-                interrupted[r] = interrupted.get(r, 0) + 1
+    interrupted = _reports_between_moves(ss, t_out)
     reports = [m.robot for m in events(d.record, "report") if t_out < m.sim_time <= end]
     ok = bool(interrupted) and all(r != victim for r in reports) and bool(reports)
     return ok, {
@@ -327,8 +340,9 @@ REPORT_INTERVAL = 90.0
 
 def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[str, Any] | None:
     """The best plan of a central allocator that knows every robot's task times as the
-    trials measured them (the median of its activations that ended done), over the
-    trials' records: see :func:`best_plan`."""
+    trials measured them (the mean of its activations that ended done, as L-ALLIANCE's
+    own task time starts from the mean), over the trials' records: see
+    :func:`best_plan`."""
     times: dict[tuple[str, str], list[float]] = {}
     objects: dict[str, int] = {}
     for rec in records:
@@ -342,13 +356,7 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
             per_site[site] = per_site.get(site, 0) + 1
         for site, n in per_site.items():
             objects[site] = max(objects.get(site, 0), n)
-    return best_plan({k: _median(v) for k, v in times.items()}, objects, interval)
-
-
-def _median(xs: list[float]) -> float:
-    ys = sorted(xs)
-    mid = len(ys) // 2
-    return ys[mid] if len(ys) % 2 else (ys[mid - 1] + ys[mid]) / 2
+    return best_plan({k: sum(v) / len(v) for k, v in times.items()}, objects, interval)
 
 
 def best_plan(
