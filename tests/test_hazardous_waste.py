@@ -252,10 +252,11 @@ def test_trials_learn_and_end_with_the_comparison(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_robot_that_degrades_is_learned_slow_and_its_task_shifts(tmp_path: Path) -> None:
+def test_a_robot_that_degrades_is_learned_slow_at_what_needs_the_sensor(tmp_path: Path) -> None:
     """From the shipped knowledge GREEN finds the locations by following the walls; from
-    trial 2 on its side IRs are dead, its wall following fails, and in trial 3 another robot
-    finds the locations."""
+    trial 2 on its side IRs are dead, its wall following fails, and in trial 3 the
+    locations are found without wall following by GREEN (by its wandering, which needs no
+    side IRs, or by a teammate)."""
     out = tmp_path / "degrade"
     code, text = _trials(
         "--trials", "3", "--from-shipped", "--degrade", "green:ir:side@2", "--out", str(out)
@@ -268,13 +269,16 @@ def test_a_robot_that_degrades_is_learned_slow_and_its_task_shifts(tmp_path: Pat
         assert r["trials"][1]["degraded"] == "green:ir:side"
         green = json.loads((out / "knowledge" / "hazardous_waste-green.json").read_text())
         assert max(green["sets"]["find-locations-methodical"]) > 200, green["sets"]
+        third = sets[2]
+        assert third["green"].get("find-locations-methodical", 0) < 2.0, third
         finders = {
             robot
-            for robot, per_set in sets[2].items()
+            for robot, per_set in third.items()
             if per_set.get("find-locations-methodical", 0) + per_set.get("find-locations-wander", 0)
             > 50
         }
-        assert finders and "green" not in finders, sets[2]
+        assert finders, third
+        assert r["trials"][2]["completed"], r["trials"][2]
     finally:
         for d in sorted(out.glob("trial-*")):
             assert_no_fleet_process_left(d)
