@@ -286,7 +286,7 @@ def draw_learning(r: Trials, path: Path) -> Path:
     tasks = sorted({task for t in trials for w in t.work.values() for task in w})
     colours = {task: f"C{i}" for i, task in enumerate(tasks)}
     fig, (top, bottom) = plt.subplots(
-        2, 1, figsize=(9, 6.5), sharex=True, gridspec_kw={"height_ratios": [1, 1.4]}
+        2, 1, figsize=(10.5, 6.5), sharex=True, gridspec_kw={"height_ratios": [1, 1.4]}
     )
     xs = [t.number for t in trials]
     top.plot(xs, [t.time for t in trials], "o-", color="black", label="completion")
@@ -297,7 +297,7 @@ def draw_learning(r: Trials, path: Path) -> Path:
         top.axhline(r.optimum["time"], ls="--", color="grey", label="optimal plan")
     top.set_ylabel("sim s")
     top.set_title(f"{r.mission}: {len(trials)} trials ({r.scenario}, {r.formulas} formulas)")
-    top.legend(loc="upper right", fontsize=8)
+    top.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     top.set_ylim(bottom=0)
     n = max(1, len(robots))
     w = 0.8 / n
@@ -311,7 +311,7 @@ def draw_learning(r: Trials, path: Path) -> Path:
         for p, b in zip(pos, base, strict=True):
             bottom.text(p, b, robot, rotation=90, fontsize=6, ha="center", va="bottom")
     handles = [Rectangle((0, 0), 1, 1, color=colours[task]) for task in tasks]
-    bottom.legend(handles, tasks, fontsize=7, loc="upper right", ncol=2)
+    bottom.legend(handles, tasks, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     bottom.set_ylabel("sim s on each task")
     bottom.set_xlabel("trial")
     bottom.set_xticks(xs)

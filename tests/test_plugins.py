@@ -60,7 +60,10 @@ def test_an_installed_mission_is_listed_with_its_robot_types_and_scenarios(site:
 def test_an_installed_mission_is_unknown_without_its_entry_point(tmp_path: Path) -> None:
     out = alliance(tmp_path, "up", "toy_goal")
     assert out.returncode == 2
-    assert "mission 'toy_goal': $: one of the shipped missions ['box_pushing']" in out.stderr
+    assert (
+        "mission 'toy_goal': $: one of the shipped missions ['box_pushing', 'hazardous_waste']"
+        in out.stderr
+    )
 
 
 @pytest.mark.slow
