@@ -193,7 +193,7 @@ def run(
     if degrade is not None and degrade.robot not in m.robots:
         raise ValueError(f"--degrade: {degrade.robot!r} is not a robot of {m.name} {m.robots}")
     pkg = package_of(m.name)
-    if out.exists() and any(out.glob("trial-*")) or (out / "knowledge").exists():
+    if any(out.glob("trial-*")) or (out / "knowledge").exists():
         raise ValueError(
             f"{out} already holds trials (a record would go on in the same file and the "
             "knowledge would not start afresh): give another --out, or remove it"
