@@ -64,6 +64,8 @@ def _draw_panel(ax: Any, scene: Scene, t: float, title: str) -> None:
     for wall in lay["walls"]:
         (x0, y0), (x1, y1) = wall["from"], wall["to"]
         ax.plot([x0, x1], [y0, y1], color="k", lw=2)
+    for fixed in lay["fixed"]:
+        ax.add_patch(Polygon(fixed["corners"], closed=True, color="#777777", lw=0))
     i = scene.frame_index(t)
     frame = scene.frames[i] if scene.frames else {}
     for body in frame.values():
@@ -156,6 +158,8 @@ def animation(scene: Scene, out: Path, width_px: int = 480) -> Path | None:
         d.rectangle((*px(cx - w / 2, cy + h / 2), *px(cx + w / 2, cy - h / 2)), fill="#cfe8cf")
     for wall in lay["walls"]:
         d.line((*px(*wall["from"]), *px(*wall["to"])), fill="black", width=3)
+    for fixed in lay["fixed"]:
+        d.polygon([px(*c) for c in fixed["corners"]], fill="#777777")
     where: dict[str, tuple[float, float]] = {}
     images = []
     last = 0

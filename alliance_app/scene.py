@@ -342,9 +342,10 @@ Pt = tuple[float, float]
 
 
 def layout(world: WorldSpec | None) -> dict[str, Any]:
-    """The static layout as plain data: arena, walls with their openings cut out, zones."""
+    """The static layout as plain data: arena, walls with their openings cut out, zones,
+    and the objects that never move (crates: their corners)."""
     if world is None:
-        return {"arena": None, "walls": [], "zones": []}
+        return {"arena": None, "walls": [], "zones": [], "fixed": []}
     walls: list[dict[str, Any]] = []
     for b in world.barriers:
         (x0, y0), (x1, y1) = b.start, b.end
@@ -366,10 +367,19 @@ def layout(world: WorldSpec | None) -> dict[str, Any]:
         {"name": z.name, "kind": z.kind, "center": list(z.center), "size": list(z.size)}
         for z in world.zones
     ]
+    fixed = [
+        {
+            "name": o.name,
+            "corners": [list(p) for p in corners(*o.position, math.radians(o.heading), *o.size)],
+        }
+        for o in world.objects
+        if o.static
+    ]
     return {
         "arena": {"width": world.arena.width, "height": world.arena.height},
         "walls": walls,
         "zones": zones,
+        "fixed": fixed,
     }
 
 

@@ -111,6 +111,11 @@ function drawArena(i) {
       ctx.lineWidth = Math.max(2, w.thickness * scale); ctx.beginPath();
       ctx.moveTo(a, b); ctx.lineTo(c, d); ctx.stroke();
     }
+    for (const f of S.layout.fixed || []) {
+      ctx.fillStyle = "#777"; ctx.beginPath();
+      f.corners.forEach((p, k) => { const [a, b] = px(...p); if (k) ctx.lineTo(a, b); else ctx.moveTo(a, b); });
+      ctx.closePath(); ctx.fill();
+    }
   }
   if (i < 0) return {};
   // trails, coloured by the task each robot had active there
