@@ -51,8 +51,14 @@ GRIP_REACH = 0.235
 CARRY_SILENCE = 10.0
 """Sim seconds without a word from a teammate that was carrying an object after which the
 object counts as dropped where the teammate was last heard."""
-CARRY_EVERY = 3.0
+CARRY_EVERY = 1.0
 """Sim seconds between two ``carrying`` events of a robot on its way to the goal."""
+LOOK_AROUND = 0.9
+"""How far from where a teammate dropped an object a robot takes what it sees for it (m):
+the teammate may have gone on for a second after its last word, or the object been
+shoved."""
+SCAN_TIME = 8.0
+"""Sim seconds a robot turns in place where an object was dropped, looking for it."""
 STUCK_AFTER = 8.0
 """Sim seconds without headway after which a robot on its way backs off and tries again."""
 TURN_TIMEOUT = 6.0
@@ -569,6 +575,7 @@ class MoveSpill(BehaviorSet):
         self.since = 0.0
         self.nav = Navigator(close=0.8)
         self.looking: list[tuple[float, float]] = []
+        self.scan_until: float | None = None
         self.last_carrying = -math.inf
         self.carrying = False
         """This set's robot holds an object of this site."""
@@ -599,6 +606,7 @@ class MoveSpill(BehaviorSet):
         rows = (cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4)
         self.lanes = []
         self.looking = list(board.dropped[self.site])
+        self.scan_until = None
         """Where a teammate dropped an object of this site: looked at first."""
         for i, ry in enumerate(rows):
             xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
@@ -615,7 +623,7 @@ class MoveSpill(BehaviorSet):
         """A spill object, not a wall, a crate far off or one already given up on."""
         board: Site = ctx.board
         cx, cy = board.places[self.site]
-        if any(math.dist(p, d) < 0.5 for d in self.looking):
+        if any(math.dist(p, d) < LOOK_AROUND for d in self.looking):
             return all(math.dist(p, r) > 0.25 for r in self.rejected)
         if abs(p[0] - cx) > self.half[0] + 0.15 or not (
             -self.half[1] - 0.15 < p[1] - cy < self.half[1] * 1.4 + 0.3
@@ -685,13 +693,19 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "approach")
             elif self.looking:
                 d = self.looking[0]
-                if math.dist((x, y), d) < 0.3:  # nothing there (any more)
-                    self.looking.pop(0)
-                    if d in board.dropped[self.site]:
-                        board.dropped[self.site].remove(d)
-                    if not self.looking and board.empty(self.site, ctx.now):
-                        return Step.done()
-                return Step.running(self.nav.go(ctx, d, self.speed))
+                if math.dist((x, y), d) >= 0.3:
+                    return Step.running(self.nav.go(ctx, d, self.speed))
+                if self.scan_until is None:
+                    self.scan_until = ctx.now + SCAN_TIME  # look all round from there
+                if ctx.now < self.scan_until:
+                    return Step.running(ctx.drive(0.0, 0.8))
+                self.scan_until = None  # nothing there (any more)
+                self.looking.pop(0)
+                if d in board.dropped[self.site]:
+                    board.dropped[self.site].remove(d)
+                if not self.looking and board.empty(self.site, ctx.now):
+                    return Step.done()
+                return Step.running(Command.stop())
             elif math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
                 self._enter(ctx, "sweep")
             else:
