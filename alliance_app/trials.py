@@ -138,10 +138,8 @@ def trial_scenario(target: str, scenario: str | None, seed: int | None) -> tuple
     completion or the package's ``trial_duration``)."""
     if scenario is not None:
         sc, m = load_checked(scenario, seed)
-        if sc.mission != target and target not in (sc.name, scenario):
-            pkg = package_of(sc.mission)
-            if pkg is None or pkg.name != target:
-                raise ConfigError(scenario, "mission", f"mission {target!r}, not {sc.mission!r}")
+        if target not in (sc.mission, m.name):
+            raise ConfigError(scenario, "mission", f"mission {target!r}, not {sc.mission!r}")
     else:
         from robot_agent.mission import load_mission
 

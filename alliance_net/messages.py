@@ -282,7 +282,7 @@ WorldFaultKind = Literal[
     "add_object",
     "remove_object",
 ]
-ObjectFaults = ("add_object", "remove_object")
+OBJECT_FAULTS = ("add_object", "remove_object")
 """The world faults that act on an object rather than a robot."""
 MaybeId = Annotated[str, msgspec.Meta(max_length=128)]
 

@@ -6,6 +6,7 @@ values) a reader needs to see why, without opening the record.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import itertools
 from collections.abc import Callable
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from alliance_net.messages import Activity, MotivationTrace, WorldTruth
-from alliance_net.record import Record
+from alliance_net.record import ActiveSpan, Record
 from chaos.scenario import (
     Advances,
     Expect,
@@ -73,6 +74,11 @@ class RunData:
             if isinstance(m, MotivationTrace):
                 self.traces.setdefault(m.robot, []).append((m.trace.now, m.trace.active_task))
         self.record = record
+
+    @functools.cached_property
+    def spans(self) -> list[ActiveSpan]:
+        """Every activation in the record (:meth:`Record.spans`), read once for all checks."""
+        return self.record.spans()
 
     def value(self, key: str, at: float) -> float | None:
         for t in self.truths:

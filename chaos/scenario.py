@@ -22,7 +22,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 
 from alliance_net.errors import ConfigError, field_error, load_toml
-from alliance_net.messages import TransportSpec, WorldFaultSpec
+from alliance_net.messages import OBJECT_FAULTS, TransportSpec, WorldFaultSpec
 from alliance_net.mission import Mission
 
 NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
@@ -483,7 +483,7 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
         if isinstance(f, WorldChange):
             w = f.world
             objects = {o.name for o in mission.world.objects}
-            if w.kind in ("add_object", "remove_object"):
+            if w.kind in OBJECT_FAULTS:
                 if w.kind == "add_object":
                     if w.like not in objects:
                         fail(f"{at}.world.like", f"an object of the world {sorted(objects)}")

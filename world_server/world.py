@@ -24,6 +24,7 @@ import numpy as np
 import pymunk
 
 from alliance_net.messages import (
+    OBJECT_FAULTS,
     ActuatorCommand,
     BodyState,
     Pose,
@@ -555,7 +556,7 @@ class World:
 
         if f.id in self._faults:
             return event("rejected", "a fault with this id is in force")
-        if f.kind in ("add_object", "remove_object"):
+        if f.kind in OBJECT_FAULTS:
             return self._object_fault(f, event)
         if f.kind == "add_body":
             if f.robot in self.robots:

@@ -244,7 +244,6 @@ class Site(Blackboard):
         self.delivery_tick: dict[str, int] = {}
         """The tick at which a teammate's delivery from a site was heard."""
         self.last_report = 0.0
-        self.reports = 0
         self.recheck = 150.0
         self.relocated = 0
         """How many times the robot forgot locations found wrong."""
@@ -426,8 +425,18 @@ class FindLocations(BehaviorSet):
         ctx.emit("locations", {**places, "by": self.name})
         return Step.done()
 
-    def _timed_out(self, ctx: Context) -> bool:
-        return ctx.now - self.began > self.max_time
+    def step(self, ctx: Context) -> Step:
+        """Fail after ``max_time``; without a pose, stand still; else :meth:`measure`."""
+        if ctx.now - self.began > self.max_time:
+            return Step.failed()
+        pose = _pose(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        return self.measure(ctx, pose)
+
+    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+        """One tick of measuring the room, at ``pose``."""
+        raise NotImplementedError
 
 
 @behavior("find-locations-methodical")
@@ -455,12 +464,7 @@ class FindLocationsMethodical(FindLocations):
         self.turned = 0.0
         self.last = None
 
-    def step(self, ctx: Context) -> Step:
-        if self._timed_out(ctx):
-            return Step.failed()
-        pose = _pose(ctx)
-        if pose is None:
-            return Step.running(Command.stop())
+    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         if self.phase == "to-wall":
@@ -517,12 +521,7 @@ class FindLocationsWander(FindLocations):
         self.leg_began = None
         self.turn_began = None
 
-    def step(self, ctx: Context) -> Step:
-        if self._timed_out(ctx):
-            return Step.failed()
-        pose = _pose(ctx)
-        if pose is None:
-            return Step.running(Command.stop())
+    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
         self.bounds.see(pose[0], pose[1])
         heading = self.HEADINGS[self.index]
         if self.leg_began is None:
@@ -822,7 +821,6 @@ class ReportProgress(BehaviorSet):
         if ctx.now - self.arrived < self.report_time:
             return Step.running(Command.stop())
         board.last_report = ctx.now
-        board.reports += 1
         ctx.emit(
             "report",
             {

@@ -26,10 +26,6 @@ TOGETHER = 2.0
 (2/ρ), the window in which R4 settles simultaneous activations."""
 
 
-def spans(record: Record) -> list[Span]:
-    return record.spans()
-
-
 def events(record: Record, kind: str) -> list[MissionEvent]:
     """The mission events of a kind, each once (copies dropped), in order of sending."""
     seen: set[tuple[str, int, float]] = set()
@@ -123,7 +119,7 @@ def one_finder_others_wait(d: RunData) -> tuple[bool, dict[str, Any]]:
     if not found:
         return False, {"reason": "the locations were never found"}
     first = found[0]
-    ss = spans(d.record)
+    ss = d.spans
     finder_spans = [s for s in ss if s.robot == first.robot and s.task == FIND]
     others = [
         s
@@ -148,7 +144,7 @@ def one_finder_others_wait(d: RunData) -> tuple[bool, dict[str, Any]]:
 def one_robot_per_spill(d: RunData) -> tuple[bool, dict[str, Any]]:
     """Never two robots on one spill at a time (longer than a simultaneous start), and
     each spill moved by some robot."""
-    ss = spans(d.record)
+    ss = d.spans
     clashes = {task: _overlaps(ss, task) for task in MOVES}
     movers = {task: sorted({s.robot for s in ss if s.task == task}) for task in MOVES}
     ok = all(not c for c in clashes.values()) and all(movers.values())
@@ -177,7 +173,7 @@ def reporter_specializes(d: RunData) -> tuple[bool, dict[str, Any]]:
     for m in reports:
         by[m.robot] = by.get(m.robot, 0) + 1
     reporter = max(by, key=lambda r: (by[r], r))
-    ss = spans(d.record)
+    ss = d.spans
     moved = round(_busy(ss, reporter, MOVES, t0, end), 2)
     movers = sorted({s.robot for s in ss if s.task in MOVES and s.start >= t0})
     share = by[reporter] / len(reports)
@@ -200,7 +196,7 @@ def finder_replaced(d: RunData, fault: str = "", wanderer: str = "") -> tuple[bo
     if inj is None:
         return False, {"reason": "no world fault in the run"}
     held, t_hold = str(inj.get("robot", "")), _when(d, inj)
-    ss = spans(d.record)
+    ss = d.spans
     takers = [s for s in ss if s.task == FIND and s.robot != held and s.start >= t_hold]
     if not takers:
         return False, {"held": held, "reason": "no teammate took find-locations"}
@@ -256,7 +252,7 @@ def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[st
     if out is None:
         return False, {"reason": "no fault takes a robot out"}
     victim, t_out = out
-    ss = spans(d.record)
+    ss = d.spans
     before = [s for s in ss if s.robot == victim and s.task in MOVES and s.start < t_out]
     if not before:
         return False, {"victim": victim, "reason": "the removed robot moved no spill before"}
@@ -314,7 +310,7 @@ def movers_interrupt_to_report(d: RunData, fault: str = "") -> tuple[bool, dict[
     if out is None:
         return False, {"reason": "no fault takes a robot out"}
     victim, t_out = out
-    ss = spans(d.record)
+    ss = d.spans
     end = _end(d)
     movers = sorted({s.robot for s in ss if s.task in MOVES and s.robot != victim})
     interrupted = _reports_between_moves(ss, t_out)
