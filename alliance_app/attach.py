@@ -167,6 +167,11 @@ class AttachedFleet:
             "restart needs the launcher; a scenario run with --attach cannot start processes"
         )
 
+    def add(self, robot: str) -> None:
+        raise ValueError(
+            "add needs the launcher; a scenario run with --attach cannot start processes"
+        )
+
     def replace(self, old: str, new: str) -> None:
         raise ValueError(
             "replace needs the launcher; a scenario run with --attach cannot start processes"

@@ -311,6 +311,25 @@ class FleetRun:
         self.echo(f"{self.at()} agent {robot} restarted")
         self.record_fault("restart", robot=robot)
 
+    def add(self, robot: str) -> None:
+        """Put the spare ``robot`` into the arena where the world file places it and start
+        its agent (a new member joining the running team)."""
+        self.check_robot(robot)
+        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
+        if self._running(robot):  # never two agents for one body
+            self.fleet.signal("agent", robot, signal.SIGCONT)
+            self.fleet.signal("agent", robot, signal.SIGKILL)
+            self.echo(f"{self.at()} add of {robot}, whose agent still ran: killed it first")
+        self._world(WorldFault(id=f"add-{robot}", kind="add_body", robot=robot), "applied")
+        self.fleet.start("agent", robot, self.agent_argv[robot])
+        try:
+            self.wait_alive([("agent", robot)])
+            self._control(started=(robot,))
+        finally:
+            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self.echo(f"{self.at()} fault: {robot} added (a new member joins)")
+        self.record_fault("add", robot=robot)
+
     def replace(self, old: str, new: str) -> None:
         """Take robot ``old`` out (process killed, body removed) and put robot ``new`` (a
         spare of the world, perhaps of another type) where ``old`` stood, with its agent."""

@@ -37,6 +37,7 @@ from chaos.digest import decision_digest
 from chaos.expectations import Outcome, RunData, check, stopped_deciding
 from chaos.fleet import Fleet
 from chaos.scenario import (
+    Add,
     Fault,
     Freeze,
     Heal,
@@ -48,6 +49,7 @@ from chaos.scenario import (
     Stop,
     Thaw,
     Transport,
+    Trigger,
     WorldChange,
 )
 
@@ -140,16 +142,26 @@ class Controller:
 
     # -- faults -------------------------------------------------------------------------
 
-    def _due(self, f: Fault, fr: Fleet) -> bool:
+    def _due(self, f: Fault, fr: Fleet) -> Fault | None:
+        """The fault, if its time or trigger has come (a trigger on any robot's activation
+        gives the fault that robot)."""
         if f.at is not None:
-            return bool(fr.sim_time >= f.at)
+            return f if fr.sim_time >= f.at else None
         trig = f.when
         assert trig is not None
         if fr.sim_time < trig.after:
-            return False
+            return None
         if trig.activated is not None:
-            a = fr.state.active.get(trig.activated.robot)
-            return a is not None and a[0] == trig.activated.task and fr.sim_time - a[1] < 1.0
+            act = trig.activated
+            for robot in [act.robot] if act.robot else sorted(fr.state.active):
+                a = fr.state.active.get(robot)
+                if a is not None and a[0] == act.task and fr.sim_time - a[1] < 1.0:
+                    return _on_robot(f, robot)
+            return None
+        return f if self._reached(trig, fr) else None
+
+    @staticmethod
+    def _reached(trig: Trigger, fr: Fleet) -> bool:
         assert trig.reached is not None
         truth = fr.state.truth
         return (
@@ -178,6 +190,8 @@ class Controller:
             case Restart():
                 fr.restart(f.robot)
                 self._frozen.discard(f.robot)  # the new agent was never stopped
+            case Add():
+                fr.add(f.robot)
             case Replace():
                 fr.replace(f.robot, f.by)
                 self._frozen.discard(f.robot)
@@ -297,9 +311,11 @@ class Controller:
             if why:
                 self.echo(why)
                 return why
-            for f in [f for f in pending if self._due(f, fr)]:
-                pending.remove(f)
-                self._inject(f, fr)
+            for f in list(pending):
+                due = self._due(f, fr)
+                if due is not None:
+                    pending.remove(f)
+                    self._inject(due, fr)
             self._status(fr)
             if self._ended(fr, fr.sim_time):
                 return ""
@@ -323,9 +339,11 @@ class Controller:
             # the world sent the truth of this step with its held clock, on another key:
             # judge triggers and completion on that truth, not on an older one
             wait_until(functools.partial(_truth_at, fr, held), SETTLE_TIMEOUT, fr.poll)
-            for f in [f for f in pending if self._due_held(f, fr, held)]:
-                pending.remove(f)
-                self._inject(f, fr)
+            for f in list(pending):
+                due = self._due_held(f, fr, held)
+                if due is not None:
+                    pending.remove(f)
+                    self._inject(due, fr)
             self._settle(fr)
             if self._ended(fr, held):
                 return ""
@@ -343,21 +361,20 @@ class Controller:
             return True
         return False
 
-    def _due_held(self, f: Fault, fr: Fleet, held: float) -> bool:
+    def _due_held(self, f: Fault, fr: Fleet, held: float) -> Fault | None:
         if f.at is not None:
-            return f.at <= held + 1e-9
+            return f if f.at <= held + 1e-9 else None
         trig = f.when
         assert trig is not None
         if held + 1e-9 < trig.after:
-            return False
+            return None
         if trig.activated is not None:
-            return fr.state.held_active.get(trig.activated.robot) == trig.activated.task
-        assert trig.reached is not None
-        truth = fr.state.truth
-        return (
-            truth is not None
-            and truth.progress.get(trig.reached.key, float("-inf")) >= trig.reached.at_least
-        )
+            act = trig.activated
+            for robot in [act.robot] if act.robot else sorted(fr.state.held_active):
+                if fr.state.held_active.get(robot) == act.task:
+                    return _on_robot(f, robot)
+            return None
+        return f if self._reached(trig, fr) else None
 
     def _settle(self, fr: Fleet) -> None:
         """At a hold, before time goes on: every live member has exactly the transport
@@ -436,3 +453,15 @@ def format_verdict(name: str, outcomes: list[Outcome]) -> str:
 
 def _fmt(v: Any) -> str:
     return f"{v:.2f}" if isinstance(v, float) else str(v)
+
+
+def _on_robot(f: Fault, robot: str) -> Fault:
+    """A fault whose trigger fired on ``robot``: a fault that names no robot acts on it
+    (and so does its world change, when that names none)."""
+    if f.robot:
+        return f
+    if isinstance(f, WorldChange) and not f.world.robot:
+        return msgspec.structs.replace(
+            f, robot=robot, world=msgspec.structs.replace(f.world, robot=robot)
+        )
+    return msgspec.structs.replace(f, robot=robot)

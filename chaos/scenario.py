@@ -39,7 +39,11 @@ class Strict(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=Tr
 
 
 class Activated(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
-    robot: Robot
+    """A robot activates a behavior set of ``task``: the named robot, or (``robot``
+    empty) whichever robot does first; a fault that names no robot then acts on that
+    one ("hold whoever takes boundary-patrol")."""
+
+    robot: str = ""
     task: str
 
 
@@ -102,6 +106,11 @@ class Restart(FaultBase, tag="restart", frozen=True, forbid_unknown_fields=True,
     """Start the robot's agent again (and put back its body if it was seized)."""
 
 
+class Add(FaultBase, tag="add", frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """Put the spare robot ``robot`` into the arena, where the world file places it, and
+    start its agent: a new member joins the team mid-run."""
+
+
 class Replace(FaultBase, tag="replace", frozen=True, forbid_unknown_fields=True, kw_only=True):
     """Take ``robot`` out; the spare robot ``by`` (perhaps another type) takes its place."""
 
@@ -134,8 +143,10 @@ class Heal(FaultBase, tag="heal", frozen=True, forbid_unknown_fields=True, kw_on
     heals: list[str] = msgspec.field(default_factory=list)
 
 
-Fault = Kill | Seize | Restart | Replace | Freeze | Thaw | Stop | Transport | WorldChange | Heal
-PROCESS_FAULTS = (Kill, Seize, Restart, Replace, Freeze, Thaw, Stop)
+Fault = (
+    Kill | Seize | Restart | Add | Replace | Freeze | Thaw | Stop | Transport | WorldChange | Heal
+)
+PROCESS_FAULTS = (Kill, Seize, Restart, Add, Replace, Freeze, Thaw, Stop)
 
 
 # -- expectations: one Struct a kind ----------------------------------------------------
@@ -362,7 +373,7 @@ def scenario_from_data(
                 f"{f.kind} has no recovery)",
             )
         drawn = f.repeat is not None and f.repeat.robots
-        if isinstance(f, PROCESS_FAULTS) and not f.robot and not drawn:
+        if isinstance(f, PROCESS_FAULTS) and not f.robot and not drawn and not _by_trigger(f):
             raise ConfigError(source, f"faults[{i}].robot", f"the robot a {f.kind} acts on")
     if mission is not None:
         _check_schedule(sc, mission, source)
@@ -459,12 +470,18 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
             if f.when.after > sc.duration:
                 fail(f"{at}.when.after", f"a time within the duration ({sc.duration:g} s)")
             if f.when.activated is not None:
-                robot(f"{at}.when.activated.robot", f.when.activated.robot)
+                if f.when.activated.robot:
+                    robot(f"{at}.when.activated.robot", f.when.activated.robot)
                 task(f"{at}.when.activated.task", f.when.activated.task)
             if f.when.reached is not None:
                 key(f"{at}.when.reached.key", f.when.reached.key)
-        if isinstance(f, PROCESS_FAULTS) or f.robot:
+        if (isinstance(f, PROCESS_FAULTS) and not _by_trigger(f)) or f.robot:
             robot(f"{at}.robot", f.robot)
+        if isinstance(f, Add):
+            if f.robot in robots and not mission.world.robot(f.robot).spare:
+                fail(f"{at}.robot", f"a spare robot of the world (spare = true), not {f.robot!r}")
+            if f.when is not None and not f.robot:
+                fail(f"{at}.robot", "the spare robot to add")
         if isinstance(f, Replace):
             robot(f"{at}.by", f.by)
         if isinstance(f, Transport):
@@ -496,7 +513,7 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
             elif w.kind == "add_body":
                 if w.robot not in robots and not w.body_type:
                     fail(f"{at}.world.body_type", "a body type for a robot the world lacks")
-            else:
+            elif w.robot or not _by_trigger(f):
                 robot(f"{at}.world.robot", w.robot)
             if w.body_type and w.body_type not in bodies and w.body_type not in _builtin_bodies():
                 fail(f"{at}.world.body_type", f"a body type {sorted(bodies)}, not {w.body_type!r}")
@@ -533,6 +550,15 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
                     fail(f"{at}.function", str(exc))
             case MissionComplete():
                 pass
+
+
+def _by_trigger(f: Fault) -> bool:
+    """Whether the fault takes its robot from its trigger (whichever robot activated the
+    task), naming none itself."""
+    trig = f.when
+    return (
+        not f.robot and trig is not None and trig.activated is not None and not trig.activated.robot
+    )
 
 
 def _builtin_bodies() -> set[str]:
@@ -574,6 +600,12 @@ def _check_schedule(sc: Scenario, mission: Mission, source: str) -> None:
                 running.add(f.robot)
             case Kill() | Seize() | Stop():
                 running.discard(f.robot)
+            case Add():
+                if f.robot in running and f.robot not in drawn:
+                    raise ConfigError(
+                        source, f"{at}.robot", f"a spare not in play at {f.at:g} s, not {f.robot!r}"
+                    )
+                running.add(f.robot)
             case Replace():
                 if f.by in running and f.by not in drawn:
                     raise ConfigError(

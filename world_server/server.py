@@ -49,6 +49,7 @@ from alliance_net.messages import (
     ActuatorCommand,
     Clock,
     Heard,
+    MissionEvent,
     SensorFrame,
     WorldControl,
     WorldEvent,
@@ -126,6 +127,8 @@ class WorldServer:
         bus.subscribe(keys.key("robot/*/heard"), Heard, self._on_heard)
         bus.subscribe(keys.chaos_world, WorldDirective, self._on_directive)
         bus.subscribe(keys.world_control, WorldControl, self._on_control)
+        if self.world.reports:  # the referee of a report objective hears every report
+            bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event, faults=False)
         bus.watch_members()
         self.paused = False
         bus.declare_alive()
@@ -158,6 +161,13 @@ class WorldServer:
             return
         if self.world.command(cmd):
             self._commanders[cmd.robot] = self.clock.now()
+
+    def _on_event(self, key: str, ev: MissionEvent, sender: str) -> None:
+        if key != self.bus.keys.event(ev.robot):
+            return  # an event in another robot's name is not that robot's report
+        met = self.world.hear_report(ev.robot, ev.kind, ev.sim_time)
+        if met is not None:
+            log.info("%s reported (%s) at sim time %.2f", ev.robot, met, ev.sim_time)
 
     def _on_heard(self, key: str, h: Heard, sender: str) -> None:
         if key == self.bus.keys.heard(h.robot) and self._current(h.robot, h.boot):

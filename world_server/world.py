@@ -139,6 +139,12 @@ class World:
         self._faults: dict[str, tuple[WorldFault, object]] = {}
         self._visited: dict[str, set[tuple[int, int]]] = {}
         self._coverage = [ob for ob in spec.objectives if ob.kind == "coverage"]
+        self._travel = [ob for ob in spec.objectives if ob.kind == "travel"]
+        self._travelled: dict[str, float] = {ob.name: 0.0 for ob in self._travel}
+        self._last_pos: dict[str, tuple[float, float]] = {}
+        self.reports = [ob for ob in spec.objectives if ob.kind == "report"]
+        self._reported: dict[str, tuple[float, str]] = {}
+        """Report objective → (sim time, robot) of the first report that met it."""
         self._build_static()
         for o in spec.objects:
             self._add_object(o)
@@ -341,6 +347,8 @@ class World:
         self.steps += 1
         if self._coverage:
             self._track_coverage()
+        if self._travel:
+            self._track_travel()
 
     # -- gripper ---------------------------------------------------------------------------
 
@@ -488,10 +496,47 @@ class World:
                         continue
                 cells.add((int(p.x // ob.cell), int(p.y // ob.cell)))
 
+    def _track_travel(self) -> None:
+        """Add each robot's step to every travel objective whose zone holds both ends of
+        it (a body that just joined or came back starts afresh)."""
+        now: dict[str, tuple[float, float]] = {}
+        for rid, r in self.robots.items():
+            p = (r.body.position.x, r.body.position.y)
+            now[rid] = p
+            last = self._last_pos.get(rid)
+            if last is None:
+                continue
+            step = math.dist(last, p)
+            for ob in self._travel:
+                if not ob.zone or all(self._in_zone(q, ob.zone) for q in (last, p)):
+                    self._travelled[ob.name] += step
+        self._last_pos = now
+
+    def _in_zone(self, p: tuple[float, float], zone: str) -> bool:
+        z = next(z for z in self.spec.zones if z.name == zone)
+        return _in_rect(p, z.center, z.size)
+
+    def hear_report(self, robot: str, kind: str, sim_time: float) -> str | None:
+        """A robot broadcast a mission event of ``kind`` (sent at ``sim_time``): the first
+        that meets a report objective (the robot in its zone) completes it. Returns the
+        objective met, if any."""
+        r = self.robots.get(robot)
+        if r is None:
+            return None
+        p = (r.body.position.x, r.body.position.y)
+        for ob in self.reports:
+            if ob.name in self._reported or ob.event != kind:
+                continue
+            if self._in_zone(p, ob.zone):
+                self._reported[ob.name] = (sim_time, robot)
+                return ob.name
+        return None
+
     def truth(self) -> WorldTruth:
         progress: dict[str, float] = {}
-        done = []
+        done: list[bool] = []
         for ob in self.spec.objectives:
+            n = len(done)
             if ob.kind == "displace":
                 o = self.objects[ob.object]
                 norm = math.hypot(*ob.direction)
@@ -523,12 +568,24 @@ class World:
                 progress[f"{ob.name}.total"] = float(len(mine))
                 progress[f"{ob.name}.progress"] = inside / len(mine) if mine else 1.0
                 done.append(inside == len(mine))
+            elif ob.kind == "travel":
+                far = self._travelled[ob.name]
+                progress[f"{ob.name}.distance"] = far
+                progress[f"{ob.name}.progress"] = min(1.0, far / ob.distance)
+                done.append(far >= ob.distance)
+            elif ob.kind == "report":
+                reported = ob.name in self._reported
+                progress[f"{ob.name}.reported"] = float(reported)
+                progress[f"{ob.name}.progress"] = float(reported)
+                done.append(reported)
             else:
                 total = self._coverage_cells(ob.zone, ob.cell)
                 seen = len(self._visited.get(ob.name, ()))
                 frac = min(1.0, seen / total) if total else 1.0
                 progress[f"{ob.name}.progress"] = frac
                 done.append(frac >= ob.fraction)
+            if not ob.required:
+                del done[n:]  # a measure only
         return WorldTruth(
             sim_time=self.sim_time, progress=progress, complete=bool(done) and all(done)
         )

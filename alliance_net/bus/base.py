@@ -70,6 +70,9 @@ class _Subscription:
     handler: Callable[..., None]
     handle: object = None
     """The transport's own subscriber object."""
+    faults: bool = True
+    """False: transport faults never touch what this subscription receives (a referee's
+    view, such as the world's of the reports its objectives wait for)."""
 
 
 class Subscription:
@@ -191,12 +194,15 @@ class Bus(ABC):
 
     # -- subscribing ----------------------------------------------------------------
 
-    def subscribe(self, key_expr: str, type_: type[M] | Any, handler: Handler[M]) -> Subscription:
+    def subscribe(
+        self, key_expr: str, type_: type[M] | Any, handler: Handler[M], *, faults: bool = True
+    ) -> Subscription:
         """Call ``handler(key, message, sender)`` from :meth:`dispatch` for every message
         received on ``key_expr``. ``type_`` must be what the schema
         (:mod:`alliance_net.schema`) says the key carries: one decoder a subscription.
         Payloads that do not decode are counted (``counters['dropped_malformed']`` and the
-        decoder's own counts) and dropped."""
+        decoder's own counts) and dropped. ``faults=False``: the transport faults in force
+        do not apply to this subscription (nor is what it hears counted as a peer's)."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
         try:
@@ -211,7 +217,7 @@ class Bus(ABC):
                 f"key {key_expr!r} carries {type_name(carried)}, not {type_name(type_)}"
             )
         sub_id = next(self._sub_ids)
-        sub = _Subscription(sub_id, key_expr, Decoder(type_), handler)
+        sub = _Subscription(sub_id, key_expr, Decoder(type_), handler, faults=faults)
         self._subs[sub_id] = sub
         sub.handle = self._declare_subscriber(key_expr, sub_id)
         return Subscription(self, sub_id)
@@ -355,6 +361,9 @@ class Bus(ABC):
         origin = parse_stamp(raw)
         sender = origin.sender
         item = ("msg", sub_id, key, payload, origin)
+        sub = self._subs.get(sub_id)
+        if sub is not None and not sub.faults:
+            return self._deliver(item)
         if sender != self.member.id and self._is_peer(key):
             if origin.seq >= 0 and origin.sim_time < self.deaf_before:
                 self.counters["missed_while_stopped"] += 1

@@ -90,20 +90,30 @@ class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
 
 
 class Objective(Strict, frozen=True, forbid_unknown_fields=True):
-    kind: Literal["displace", "deliver", "coverage"]
+    kind: Literal["displace", "deliver", "coverage", "travel", "report"]
     """displace: move one object a distance along a direction, keeping its heading;
-    deliver: bring objects into a zone; coverage: visit a fraction of a zone's cells."""
+    deliver: bring objects into a zone; coverage: visit a fraction of a zone's cells;
+    travel: the robots drive a distance, in all, inside a zone; report: a robot standing
+    in a zone broadcasts a mission event of kind ``event`` (the world hears it as a
+    referee would, whatever the transport faults do to the robots' radio)."""
     name: Name = "objective"
+    required: bool = True
+    """Whether the mission is complete only once this objective is met (false: a measure
+    of progress only, drawn and recorded)."""
     object: str = ""
     """displace: the object."""
     direction: Vec = (1.0, 0.0)
     distance: NonNegative = 0.0
-    """displace: how far along ``direction`` the object must go."""
+    """displace: how far along ``direction`` the object must go; travel: how far the
+    robots must drive inside the zone."""
     max_heading_error: NonNegative = 180.0
     objects: str = ""
     """deliver: the object kind (``spill``, ``baton``) or a name prefix."""
     zone: str = ""
-    """deliver: where to; coverage: which zone (empty: the whole arena)."""
+    """deliver: where to; coverage, travel: which zone (empty: the whole arena); report:
+    where the reporting robot must stand."""
+    event: str = ""
+    """report: the kind of the mission event that is the report."""
     cell: Positive = 0.5
     fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 1.0
 
@@ -142,6 +152,8 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
             "displace": ("displacement", "heading_error", "x", "y", "progress"),
             "deliver": ("delivered", "total", "progress"),
             "coverage": ("progress",),
+            "travel": ("distance", "progress"),
+            "report": ("reported", "progress"),
         }
         return {f"{ob.name}.{k}" for ob in self.objectives for k in per_kind[ob.kind]}
 
@@ -273,5 +285,12 @@ def _check(w: WorldSpec, source: str) -> None:
                 fail(f"{at}.zone", f"one of the zones {sorted(seen)}")
             if not any(o.kind == ob.objects or o.name.startswith(ob.objects) for o in w.objects):
                 fail(f"{at}.objects", "an object kind or name prefix that matches some object")
-        if ob.kind == "coverage" and ob.zone and ob.zone not in seen:
+        if ob.kind in ("coverage", "travel") and ob.zone and ob.zone not in seen:
             fail(f"{at}.zone", f"one of the zones {sorted(seen)} (or empty for the arena)")
+        if ob.kind == "travel" and ob.distance <= 0:
+            fail(f"{at}.distance", "a distance above 0 m")
+        if ob.kind == "report":
+            if ob.zone not in seen:
+                fail(f"{at}.zone", f"one of the zones {sorted(seen)}")
+            if not ob.event:
+                fail(f"{at}.event", "the kind of the mission event that reports")

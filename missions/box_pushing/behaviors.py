@@ -18,6 +18,7 @@ import math
 from typing import Any
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
+from robot_agent.navigation import wrap as _wrap
 
 LEFT, RIGHT = "left", "right"
 LATE_START = 2.0
@@ -26,10 +27,6 @@ LATE_START = 2.0
 
 def other(end: str) -> str:
     return RIGHT if end == LEFT else LEFT
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class Beliefs(Blackboard):

@@ -41,6 +41,9 @@ from robot_agent.behavior import (
     behavior,
     competence,
 )
+from robot_agent.navigation import Navigator, turn_to
+from robot_agent.navigation import pose_of as _pose
+from robot_agent.navigation import wrap as _wrap
 
 SITES = ("left", "right")
 CLEARANCE = 0.3
@@ -59,8 +62,6 @@ the teammate may have gone on for a second after its last word, or the object be
 shoved."""
 SCAN_TIME = 8.0
 """Sim seconds a robot turns in place where an object was dropped, looking for it."""
-STUCK_AFTER = 8.0
-"""Sim seconds without headway after which a robot on its way backs off and tries again."""
 TURN_TIMEOUT = 6.0
 """Sim seconds a turn in place may take before the robot sets off as it is (wedged)."""
 LARGE = 0.2
@@ -69,119 +70,6 @@ DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
 not stand in the way of the next."""
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _pose(ctx: Context) -> tuple[float, float, float] | None:
-    p = ctx.frame.pose
-    return None if p is None else (p.x, p.y, p.heading)
-
-
-def steer(ctx: Context, target: tuple[float, float], speed: float) -> Command:
-    """Turn toward ``target`` and drive to it (turning in place when far off course)."""
-    pose = _pose(ctx)
-    if pose is None:
-        return Command.stop()
-    x, y, h = pose
-    err = _wrap(math.atan2(target[1] - y, target[0] - x) - h)
-    if abs(err) > 0.6:
-        return ctx.drive(0.0, math.copysign(1.2, err))
-    return ctx.drive(speed, max(-1.5, min(1.5, 2.5 * err)))
-
-
-class Navigator:
-    """Go to a point round what stands in the way.
-
-    With something close ahead it veers away for ``detour`` s before heading for the point
-    again, so that steering and obstacle avoidance do not undo each other; a detour begun
-    soon after the last one veers the same way, so that the robot goes round a cluster
-    (a spill, a pile at the goal) instead of bouncing between its sides. Points to keep
-    clear of (the other spill) are passed on the room's side, by a waypoint ``around`` m
-    beyond them."""
-
-    def __init__(self, detour: float = 2.0, close: float = 0.0, around: float = 0.9) -> None:
-        self.detour = detour
-        self.close = close
-        """Within this distance of the point, no detours (what is near is the point's)."""
-        self.around = around
-        self.until = -math.inf
-        self.turn = 0.0
-        self.detour_speed = 0.6
-        self.track: list[tuple[float, tuple[float, float]]] = []
-
-    def go(
-        self,
-        ctx: Context,
-        target: tuple[float, float],
-        speed: float,
-        keep_clear: tuple[tuple[float, float], ...] = (),
-    ) -> Command:
-        pose = _pose(ctx)
-        if pose is None:
-            return Command.stop()
-        here = (pose[0], pose[1])
-        for c in keep_clear:
-            if _passes_near(here, target, c, 0.7) and math.dist(here, c) > 0.5:
-                via = (c[0], c[1] + self.around)
-                if math.dist(here, via) > 0.3:
-                    target = via
-                break
-        if ctx.now < self.until:
-            return ctx.drive(self.detour_speed * speed, self.turn)
-        if self._stuck(ctx, here):
-            # no headway for a while (wedged against a teammate or a pile): back off,
-            # turning, then try again
-            self.turn = -self.turn if self.turn else 1.0
-            self.until = ctx.now + self.detour
-            self.detour_speed = -0.5
-            return ctx.drive(-0.5 * speed, self.turn)
-        err = _wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
-        left, right = ctx.ahead("left"), ctx.ahead("right")
-        near = min(left, right)
-        ahead_blocked = near < 0.3 and math.dist(here, target) > max(near + 0.15, self.close)
-        if ahead_blocked and abs(err) < 0.6:  # (far off course it turns in place first)
-            if ctx.now - self.until > 8.0:
-                self.turn = -1.0 if left < right else 1.0
-            self.until = ctx.now + self.detour
-            self.detour_speed = 0.6
-            return ctx.drive(0.0, self.turn)
-        return steer(ctx, target, speed)
-
-    def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
-        """Whether the robot has moved less than 5 cm in the last ``STUCK_AFTER`` s."""
-        self.track.append((ctx.now, here))
-        while self.track and ctx.now - self.track[0][0] > STUCK_AFTER:
-            self.track.pop(0)
-        t0, p0 = self.track[0]
-        if ctx.now - t0 < STUCK_AFTER * 0.9 or math.dist(p0, here) > 0.05:
-            return False
-        self.track.clear()
-        return True
-
-
-def _passes_near(
-    a: tuple[float, float], b: tuple[float, float], c: tuple[float, float], r: float
-) -> bool:
-    """Whether the segment a→b passes within r of c."""
-    ax, ay = a
-    dx, dy = b[0] - ax, b[1] - ay
-    n = dx * dx + dy * dy
-    t = 0.0 if n == 0 else max(0.0, min(1.0, ((c[0] - ax) * dx + (c[1] - ay) * dy) / n))
-    return math.dist((ax + t * dx, ay + t * dy), c) < r
-
-
-def turn_to(ctx: Context, heading: float) -> tuple[Command, bool]:
-    """Turn in place to a heading; (command, whether it is there)."""
-    pose = _pose(ctx)
-    if pose is None:
-        return Command.stop(), False
-    err = _wrap(heading - pose[2])
-    if abs(err) < 0.08:
-        return Command.stop(), True
-    return ctx.drive(0.0, max(-1.2, min(1.2, 3.0 * err))), False
 
 
 class Bounds:

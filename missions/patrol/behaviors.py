@@ -1,0 +1,400 @@
+"""Behavior sets of the patrol mission (seed 003, section V).
+
+Every robot knows the room's extents (its map: the ``room_*`` arguments) and where the
+report area is. The three patrol tasks are each needed once:
+
+- ``boundary-patrol``: drive to the nearest wall, then follow the walls with the wall on
+  the left (side IRs) until back where the wall was found, after a full turn and most of
+  the room's perimeter (a loop round a pillar or a teammate does not count);
+- ``wander-left-side`` / ``wander-right-side``: wander with obstacle avoidance, kept on
+  its half of the room by its pose, until it has driven ``distance`` m there;
+- ``report``: applicable only once the other three are done; go to the report area and
+  publish a ``report`` event (the world, as referee, completes the mission on it).
+
+The sensory feedback of each set is that its task is not known to be done. A robot knows
+a task done from its own completion or a teammate's ``done`` event. Since a lost
+completion message would leave a robot believing forever that a task is still to do (it
+would do it again, and never report), every robot repeats what it knows done every
+``GOSSIP`` sim seconds: lost messages delay the report, as in the paper's second
+experiment, but cannot stop it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from robot_agent.behavior import (
+    BehaviorSet,
+    Blackboard,
+    Command,
+    Context,
+    Step,
+    behavior,
+)
+from robot_agent.navigation import Navigator, pose_of, turn_to, wrap
+
+GOSSIP = 5.0
+"""Sim seconds between two repetitions of what a robot knows done."""
+TURN_TIMEOUT = 6.0
+"""Sim seconds a turn in place may take before the robot sets off as it is (wedged)."""
+LOST_FOR = 3.0
+"""Sim seconds a wall follower arcs toward a wall it lost before it heads straight for
+the nearest wall instead (an arc begun facing away from the wall closes on itself)."""
+NEAR = 0.3
+"""Something closer than this ahead (m) is in the way."""
+STUCK_AFTER = 6.0
+"""Sim seconds without 5 cm of headway after which a wanderer backs off and turns."""
+STRIDE = 0.15
+"""Distances are counted in strides of this length (m) between measured positions, so
+that the noise of each position fix (a few cm) does not add up to metres."""
+
+
+class Patrol(Blackboard):
+    """What a robot believes about the patrol: which tasks are done, by whom, and whether
+    the report is out."""
+
+    def __init__(self) -> None:
+        self.done: dict[str, tuple[str, float]] = {}
+        """Task → (robot, sim time) of the first completion the robot knows of."""
+        self.reported = False
+        self.room = (0.0, 0.0, 6.0, 4.0)
+        self.last_gossip = -math.inf
+
+    def start(self, ctx: Context) -> None:
+        a = ctx.args
+        self.room = (
+            float(a.get("room_x0", 0.0)),
+            float(a.get("room_y0", 0.0)),
+            float(a.get("room_x1", 6.0)),
+            float(a.get("room_y1", 4.0)),
+        )
+        self.last_gossip = ctx.now
+
+    def update(self, ctx: Context) -> None:
+        for t, robot, kind, data in ctx.events:
+            if kind == "done":
+                for task in str(data.get("tasks", "")).split(","):
+                    if task and task not in self.done:
+                        self.done[task] = (robot, t)
+            elif kind == "report":
+                self.reported = True
+        if self.done and ctx.now - self.last_gossip >= GOSSIP:
+            self._tell(ctx, "")
+
+    def finish(self, ctx: Context, task: str) -> None:
+        """The robot's own completion of ``task``: believed, and told at once."""
+        self.done.setdefault(task, (ctx.robot, ctx.now))
+        self._tell(ctx, task)
+
+    def _tell(self, ctx: Context, task: str) -> None:
+        ctx.emit("done", {"task": task, "tasks": ",".join(sorted(self.done))})
+        self.last_gossip = ctx.now
+
+    @property
+    def midline(self) -> float:
+        return (self.room[0] + self.room[2]) / 2
+
+    @property
+    def perimeter(self) -> float:
+        return 2 * ((self.room[2] - self.room[0]) + (self.room[3] - self.room[1]))
+
+    def remember(self) -> dict[str, Any] | None:
+        return {
+            "done": {t: [r, at] for t, (r, at) in self.done.items()},
+            "reported": self.reported,
+        }
+
+    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+        for task, v in (memory.get("done") or {}).items():
+            if isinstance(v, list) and len(v) == 2:
+                self.done.setdefault(str(task), (str(v[0]), float(v[1])))
+        self.reported = self.reported or bool(memory.get("reported", False))
+
+
+class _PatrolTask(BehaviorSet):
+    """A task needed once: applicable while nobody is known to have done it."""
+
+    blackboard = Patrol
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.speed = float(args.get("speed", 0.2))
+
+    def applicable(self, ctx: Context) -> bool:
+        board: Patrol = ctx.board
+        return self.task not in board.done
+
+
+# -- boundary-patrol ------------------------------------------------------------------------
+
+
+def side_rays(ctx: Context, side: str = "left") -> tuple[float, float]:
+    """The readings of the IRs looking sideways (60° to 120° off the heading) on ``side``:
+    (the frontmost, the rearmost) by where they sit on the body; inf: nothing seen, or no
+    such ray."""
+    sign = 1.0 if side == "left" else -1.0
+    rays = sorted(
+        (r for r in ctx.body.sensors.ir if 60.0 <= sign * r.angle <= 120.0),
+        key=lambda r: -r.offset[0],
+    )
+    if not rays:
+        return math.inf, math.inf
+    return ctx.ir.get(rays[0].name, math.inf), ctx.ir.get(rays[-1].name, math.inf)
+
+
+@behavior("boundary-patrol")
+class BoundaryPatrol(_PatrolTask):
+    """Find the nearest wall, then follow the walls with the wall on the left (the side
+    IRs) until back at the point where the wall was found, tracking how far it has gone
+    and how much it has turned. Obstacle avoidance is off: the follower turns away from
+    what is ahead itself, and the competence would fight the wall it follows."""
+
+    suppresses = ("avoid-obstacles",)
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.gap = float(args.get("gap", 0.15))
+        self.phase = "to-wall"
+        self.heading = 0.0
+        self.turn_began = 0.0
+        self.found: tuple[float, float] | None = None
+        self.travelled = 0.0
+        self.turned = 0.0
+        """Heading change since the wall was found (rad): a loop round the room with the
+        wall on the left is a full turn clockwise, -2π."""
+        self.last: tuple[float, float, float] | None = None
+        self.stride: tuple[float, float] | None = None
+        self.lost_since: float | None = None
+
+    def activate(self, ctx: Context) -> None:
+        self.stride = None
+        self.lost_since = None
+        self.phase = "to-wall"
+        self.found = None
+        self.travelled = 0.0
+        self.turned = 0.0
+        self.last = None
+        self.turn_began = ctx.now
+        pose = pose_of(ctx)
+        board: Patrol = ctx.board
+        if pose is not None:
+            self.heading = _nearest_wall(pose[0], pose[1], board.room)
+
+    def step(self, ctx: Context) -> Step:
+        pose = pose_of(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        if self.phase == "to-wall":
+            return self._to_wall(ctx, pose)
+        return self._follow(ctx, pose)
+
+    def _to_wall(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+        x, y, h = pose
+        board: Patrol = ctx.board
+        cmd, there = turn_to(ctx, self.heading)
+        if not there and self.last is None and ctx.now - self.turn_began < TURN_TIMEOUT:
+            return Step.running(cmd)
+        self.last = (x, y, h)
+        ahead = min(ctx.ahead("left"), ctx.ahead("right"))
+        wall = _distance_to_wall(x, y, self.heading, board.room)
+        if ahead < NEAR or any(ctx.frame.bump):
+            if wall < 0.6:
+                self.phase = "follow"
+                self.found = (x, y)
+                return Step.running(Command.stop())
+            # a pillar or a teammate on the way to the wall: go round it
+            return Step.running(ctx.drive(0.08, -1.0))
+        return Step.running(
+            ctx.drive(self.speed, max(-1.2, min(1.2, 2.0 * wrap(self.heading - h))))
+        )
+
+    def _follow(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+        x, y, h = pose
+        board: Patrol = ctx.board
+        if self.last is not None:
+            self.turned += wrap(h - self.last[2])  # (the noise of headings cancels out)
+        self.last = (x, y, h)
+        if self.stride is None or math.dist(self.stride, (x, y)) >= STRIDE:
+            if self.stride is not None:
+                self.travelled += math.dist(self.stride, (x, y))
+            self.stride = (x, y)
+        if (
+            self.found is not None
+            and self.turned < -1.75 * math.pi
+            and math.dist(self.found, (x, y)) < 0.4
+            and self.travelled > 0.6 * board.perimeter
+        ):
+            board.finish(ctx, self.task)
+            return Step.done()
+        ahead = min(ctx.ahead("left"), ctx.ahead("right"))
+        if ahead < NEAR or (ctx.frame.bump and ctx.frame.bump[0]):
+            return Step.running(ctx.drive(0.0, -1.0))  # a corner: turn right, away from it
+        front, rear = side_rays(ctx, "left")
+        if math.isinf(front) and math.isinf(rear):
+            # lost the wall: arc toward it (round a corner); lost for longer (turned away
+            # from it in a corner), head for the nearest wall by the map
+            if self.lost_since is None:
+                self.lost_since = ctx.now
+            if ctx.now - self.lost_since < LOST_FOR:
+                return Step.running(ctx.drive(0.12, 0.9))
+            heading = _nearest_wall(x, y, board.room)
+            err = wrap(heading - h)
+            if abs(err) > 0.3:
+                return Step.running(ctx.drive(0.0, math.copysign(1.0, err)))
+            return Step.running(ctx.drive(self.speed, 2.0 * err))
+        self.lost_since = None
+        side = min(front, rear)
+        skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
+        omega = 3.0 * (side - self.gap) + 4.0 * skew
+        return Step.running(ctx.drive(self.speed, max(-1.2, min(1.2, omega))))
+
+
+def _nearest_wall(x: float, y: float, room: tuple[float, float, float, float]) -> float:
+    """The heading (rad) straight at the wall nearest to (x, y)."""
+    x0, y0, x1, y1 = room
+    options = ((x - x0, math.pi), (x1 - x, 0.0), (y - y0, -math.pi / 2), (y1 - y, math.pi / 2))
+    return min(options)[1]
+
+
+def _distance_to_wall(
+    x: float, y: float, heading: float, room: tuple[float, float, float, float]
+) -> float:
+    """How far the wall is from (x, y) along ``heading`` (one of the four axis headings)."""
+    x0, y0, x1, y1 = room
+    c, s = math.cos(heading), math.sin(heading)
+    if abs(c) > abs(s):
+        return x1 - x if c > 0 else x - x0
+    return y1 - y if s > 0 else y - y0
+
+
+# -- wander-left-side / wander-right-side --------------------------------------------------
+
+
+@behavior("wander-side")
+class WanderSide(_PatrolTask):
+    """Wander one half of the room (``side``: left, x below the room's midline, or
+    right), turning now and then by the set's own seeded generator and away from what is
+    ahead, until it has driven ``distance`` m on its side. Off its side (by its pose) it
+    heads back; only the driving on its side counts. The always-on obstacle avoidance
+    stays on."""
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.side = str(args.get("side", "left"))
+        if self.side not in ("left", "right"):
+            raise ValueError(
+                f"behavior set {name!r}: side must be left or right, not {self.side!r}"
+            )
+        self.distance = float(args.get("distance", 12.0))
+        self.margin = float(args.get("margin", 0.35))
+        self.covered = 0.0
+        self.last: tuple[float, float] | None = None
+        self.next_turn = 0.0
+        self.turning_until = -math.inf
+        self.veer = 1.0
+        self.track: list[tuple[float, tuple[float, float]]] = []
+        self.backing_until = -math.inf
+
+    def activate(self, ctx: Context) -> None:
+        self.covered = 0.0
+        self.last = None
+        self.track = []
+        self.next_turn = ctx.now + self.rng.uniform(4.0, 9.0)
+        self.turning_until = -math.inf
+        self.backing_until = -math.inf
+
+    def _mine(self, x: float, board: Patrol) -> bool:
+        mid = board.midline
+        return x < mid - self.margin if self.side == "left" else x > mid + self.margin
+
+    def step(self, ctx: Context) -> Step:
+        pose = pose_of(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        x, y, h = pose
+        board: Patrol = ctx.board
+        mine = self._mine(x, board)
+        if self.last is None or not mine:
+            self.last = (x, y) if mine else None
+        elif math.dist(self.last, (x, y)) >= STRIDE:
+            self.covered += math.dist(self.last, (x, y))
+            self.last = (x, y)
+        if self.covered >= self.distance:
+            board.finish(ctx, self.task)
+            return Step.done()
+        if ctx.now < self.backing_until:
+            return Step.running(ctx.drive(-0.1, self.veer))
+        if self._stuck(ctx, (x, y)):
+            self.veer = self.rng.choice((-1.0, 1.0))
+            self.backing_until = ctx.now + 2.0
+            return Step.running(ctx.drive(-0.1, self.veer))
+        if not mine:  # back to its own half, well inside it
+            mid = board.midline
+            gx = mid - 1.0 if self.side == "left" else mid + 1.0
+            gy = min(max(y, board.room[1] + 0.8), board.room[3] - 0.8)
+            err = wrap(math.atan2(gy - y, gx - x) - h)
+            if abs(err) > 0.6:
+                return Step.running(ctx.drive(0.0, math.copysign(1.2, err)))
+            return Step.running(ctx.drive(self.speed, max(-1.5, min(1.5, 2.5 * err))))
+        left, right = ctx.ahead("left"), ctx.ahead("right")
+        if min(left, right) < NEAR:
+            # a wall, a pillar or a teammate: turn away from the nearer side for a while
+            if ctx.now >= self.turning_until:
+                self.veer = -1.0 if left < right else 1.0
+                self.turning_until = ctx.now + self.rng.uniform(0.8, 1.8)
+            return Step.running(ctx.drive(0.03, 1.2 * self.veer))
+        if ctx.now >= self.next_turn:
+            self.veer = self.rng.choice((-1.0, 1.0))
+            self.turning_until = ctx.now + self.rng.uniform(0.6, 2.0)
+            self.next_turn = ctx.now + self.rng.uniform(4.0, 9.0)
+        if ctx.now < self.turning_until:
+            return Step.running(ctx.drive(0.08, 1.0 * self.veer))
+        return Step.running(ctx.drive(self.speed))
+
+    def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
+        self.track.append((ctx.now, here))
+        while self.track and ctx.now - self.track[0][0] > STUCK_AFTER:
+            self.track.pop(0)
+        t0, p0 = self.track[0]
+        if ctx.now - t0 < STUCK_AFTER * 0.9 or math.dist(p0, here) > 0.05:
+            return False
+        self.track.clear()
+        return True
+
+
+# -- report ------------------------------------------------------------------------------
+
+
+@behavior("patrol-report")
+class Report(BehaviorSet):
+    """Once every task in ``after`` is known done: go to the report area
+    (``report_x``, ``report_y``) and publish the report."""
+
+    blackboard = Patrol
+
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+        super().__init__(name, task, args)
+        self.after = tuple(t for t in str(args.get("after", "")).split(",") if t)
+        self.target = (float(args.get("report_x", 3.0)), float(args.get("report_y", 3.4)))
+        self.speed = float(args.get("speed", 0.2))
+        self.nav = Navigator()
+
+    def applicable(self, ctx: Context) -> bool:
+        board: Patrol = ctx.board
+        return not board.reported and all(t in board.done for t in self.after)
+
+    def activate(self, ctx: Context) -> None:
+        self.nav = Navigator()
+
+    def step(self, ctx: Context) -> Step:
+        pose = pose_of(ctx)
+        if pose is None:
+            return Step.running(Command.stop())
+        board: Patrol = ctx.board
+        if math.dist(pose[:2], self.target) < 0.2:
+            done = ",".join(sorted(board.done))
+            ctx.emit("report", {"done": done})
+            board.reported = True
+            return Step.done()
+        return Step.running(self.nav.go(ctx, self.target, self.speed))
