@@ -42,6 +42,9 @@ SHIPPED = [
     "waste_mover_removed",
     "waste_reporter_removed",
     "waste_spill_changes",
+    "patrol_nofault",
+    "patrol_stuck_lossy",
+    "patrol_join_die",
 ]
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
@@ -160,6 +163,27 @@ HEAD = 'name = "x"\nmission = "box_pushing"\nduration = 100\n'
             HEAD + '[[faults]]\nid = "a"\nkind = "restart"\nrobot = "r2-left"\nat = 5\n',
             "faults[0].robot",
             "whose agent is not running",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "seize"\nrobot = "r2-left"\nat = 5\n'
+            + '[[faults]]\nid = "b"\nkind = "add"\nrobot = "r2-left"\nat = 9\n',
+            "faults[1].robot",
+            "a spare robot of the world",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "add"\nrobot = "genghis"\nat = 5\n'
+            + '[[faults]]\nid = "b"\nkind = "add"\nrobot = "genghis"\nat = 9\n',
+            "faults[1].robot",
+            "a spare not in play",
+        ),
+        (
+            HEAD
+            + '[[faults]]\nid = "a"\nkind = "kill"\n'
+            + 'when = { activated = { robot = "r2-left", task = "push-left" } }\n',
+            "faults[0].robot",
+            "the robot a kill acts on",
         ),
         (
             HEAD + '[[expect]]\nkind = "value"\nkey = "box.speed"\nmax = 1\n',

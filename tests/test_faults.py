@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import math
 
+from alliance_net.bus.base import Member
+from alliance_net.bus.memory import MemoryBus, MemoryHub
 from alliance_net.faults import FaultInjector
-from alliance_net.messages import FaultDirective, Scope
+from alliance_net.keys import Keys
+from alliance_net.messages import FaultDirective, MissionEvent, Scope
 
 ACT = "robot/r2/activity"
 
@@ -192,3 +195,24 @@ def test_a_bursty_drop_decides_a_message_by_its_number_whatever_arrived_before()
     late = fates(list(range(50, 400)))  # a receiver that started late (a restart)
     assert all(every[n] == lost for n, lost in late.items())
     assert 0.3 < sum(every.values()) / len(every) < 0.5  # still a 40 % loss
+
+
+def test_a_referees_subscription_hears_what_the_faults_drop_for_everyone_else() -> None:
+    hub, keys = MemoryHub(), Keys("referee")
+    robot = MemoryBus(hub, keys, Member("agent", "r1"))
+    world = MemoryBus(hub, keys, Member("world", "world"))
+    assert world.injector is not None
+    world.injector.apply(
+        FaultDirective(id="all", kind="drop", probability=1.0, scope=Scope(keys="robot/*/event")),
+        world.clock.now(),
+    )
+    plain: list[str] = []
+    referee: list[str] = []
+    expr = keys.key("robot/*/event")
+    world.subscribe(expr, MissionEvent, lambda _k, m, _s: plain.append(m.kind))
+    world.subscribe(expr, MissionEvent, lambda _k, m, _s: referee.append(m.kind), faults=False)
+    for i in range(5):
+        robot.publish(keys.event("r1"), MissionEvent(robot="r1", kind="report", seq=i))
+    world.dispatch(0.0)
+    assert plain == [] and world.counters["lost_to_faults"] == 5
+    assert referee == ["report"] * 5

@@ -311,6 +311,16 @@ def test_truth_reports_box_progress_and_completion() -> None:
             "objectives[0].object",
             "name of one of the objects",
         ),
+        (
+            'name = "x"\nrobots = []\n[arena]\nwidth = 2\nheight = 2\n[[zones]]\nname = "z"\nkind = "report"\ncenter = [1, 1]\nsize = [1, 1]\n[[objectives]]\nkind = "report"\nzone = "z"\n',
+            "objectives[0].event",
+            "the kind of the mission event",
+        ),
+        (
+            'name = "x"\nrobots = []\n[arena]\nwidth = 2\nheight = 2\n[[objectives]]\nkind = "travel"\n',
+            "objectives[0].distance",
+            "above 0",
+        ),
     ],
 )
 def test_a_malformed_world_file_fails_with_file_field_and_expectation(
@@ -462,3 +472,38 @@ def test_a_spill_grows_and_shrinks_and_heals_back() -> None:
     w.heal(("s", "g"))
     assert "can2" in w.objects and "can3" not in w.objects
     assert w.truth().progress["spill.total"] == 2.0
+
+
+def test_a_report_objective_is_met_by_a_report_from_inside_its_zone_only() -> None:
+    w = open_world(
+        zones=[{"name": "desk", "kind": "report", "center": [3.0, 2.0], "size": [0.6, 0.6]}],
+        objectives=[{"kind": "report", "name": "report", "zone": "desk", "event": "report"}],
+    )
+    assert not w.truth().complete and w.truth().progress["report.reported"] == 0.0
+    assert w.hear_report("r1", "report", 1.0) is None  # r1 stands at (1, 2): outside
+    assert w.hear_report("nobody", "report", 1.0) is None
+    drive(w, 10.0, r1=(0.2, 0.2))  # 2 m along +x: into the zone
+    assert w.hear_report("r1", "done", 11.0) is None  # another kind of event
+    assert not w.truth().complete
+    assert w.hear_report("r1", "report", 11.0) == "report"
+    assert w.truth().complete and w.truth().progress["report.progress"] == 1.0
+
+
+def test_travel_measures_the_distance_driven_in_a_zone_and_a_measure_does_not_hold_completion() -> (
+    None
+):
+    w = open_world(
+        zones=[
+            {"name": "west", "kind": "area", "center": [1.5, 2.0], "size": [3.0, 4.0]},
+            {"name": "desk", "kind": "report", "center": [0.5, 0.5], "size": [1.0, 1.0]},
+        ],
+        objectives=[
+            {"kind": "travel", "name": "west", "zone": "west", "distance": 1.0, "required": False},
+            {"kind": "report", "name": "report", "zone": "desk", "event": "report"},
+        ],
+    )
+    drive(w, 15.0, r1=(0.2, 0.2))  # from x = 1 to x = 4: 2 m of it in the west half
+    far = w.truth().progress["west.distance"]
+    assert 1.7 < far < 2.3, far
+    assert w.truth().progress["west.progress"] == 1.0
+    assert not w.truth().complete  # the measure is met, the report is not: not complete

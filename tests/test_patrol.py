@@ -1,0 +1,197 @@
+"""The patrol mission (seed 003, section V).
+
+Unit tests of the robots' beliefs and of the behavior sets from hand-made contexts, then
+a team in one process on the real physics. The three experiments run as scenarios (real
+fleets) in tests/test_chaos.py.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from alliance_net.messages import Pose, SensorFrame
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
+from missions.patrol.behaviors import (
+    GOSSIP,
+    BoundaryPatrol,
+    Patrol,
+    Report,
+    WanderSide,
+    _distance_to_wall,
+    _nearest_wall,
+    side_rays,
+)
+from robot_agent.behavior import Context, Status
+from tests.inproc_team import InProcessTeam
+
+MIDDLE = Pose(1.0, 2.0, 0.0)
+ROOM = {"room_x0": 0.0, "room_y0": 0.0, "room_x1": 6.0, "room_y1": 4.0}
+
+
+def tick(
+    board: Patrol,
+    now: float,
+    n: int,
+    *,
+    pose: Pose = MIDDLE,
+    ir: dict[str, float] | None = None,
+    events: list[Any] | None = None,
+    sent: list[tuple[str, dict[str, Any]]] | None = None,
+) -> Context:
+    frame = SensorFrame(robot="r0", seq=n, sim_time=now, pose=pose)
+    out = sent if sent is not None else []
+    c = Context(
+        robot="r0",
+        now=now,
+        frame=frame,
+        ir=ir or {},
+        body=BUILTIN_BODY_TYPES["R-2"],
+        board=board,
+        args=ROOM,
+        emit=lambda k, d: out.append((k, d)),
+        heard=lambda _t, _w: [],
+        tick=n,
+        events=events or [],
+    )
+    if n == 1:
+        board.start(c)
+    board.update(c)
+    return c
+
+
+def test_a_task_is_known_done_from_a_teammates_message_and_then_not_applicable() -> None:
+    b = Patrol()
+    wl = WanderSide("wander-left-side", "wander-left-side", {"side": "left"})
+    c = tick(b, 0.0, 1)
+    assert wl.applicable(c)
+    done = {"task": "wander-left-side", "tasks": "wander-left-side"}
+    c = tick(b, 1.0, 2, events=[(0.9, "r1", "done", done)])
+    assert not wl.applicable(c)
+    assert b.done["wander-left-side"] == ("r1", 0.9)
+
+
+def test_what_a_robot_knows_done_it_repeats_so_that_one_lost_message_is_not_the_end() -> None:
+    b = Patrol()
+    sent: list[tuple[str, dict[str, Any]]] = []
+    tick(b, 0.0, 1, sent=sent)
+    tick(b, GOSSIP + 1, 2, sent=sent)
+    assert sent == []  # nothing known done: nothing to say
+    c = tick(b, GOSSIP + 2, 3, sent=sent)
+    b.finish(c, "boundary-patrol")
+    assert sent[-1] == ("done", {"task": "boundary-patrol", "tasks": "boundary-patrol"})
+    tick(b, GOSSIP + 3, 4, sent=sent)
+    assert len(sent) == 1  # not again at once
+    tick(b, 2 * GOSSIP + 2, 5, sent=sent)
+    assert sent[-1] == ("done", {"task": "", "tasks": "boundary-patrol"})
+
+
+def test_report_is_applicable_only_once_all_three_patrol_tasks_are_done() -> None:
+    b = Patrol()
+    rep = Report(
+        "report", "report", {"after": "boundary-patrol,wander-left-side,wander-right-side"}
+    )
+    c = tick(b, 0.0, 1)
+    for i, task in enumerate(("boundary-patrol", "wander-left-side", "wander-right-side")):
+        assert not rep.applicable(c)
+        c = tick(b, 1.0 + i, 2 + i, events=[(1.0 + i, "r1", "done", {"tasks": task})])
+    assert rep.applicable(c)
+    c = tick(b, 9.0, 9, events=[(9.0, "r2", "report", {})])
+    assert not rep.applicable(c)  # a teammate reported
+
+
+def test_the_report_is_published_at_the_report_area() -> None:
+    b = Patrol()
+    rep = Report("report", "report", {"after": "x", "report_x": 3.0, "report_y": 3.4})
+    sent: list[tuple[str, dict[str, Any]]] = []
+    c = tick(b, 0.0, 1, pose=Pose(3.0, 1.0, math.pi / 2), sent=sent)
+    rep.activate(c)
+    assert rep.step(c).status is Status.RUNNING and sent == []
+    c = tick(b, 1.0, 2, pose=Pose(3.05, 3.3, math.pi / 2), sent=sent)
+    assert rep.step(c).status is Status.DONE
+    assert [k for k, _d in sent] == ["report"] and b.reported
+
+
+def test_the_nearest_wall_and_the_distance_to_it() -> None:
+    room = (0.0, 0.0, 6.0, 4.0)
+    assert _nearest_wall(2.4, 0.8, room) == -math.pi / 2  # the front wall
+    assert _nearest_wall(0.5, 2.0, room) == math.pi
+    assert _nearest_wall(5.8, 2.0, room) == 0.0
+    assert _nearest_wall(3.0, 3.5, room) == math.pi / 2
+    assert _distance_to_wall(2.4, 0.8, -math.pi / 2, room) == 0.8
+    assert _distance_to_wall(2.4, 0.8, 0.0, room) == 6.0 - 2.4
+
+
+def test_side_rays_are_found_by_angle_frontmost_first() -> None:
+    b = Patrol()
+    c = tick(b, 0.0, 1, ir={"side:left:front": 0.2, "side:left:rear": 0.3, "side:right:front": 0.1})
+    assert side_rays(c, "left") == (0.2, 0.3)
+    assert side_rays(c, "right") == (0.1, math.inf)
+
+
+def test_a_wanderer_counts_only_its_driving_on_its_own_side() -> None:
+    b = Patrol()
+    wl = WanderSide("wander-left-side", "wander-left-side", {"side": "left", "distance": 1.0})
+    c = tick(b, 0.0, 1, pose=Pose(3.5, 2.0, math.pi))  # on the right half
+    wl.activate(c)
+    # drives 0.8 m on the wrong side, then 0.75 m on its own
+    for i, x in enumerate([3.4, 3.2, 3.0, 2.8, 2.7]):
+        c = tick(b, 1.0 + i, 2 + i, pose=Pose(x, 2.0, math.pi))
+        assert wl.step(c).status is Status.RUNNING
+    assert wl.covered == 0.0  # nothing yet on its side (x < 3 - margin)
+    for i, x in enumerate([2.45, 2.3, 2.15, 2.0, 1.85, 1.7]):
+        c = tick(b, 10.0 + i, 20 + i, pose=Pose(x, 2.0, math.pi))
+        wl.step(c)
+    assert math.isclose(wl.covered, 0.75, abs_tol=1e-9)
+    steps = [
+        wl.step(tick(b, 20.0 + i, 30 + i, pose=Pose(1.7 - 0.15 * (i + 1), 2.0, math.pi)))
+        for i in range(3)
+    ]
+    assert steps[-1].status is Status.DONE and "wander-left-side" in b.done
+
+
+def test_a_wanderer_off_its_side_heads_back() -> None:
+    b = Patrol()
+    wl = WanderSide("wander-left-side", "wander-left-side", {"side": "left"})
+    c = tick(b, 0.0, 1, pose=Pose(4.0, 2.0, 0.0))  # facing +x, deep in the right half
+    wl.activate(c)
+    cmd = wl.step(c).command
+    assert cmd.left == -cmd.right != 0.0  # turning round, in place
+    c = tick(b, 1.0, 2, pose=Pose(4.0, 2.0, math.pi))  # now facing its side (-x)
+    cmd = wl.step(c).command
+    assert cmd.left == cmd.right > 0.0  # straight back
+
+
+def test_boundary_patrol_is_done_only_after_a_loop_round_the_room() -> None:
+    b = Patrol()
+    bp = BoundaryPatrol("boundary-patrol", "boundary-patrol", {})
+    c = tick(b, 0.0, 1, pose=Pose(2.4, 0.8, -math.pi / 2))
+    bp.activate(c)
+    bp.phase, bp.found = "follow", (2.4, 0.3)
+    wall = {"side:left:front": 0.15, "side:left:rear": 0.15}
+    n = 2
+    # a small loop (round a pillar, 2 m) back at the point: not the room
+    for k in range(41):
+        a = -2 * math.pi * k / 40
+        x, y = 2.4 + 0.32 * math.sin(a), 0.3 + 0.32 * (1 - math.cos(a))
+        c = tick(b, 1.0 + k, n, pose=Pose(x, y, math.pi + a), ir=wall)
+        n += 1
+        assert bp.step(c).status is Status.RUNNING
+    # the room's perimeter (17 m) later, back at the point after a full clockwise turn
+    bp.travelled = 17.0
+    c = tick(b, 60.0, n, pose=Pose(2.45, 0.3, math.pi - 0.1), ir=wall)
+    assert bp.step(c).status is Status.DONE and "boundary-patrol" in b.done
+
+
+def test_a_team_in_one_process_patrols_and_reports() -> None:
+    team = InProcessTeam("patrol", seed=2)
+    run = team.run(400.0)
+    assert run.complete_at is not None, "no report was published in the report area"
+    done_by = {}
+    for robot, traces in run.traces.items():
+        for t in traces:
+            if t.deactivated in ("boundary-patrol", "wander-left-side", "wander-right-side") and (
+                t.end_reason is not None and t.end_reason.value == "done"
+            ):
+                done_by.setdefault(t.deactivated, robot)
+    assert len(done_by) == 3 and len(set(done_by.values())) == 3, done_by
