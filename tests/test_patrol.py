@@ -170,15 +170,18 @@ def test_boundary_patrol_is_done_only_after_a_loop_round_the_room() -> None:
     bp.phase, bp.found = "follow", (2.4, 0.3)
     wall = {"side:left:front": 0.15, "side:left:rear": 0.15}
     n = 2
-    # a small loop (round a pillar, 2 m) back at the point: not the room
+    # a small loop (round a pillar, 2 m) back at the point, as far as a room's perimeter
+    # by the count: not the room
+    bp.travelled = 17.0
     for k in range(41):
         a = -2 * math.pi * k / 40
         x, y = 2.4 + 0.32 * math.sin(a), 0.3 + 0.32 * (1 - math.cos(a))
         c = tick(b, 1.0 + k, n, pose=Pose(x, y, math.pi + a), ir=wall)
         n += 1
         assert bp.step(c).status is Status.RUNNING
-    # the room's perimeter (17 m) later, back at the point after a full clockwise turn
+    # the room's perimeter (17 m) later, near every wall on the way, back at the point
     bp.travelled = 17.0
+    bp.lo, bp.hi = (0.3, 0.3), (5.7, 3.7)
     c = tick(b, 60.0, n, pose=Pose(2.45, 0.3, math.pi - 0.1), ir=wall)
     assert bp.step(c).status is Status.DONE and "boundary-patrol" in b.done
 

@@ -4,8 +4,9 @@ Every robot knows the room's extents (its map: the ``room_*`` arguments) and whe
 report area is. The three patrol tasks are each needed once:
 
 - ``boundary-patrol``: drive to the nearest wall, then follow the walls with the wall on
-  the left (side IRs) until back where the wall was found, after a full turn and most of
-  the room's perimeter (a loop round a pillar or a teammate does not count);
+  the left (side IRs) until back where the wall was found, having come near every wall
+  and driven most of the room's perimeter (a loop round a pillar or a teammate does not
+  count);
 - ``wander-left-side`` / ``wander-right-side``: wander with obstacle avoidance, kept on
   its half of the room by its pose, until it has driven ``distance`` m there;
 - ``report``: applicable only once the other three are done; go to the report area and
@@ -147,7 +148,7 @@ def side_rays(ctx: Context, side: str = "left") -> tuple[float, float]:
 class BoundaryPatrol(_PatrolTask):
     """Find the nearest wall, then follow the walls with the wall on the left (the side
     IRs) until back at the point where the wall was found, tracking how far it has gone
-    and how much it has turned. Obstacle avoidance is off: the follower turns away from
+    and the extremes of its positions. Obstacle avoidance is off: the follower turns away from
     what is ahead itself, and the competence would fight the wall it follows."""
 
     suppresses = ("avoid-obstacles",)
@@ -160,20 +161,26 @@ class BoundaryPatrol(_PatrolTask):
         self.turn_began = 0.0
         self.found: tuple[float, float] | None = None
         self.travelled = 0.0
-        self.turned = 0.0
-        """Heading change since the wall was found (rad): a loop round the room with the
-        wall on the left is a full turn clockwise, -2π."""
+        self.lo = (math.inf, math.inf)
+        self.hi = (-math.inf, -math.inf)
+        """The extremes of its positions since the wall was found: a loop round the room
+        reaches near every wall (a loop round a pillar, or circles where a teammate pushed
+        it off the wall, do not)."""
         self.last: tuple[float, float, float] | None = None
         self.stride: tuple[float, float] | None = None
         self.lost_since: float | None = None
+        self.seeking: float | None = None
+        """The heading of the wall it heads for after losing the one it followed."""
 
     def activate(self, ctx: Context) -> None:
         self.stride = None
         self.lost_since = None
+        self.seeking = None
         self.phase = "to-wall"
         self.found = None
         self.travelled = 0.0
-        self.turned = 0.0
+        self.lo = (math.inf, math.inf)
+        self.hi = (-math.inf, -math.inf)
         self.last = None
         self.turn_began = ctx.now
         pose = pose_of(ctx)
@@ -209,45 +216,60 @@ class BoundaryPatrol(_PatrolTask):
             ctx.drive(self.speed, max(-1.2, min(1.2, 2.0 * wrap(self.heading - h))))
         )
 
+    def _spans_the_room(self, board: Patrol) -> bool:
+        return _spans(self.lo, self.hi, board.room)
+
     def _follow(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
         board: Patrol = ctx.board
-        if self.last is not None:
-            self.turned += wrap(h - self.last[2])  # (the noise of headings cancels out)
         self.last = (x, y, h)
+        self.lo = (min(self.lo[0], x), min(self.lo[1], y))
+        self.hi = (max(self.hi[0], x), max(self.hi[1], y))
         if self.stride is None or math.dist(self.stride, (x, y)) >= STRIDE:
             if self.stride is not None:
                 self.travelled += math.dist(self.stride, (x, y))
             self.stride = (x, y)
         if (
             self.found is not None
-            and self.turned < -1.75 * math.pi
             and math.dist(self.found, (x, y)) < 0.4
             and self.travelled > 0.6 * board.perimeter
+            and self._spans_the_room(board)
         ):
             board.finish(ctx, self.task)
             return Step.done()
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         if ahead < NEAR or (ctx.frame.bump and ctx.frame.bump[0]):
+            if self.seeking is not None:  # reached the wall it sought: follow it from here
+                self.seeking = None
+                self.lost_since = ctx.now
             return Step.running(ctx.drive(0.0, -1.0))  # a corner: turn right, away from it
         front, rear = side_rays(ctx, "left")
         if math.isinf(front) and math.isinf(rear):
-            # lost the wall: arc toward it (round a corner); lost for longer (turned away
-            # from it in a corner), head for the nearest wall by the map
+            # lost the wall: arc toward it (round a corner); lost for longer (it turned
+            # away from the wall, or a teammate pushed it off), head straight for the
+            # nearest wall by the map
             if self.lost_since is None:
                 self.lost_since = ctx.now
-            if ctx.now - self.lost_since < LOST_FOR:
+            if self.seeking is None and ctx.now - self.lost_since < LOST_FOR:
                 return Step.running(ctx.drive(0.12, 0.9))
-            heading = _nearest_wall(x, y, board.room)
-            err = wrap(heading - h)
+            if self.seeking is None:
+                self.seeking = _nearest_wall(x, y, board.room)
+            err = wrap(self.seeking - h)
             if abs(err) > 0.3:
                 return Step.running(ctx.drive(0.0, math.copysign(1.0, err)))
             return Step.running(ctx.drive(self.speed, 2.0 * err))
         self.lost_since = None
+        self.seeking = None
         side = min(front, rear)
         skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
         omega = 3.0 * (side - self.gap) + 4.0 * skew
         return Step.running(ctx.drive(self.speed, max(-1.2, min(1.2, omega))))
+
+
+def _spans(lo: tuple[float, float], hi: tuple[float, float], room: tuple[float, ...]) -> bool:
+    """Whether positions with these extremes came within 0.6 m of every wall."""
+    x0, y0, x1, y1 = room
+    return lo[0] < x0 + 0.6 and lo[1] < y0 + 0.6 and hi[0] > x1 - 0.6 and hi[1] > y1 - 0.6
 
 
 def _nearest_wall(x: float, y: float, room: tuple[float, float, float, float]) -> float:

@@ -84,9 +84,10 @@ def report_after_patrols(d: RunData) -> tuple[bool, dict[str, Any]]:
 def handed_over(
     d: RunData, task: str = "boundary-patrol", faults: str = ""
 ) -> tuple[bool, dict[str, Any]]:
-    """A robot on ``task`` gave it up by acquiescence (ψ or λ), and a robot other than
-    the one that gave up then completed it. With ``faults`` (fault ids, comma-separated):
-    the robot that gave up is one that those faults held."""
+    """A robot on ``task`` gave it up by acquiescence (ψ or λ) to a teammate that had
+    taken the task, and the task was then completed (by whichever robot: in a team of
+    two held robots it can come back to the first once they are free). With ``faults``
+    (fault ids, comma-separated): the robot that gave up is one that those faults held."""
     ids = [i.strip() for i in faults.split(",") if i.strip()]
     held = {d.faulted[i] for i in ids if d.faulted.get(i)}
     on_task = [s for s in d.spans if s.task == task]
@@ -98,14 +99,17 @@ def handed_over(
             "spans": [(s.robot, round(s.start, 1), round(s.end, 1), s.reason) for s in on_task],
         }
     first = gave_up[0]
-    others = [s for s in on_task if s.robot != first.robot and s.end > first.start]
-    finished = [s for s in others if s.reason == "done"]
-    return bool(finished), {
+    # the teammate it gave the task to: on it when it acquiesced (ψ: that is why)
+    takers = [
+        s for s in on_task if s.robot != first.robot and s.start <= first.end + 1.0 < s.end + 1.0
+    ]
+    finished = [s for s in on_task if s.reason == "done" and s.end > first.end]
+    return bool(takers) and bool(finished), {
         "gave_up": first.robot,
         "gave_up_at": round(first.end, 2),
         "why": first.reason,
         "held": sorted(held),
-        "taken_by": sorted({s.robot for s in others}),
+        "taken_by": sorted({s.robot for s in takers}),
         "done_by": finished[0].robot if finished else None,
         "done_at": round(finished[0].end, 2) if finished else None,
     }
