@@ -149,7 +149,7 @@ def draw(directory: str | Path) -> Path:
                 k
                 for t in truths
                 for k in t.progress
-                if k.endswith(("displacement", "heading_error", "progress"))
+                if k.endswith(("displacement", "heading_error", "distance", "progress"))
             }
         )
         fig, axes = plt.subplots(

@@ -31,7 +31,7 @@ def test_an_unknown_world_is_one_line_naming_the_shipped_ones() -> None:
     out = alliance("world", "no_such_world", "--fleet", "t-cli-world")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
-        "error: world 'no_such_world': $: one of the shipped worlds ['box_pushing', 'hazardous_waste']"
+        "error: world 'no_such_world': $: one of the shipped worlds ['box_pushing', 'hazardous_waste', 'patrol']"
     ]
 
 
