@@ -170,7 +170,10 @@ class BoundaryPatrol(_PatrolTask):
         self.stride: tuple[float, float] | None = None
         self.lost_since: float | None = None
         self.seeking: float | None = None
-        """The heading of the wall it heads for after losing the one it followed."""
+        """The heading it drives on, straight, until something is ahead: to the nearest
+        wall after losing the one it followed, or away from what it was circling."""
+        self.ccw = 0.0
+        self.stride_heading = 0.0
 
     def activate(self, ctx: Context) -> None:
         self.stride = None
@@ -228,7 +231,14 @@ class BoundaryPatrol(_PatrolTask):
         if self.stride is None or math.dist(self.stride, (x, y)) >= STRIDE:
             if self.stride is not None:
                 self.travelled += math.dist(self.stride, (x, y))
+                # turning left, net, since it last turned right: circling something on
+                # its left (a teammate parked by the wall, a pillar), not the room
+                self.ccw = max(0.0, self.ccw + wrap(h - self.stride_heading))
             self.stride = (x, y)
+            self.stride_heading = h
+        if self.ccw > 1.5 * math.pi and self.seeking is None:
+            self.ccw = 0.0
+            self.seeking = wrap(h - math.pi / 2)  # leave it: away to the right, straight on
         if (
             self.found is not None
             and math.dist(self.found, (x, y)) < 0.4
@@ -239,10 +249,15 @@ class BoundaryPatrol(_PatrolTask):
             return Step.done()
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         if ahead < NEAR or (ctx.frame.bump and ctx.frame.bump[0]):
-            if self.seeking is not None:  # reached the wall it sought: follow it from here
+            if self.seeking is not None:  # reached what it headed for: follow it from here
                 self.seeking = None
                 self.lost_since = ctx.now
             return Step.running(ctx.drive(0.0, -1.0))  # a corner: turn right, away from it
+        if self.seeking is not None:  # straight on to the wall, whatever is beside it
+            err = wrap(self.seeking - h)
+            if abs(err) > 0.3:
+                return Step.running(ctx.drive(0.0, math.copysign(1.0, err)))
+            return Step.running(ctx.drive(self.speed, 2.0 * err))
         front, rear = side_rays(ctx, "left")
         if math.isinf(front) and math.isinf(rear):
             # lost the wall: arc toward it (round a corner); lost for longer (it turned
@@ -250,16 +265,11 @@ class BoundaryPatrol(_PatrolTask):
             # nearest wall by the map
             if self.lost_since is None:
                 self.lost_since = ctx.now
-            if self.seeking is None and ctx.now - self.lost_since < LOST_FOR:
+            if ctx.now - self.lost_since < LOST_FOR:
                 return Step.running(ctx.drive(0.12, 0.9))
-            if self.seeking is None:
-                self.seeking = _nearest_wall(x, y, board.room)
-            err = wrap(self.seeking - h)
-            if abs(err) > 0.3:
-                return Step.running(ctx.drive(0.0, math.copysign(1.0, err)))
-            return Step.running(ctx.drive(self.speed, 2.0 * err))
+            self.seeking = _nearest_wall(x, y, board.room)
+            return Step.running(Command.stop())
         self.lost_since = None
-        self.seeking = None
         side = min(front, rear)
         skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
         omega = 3.0 * (side - self.gap) + 4.0 * skew
