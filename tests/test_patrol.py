@@ -38,8 +38,9 @@ def tick(
     ir: dict[str, float] | None = None,
     events: list[Any] | None = None,
     sent: list[tuple[str, dict[str, Any]]] | None = None,
+    zones: tuple[str, ...] = (),
 ) -> Context:
-    frame = SensorFrame(robot="r0", seq=n, sim_time=now, pose=pose)
+    frame = SensorFrame(robot="r0", seq=n, sim_time=now, pose=pose, zones=zones)
     out = sent if sent is not None else []
     c = Context(
         robot="r0",
@@ -110,6 +111,11 @@ def test_the_report_is_published_at_the_report_area() -> None:
     c = tick(b, 1.0, 2, pose=Pose(3.05, 3.3, math.pi / 2), sent=sent)
     assert rep.step(c).status is Status.DONE
     assert [k for k, _d in sent] == ["report"] and b.reported
+    # anywhere in the report area will do (a teammate may stand at its middle)
+    b2, sent2 = Patrol(), []
+    c = tick(b2, 0.0, 1, pose=Pose(2.7, 3.2, math.pi / 2), sent=sent2, zones=("report-area",))
+    rep.activate(c)
+    assert rep.step(c).status is Status.DONE and [k for k, _d in sent2] == ["report"]
 
 
 def test_the_nearest_wall_and_the_distance_to_it() -> None:

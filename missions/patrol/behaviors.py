@@ -400,8 +400,9 @@ class WanderSide(_PatrolTask):
 
 @behavior("patrol-report")
 class Report(BehaviorSet):
-    """Once every task in ``after`` is known done: go to the report area
-    (``report_x``, ``report_y``) and publish the report."""
+    """Once every task in ``after`` is known done: go to the report area (toward
+    ``report_x``, ``report_y``; the zone sensor says when the robot is in
+    ``report_zone``) and publish the report."""
 
     blackboard = Patrol
 
@@ -409,6 +410,9 @@ class Report(BehaviorSet):
         super().__init__(name, task, args)
         self.after = tuple(t for t in str(args.get("after", "")).split(",") if t)
         self.target = (float(args.get("report_x", 3.0)), float(args.get("report_y", 3.4)))
+        self.zone = str(args.get("report_zone", "report-area"))
+        """The report area as the robot's zone sensor names it: inside it anywhere, the
+        robot reports (its middle may be taken by a teammate standing there)."""
         self.speed = float(args.get("speed", 0.2))
         self.nav = Navigator()
 
@@ -424,7 +428,7 @@ class Report(BehaviorSet):
         if pose is None:
             return Step.running(Command.stop())
         board: Patrol = ctx.board
-        if math.dist(pose[:2], self.target) < 0.2:
+        if self.zone in ctx.frame.zones or math.dist(pose[:2], self.target) < 0.2:
             done = ",".join(sorted(board.done))
             ctx.emit("report", {"done": done})
             board.reported = True
