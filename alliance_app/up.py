@@ -276,6 +276,24 @@ class FleetRun:
         c = self.fleet.child("agent", robot)
         return c is not None and c.alive()
 
+    def _end_running(self, robot: str) -> bool:
+        """Kill the robot's agent if one runs (a frozen one too); whether one did."""
+        if not self._running(robot):
+            return False
+        self.fleet.signal("agent", robot, signal.SIGCONT)
+        self.fleet.signal("agent", robot, signal.SIGKILL)
+        return True
+
+    def _boot(self, robot: str) -> None:
+        """Start the robot's agent while the world is paused, wait until it is on the bus,
+        then let the world run on."""
+        self.fleet.start("agent", robot, self.agent_argv[robot])
+        try:
+            self.wait_alive([("agent", robot)])
+            self._control(started=(robot,))
+        finally:
+            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+
     def kill(self, robot: str) -> None:
         self.fleet.signal("agent", robot, signal.SIGKILL)
         self._control(gone=(robot,))
@@ -293,21 +311,14 @@ class FleetRun:
     def restart(self, robot: str) -> None:
         # pause the world while the agent boots, so it misses no sim time
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
-        if self._running(robot):  # never two agents for one body
-            self.fleet.signal("agent", robot, signal.SIGCONT)
-            self.fleet.signal("agent", robot, signal.SIGKILL)
+        if self._end_running(robot):  # never two agents for one body
             self._control(gone=(robot,))
             self.echo(f"{self.at()} restart of {robot}, whose agent still ran: killed it first")
             self.record_fault("kill", robot=robot, reason="restart of a running agent")
         if robot in self._seized:  # its body comes back too
             self._world(WorldHeal(ids=(f"seize-{robot}",)), "healed")
             self._seized.discard(robot)
-        self.fleet.start("agent", robot, self.agent_argv[robot])
-        try:
-            self.wait_alive([("agent", robot)])
-            self._control(started=(robot,))
-        finally:
-            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self._boot(robot)
         self.echo(f"{self.at()} agent {robot} restarted")
         self.record_fault("restart", robot=robot)
 
@@ -316,17 +327,10 @@ class FleetRun:
         its agent (a new member joining the running team)."""
         self.check_robot(robot)
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
-        if self._running(robot):  # never two agents for one body
-            self.fleet.signal("agent", robot, signal.SIGCONT)
-            self.fleet.signal("agent", robot, signal.SIGKILL)
+        if self._end_running(robot):  # never two agents for one body
             self.echo(f"{self.at()} add of {robot}, whose agent still ran: killed it first")
         self._world(WorldFault(id=f"add-{robot}", kind="add_body", robot=robot), "applied")
-        self.fleet.start("agent", robot, self.agent_argv[robot])
-        try:
-            self.wait_alive([("agent", robot)])
-            self._control(started=(robot,))
-        finally:
-            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self._boot(robot)
         self.echo(f"{self.at()} fault: {robot} added (a new member joins)")
         self.record_fault("add", robot=robot)
 
@@ -340,9 +344,7 @@ class FleetRun:
         self.fleet.signal("agent", old, signal.SIGCONT)  # a frozen one dies as well
         self.fleet.signal("agent", old, signal.SIGKILL)
         self._control(gone=(old,))
-        if self._running(new):  # the spare's agent must not run twice
-            self.fleet.signal("agent", new, signal.SIGCONT)
-            self.fleet.signal("agent", new, signal.SIGKILL)
+        if self._end_running(new):  # the spare's agent must not run twice
             self.echo(f"{self.at()} replace by {new}, whose agent still ran: killed it first")
         self._world(WorldFault(id=f"seize-{old}", kind="remove_body", robot=old), "applied")
         self._seized.add(old)
@@ -354,12 +356,7 @@ class FleetRun:
             heading=0.0 if pose is None else math.degrees(pose[2]),
         )
         self._world(add, "applied")
-        self.fleet.start("agent", new, self.agent_argv[new])
-        try:
-            self.wait_alive([("agent", new)])
-            self._control(started=(new,))
-        finally:
-            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
+        self._boot(new)
         self.echo(f"{self.at()} fault: {old} replaced by {new}")
         self.record_fault("replace", robot=old, by=new)
 

@@ -177,6 +177,12 @@ class Record:
                 seen.add(ident)
             yield e, m
 
+    def events(self, kind: str) -> list[MissionEvent]:
+        """The mission events of ``kind``, each once (copies dropped), in order of the sim
+        time they were sent at."""
+        found = (m for _e, m in self.messages(MissionEvent) if isinstance(m, MissionEvent))
+        return sorted((m for m in found if m.kind == kind), key=lambda m: m.sim_time)
+
     def activations(self) -> list[tuple[float, str, str, str]]:
         """(sim time, robot, behavior set, task) of every activation, from the traces."""
         out = []

@@ -17,7 +17,7 @@ import json
 import signal
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ from chaos.digest import decision_digest
 from chaos.expectations import Outcome, RunData, check, stopped_deciding
 from chaos.fleet import Fleet
 from chaos.scenario import (
+    Activated,
     Add,
     Fault,
     Freeze,
@@ -152,12 +153,13 @@ class Controller:
         if fr.sim_time < trig.after:
             return None
         if trig.activated is not None:
-            act = trig.activated
-            for robot in [act.robot] if act.robot else sorted(fr.state.active):
+            task = trig.activated.task
+
+            def just_took(robot: str) -> bool:
                 a = fr.state.active.get(robot)
-                if a is not None and a[0] == act.task and fr.sim_time - a[1] < 1.0:
-                    return _on_robot(f, robot)
-            return None
+                return a is not None and a[0] == task and fr.sim_time - a[1] < 1.0
+
+            return _on_activation(f, trig.activated, fr.state.active, just_took)
         return f if self._reached(trig, fr) else None
 
     @staticmethod
@@ -369,11 +371,9 @@ class Controller:
         if held + 1e-9 < trig.after:
             return None
         if trig.activated is not None:
-            act = trig.activated
-            for robot in [act.robot] if act.robot else sorted(fr.state.held_active):
-                if fr.state.held_active.get(robot) == act.task:
-                    return _on_robot(f, robot)
-            return None
+            held_on = fr.state.held_active
+            task = trig.activated.task
+            return _on_activation(f, trig.activated, held_on, lambda r: held_on.get(r) == task)
         return f if self._reached(trig, fr) else None
 
     def _settle(self, fr: Fleet) -> None:
@@ -453,6 +453,17 @@ def format_verdict(name: str, outcomes: list[Outcome]) -> str:
 
 def _fmt(v: Any) -> str:
     return f"{v:.2f}" if isinstance(v, float) else str(v)
+
+
+def _on_activation(
+    f: Fault, act: Activated, robots: Iterable[str], on_task: Callable[[str], bool]
+) -> Fault | None:
+    """The fault, if the trigger's robot (or, naming none, the first of ``robots`` by
+    name) is ``on_task``; a fault that names no robot then acts on that one."""
+    for robot in [act.robot] if act.robot else sorted(robots):
+        if on_task(robot):
+            return _on_robot(f, robot)
+    return None
 
 
 def _on_robot(f: Fault, robot: str) -> Fault:

@@ -11,6 +11,52 @@ STUCK_AFTER = 8.0
 """Sim seconds without headway after which a robot on its way backs off and tries again."""
 
 
+class Headway:
+    """Whether a robot is getting anywhere: stuck once it has moved less than 5 cm in the
+    last ``after`` sim seconds (asked once a tick; it then starts watching afresh)."""
+
+    def __init__(self, after: float) -> None:
+        self.after = after
+        self.track: list[tuple[float, tuple[float, float]]] = []
+
+    def stuck(self, now: float, here: tuple[float, float]) -> bool:
+        self.track.append((now, here))
+        while self.track and now - self.track[0][0] > self.after:
+            self.track.pop(0)
+        t0, p0 = self.track[0]
+        if now - t0 < self.after * 0.9 or math.dist(p0, here) > 0.05:
+            return False
+        self.track.clear()
+        return True
+
+    def clear(self) -> None:
+        self.track.clear()
+
+
+class Extent:
+    """The extremes of the positions a robot has been at."""
+
+    def __init__(self) -> None:
+        self.lo = [math.inf, math.inf]
+        self.hi = [-math.inf, -math.inf]
+
+    def see(self, x: float, y: float) -> None:
+        self.lo = [min(self.lo[0], x), min(self.lo[1], y)]
+        self.hi = [max(self.hi[0], x), max(self.hi[1], y)]
+
+    def near_every_wall(self, room: tuple[float, float, float, float], within: float) -> bool:
+        """Whether the positions came within ``within`` m of each wall of ``room``
+        (x0, y0, x1, y1)."""
+        x0, y0, x1, y1 = room
+        lo, hi = self.lo, self.hi
+        return (
+            lo[0] < x0 + within
+            and lo[1] < y0 + within
+            and hi[0] > x1 - within
+            and (hi[1] > y1 - within)
+        )
+
+
 def wrap(a: float) -> float:
     """An angle in [-π, π)."""
     return (a + math.pi) % (2 * math.pi) - math.pi
@@ -63,7 +109,7 @@ class Navigator:
         self.until = -math.inf
         self.turn = 0.0
         self.detour_speed = 0.6
-        self.track: list[tuple[float, tuple[float, float]]] = []
+        self.headway = Headway(STUCK_AFTER)
 
     def go(
         self,
@@ -104,15 +150,7 @@ class Navigator:
         return steer(ctx, target, speed)
 
     def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
-        """Whether the robot has moved less than 5 cm in the last ``STUCK_AFTER`` s."""
-        self.track.append((ctx.now, here))
-        while self.track and ctx.now - self.track[0][0] > STUCK_AFTER:
-            self.track.pop(0)
-        t0, p0 = self.track[0]
-        if ctx.now - t0 < STUCK_AFTER * 0.9 or math.dist(p0, here) > 0.05:
-            return False
-        self.track.clear()
-        return True
+        return self.headway.stuck(ctx.now, here)
 
 
 def _passes_near(

@@ -187,7 +187,8 @@ def test_boundary_patrol_is_done_only_after_a_loop_round_the_room() -> None:
         assert bp.step(c).status is Status.RUNNING
     # the room's perimeter (17 m) later, near every wall on the way, back at the point
     bp.travelled = 17.0
-    bp.lo, bp.hi = (0.3, 0.3), (5.7, 3.7)
+    bp.extent.see(0.3, 0.3)
+    bp.extent.see(5.7, 3.7)
     c = tick(b, 60.0, n, pose=Pose(2.45, 0.3, math.pi - 0.1), ir=wall)
     assert bp.step(c).status is Status.DONE and "boundary-patrol" in b.done
 

@@ -138,6 +138,7 @@ class World:
         self._groups = 0
         self._faults: dict[str, tuple[WorldFault, object]] = {}
         self._visited: dict[str, set[tuple[int, int]]] = {}
+        self._zones = {z.name: z for z in spec.zones}
         self._coverage = [ob for ob in spec.objectives if ob.kind == "coverage"]
         self._travel = [ob for ob in spec.objectives if ob.kind == "travel"]
         self._travelled: dict[str, float] = {ob.name: 0.0 for ob in self._travel}
@@ -491,7 +492,7 @@ class World:
             for r in self.robots.values():
                 p = r.body.position
                 if ob.zone:
-                    z = next(z for z in self.spec.zones if z.name == ob.zone)
+                    z = self._zones[ob.zone]
                     if not _in_rect(p, z.center, z.size):
                         continue
                 cells.add((int(p.x // ob.cell), int(p.y // ob.cell)))
@@ -513,7 +514,7 @@ class World:
         self._last_pos = now
 
     def _in_zone(self, p: tuple[float, float], zone: str) -> bool:
-        z = next(z for z in self.spec.zones if z.name == zone)
+        z = self._zones[zone]
         return _in_rect(p, z.center, z.size)
 
     def hear_report(self, robot: str, kind: str, sim_time: float) -> str | None:
@@ -553,7 +554,7 @@ class World:
                 progress[f"{ob.name}.progress"] = frac
                 done.append(disp >= ob.distance and abs(err) <= ob.max_heading_error)
             elif ob.kind == "deliver":
-                z = next(z for z in self.spec.zones if z.name == ob.zone)
+                z = self._zones[ob.zone]
                 mine = [
                     o
                     for o in self.objects.values()
@@ -592,7 +593,7 @@ class World:
 
     def _coverage_cells(self, zone: str, cell: float) -> int:
         if zone:
-            z = next(z for z in self.spec.zones if z.name == zone)
+            z = self._zones[zone]
             w, h = z.size
         else:
             w, h = self.spec.arena.width, self.spec.arena.height

@@ -69,8 +69,7 @@ class LearningParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     category-2 tasks [mid, max_delay] (shortest first), mid halfway, so that a robot
     takes every task it is best at before any other, as the selection algorithm of
     section 5 says; tasks of unknown own time keep their configured rate. Off: the
-    paper's formulas,
-    in which both categories share [min_delay, max_delay]."""
+    paper's formulas, in which both categories share [min_delay, max_delay]."""
 
 
 class Knowledge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

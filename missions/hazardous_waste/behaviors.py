@@ -41,7 +41,7 @@ from robot_agent.behavior import (
     behavior,
     competence,
 )
-from robot_agent.navigation import Navigator, turn_to
+from robot_agent.navigation import Extent, Navigator, turn_to
 from robot_agent.navigation import pose_of as _pose
 from robot_agent.navigation import wrap as _wrap
 
@@ -72,16 +72,8 @@ as the robot computed it: the middle of the goal site, where objects set down ea
 not stand in the way of the next."""
 
 
-class Bounds:
+class Bounds(Extent):
     """The extremes of a robot's positions while it measures the room."""
-
-    def __init__(self) -> None:
-        self.lo = [math.inf, math.inf]
-        self.hi = [-math.inf, -math.inf]
-
-    def see(self, x: float, y: float) -> None:
-        self.lo = [min(self.lo[0], x), min(self.lo[1], y)]
-        self.hi = [max(self.hi[0], x), max(self.hi[1], y)]
 
     def locations(self) -> dict[str, float]:
         """The spill sites and the goal, from the room the extremes imply (the room's

@@ -13,7 +13,6 @@ import itertools
 import math
 from typing import Any
 
-from alliance_net.messages import MissionEvent
 from alliance_net.record import ActiveSpan as Span
 from alliance_net.record import Record
 from chaos.expectations import RunData
@@ -24,19 +23,6 @@ REPORT = "report-progress"
 TOGETHER = 2.0
 """Sim seconds two robots may both be on a task before one yields: two broadcast periods
 (2/ρ), the window in which R4 settles simultaneous activations."""
-
-
-def events(record: Record, kind: str) -> list[MissionEvent]:
-    """The mission events of a kind, each once (copies dropped), in order of sending."""
-    seen: set[tuple[str, int, float]] = set()
-    out = []
-    for _e, m in record.messages(MissionEvent):
-        if isinstance(m, MissionEvent) and m.kind == kind:
-            ident = (m.robot, m.seq, m.sim_time)
-            if ident not in seen:
-                seen.add(ident)
-                out.append(m)
-    return sorted(out, key=lambda m: m.sim_time)
 
 
 def completion(d: RunData) -> float | None:
@@ -78,7 +64,7 @@ def _overlaps(ss: list[Span], task: str) -> list[tuple[str, str, float, float]]:
 def _report_gaps(d: RunData, start: float, end: float) -> list[float]:
     """The sim seconds between consecutive reports, from ``start`` to ``end`` (the first
     gap from the start, the last to the end)."""
-    times = [m.sim_time for m in events(d.record, "report") if start <= m.sim_time <= end]
+    times = [m.sim_time for m in d.record.events("report") if start <= m.sim_time <= end]
     marks = [start, *times, end]
     return [round(b - a, 2) for a, b in itertools.pairwise(marks)]
 
@@ -96,7 +82,7 @@ def reports_on_time(
         start = _when(d, inj)
     end = _end(d)
     gaps = _report_gaps(d, start, end)
-    reports = events(d.record, "report")
+    reports = d.record.events("report")
     by: dict[str, int] = {}
     for m in reports:
         by[m.robot] = by.get(m.robot, 0) + 1
@@ -115,7 +101,7 @@ def one_finder_others_wait(d: RunData) -> tuple[bool, dict[str, Any]]:
     """One robot finds the locations while the other two wait: until the first
     ``locations`` event, no robot but its sender works on find-locations (beyond a
     simultaneous start settled at once) and nobody moves a spill."""
-    found = events(d.record, "locations")
+    found = d.record.events("locations")
     if not found:
         return False, {"reason": "the locations were never found"}
     first = found[0]
@@ -162,11 +148,11 @@ def _busy(ss: list[Span], robot: str, tasks: tuple[str, ...], start: float, end:
 def reporter_specializes(d: RunData) -> tuple[bool, dict[str, Any]]:
     """After the locations are found, two robots move the spills and the third reports:
     the robot that reports most moves no spill, and makes most of the reports."""
-    found = events(d.record, "locations")
+    found = d.record.events("locations")
     if not found:
         return False, {"reason": "the locations were never found"}
     t0, end = found[0].sim_time, _end(d)
-    reports = [m for m in events(d.record, "report") if t0 <= m.sim_time <= end]
+    reports = [m for m in d.record.events("report") if t0 <= m.sim_time <= end]
     if not reports:
         return False, {"reason": "no report after the locations were found"}
     by: dict[str, int] = {}
@@ -210,7 +196,7 @@ def finder_replaced(d: RunData, fault: str = "", wanderer: str = "") -> tuple[bo
         None,
     )
     acquiesced = gave_up is not None and gave_up.reason.startswith("acquiesce")
-    found = [m for m in events(d.record, "locations") if m.sim_time >= taker.start]
+    found = [m for m in d.record.events("locations") if m.sim_time >= taker.start]
     by_taker = bool(found) and found[0].robot == taker.robot
     evidence: dict[str, Any] = {
         "held": held,
@@ -257,7 +243,7 @@ def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[st
     if not before:
         return False, {"victim": victim, "reason": "the removed robot moved no spill before"}
     spill = before[-1].task
-    reports = [m for m in events(d.record, "report") if m.sim_time < t_out]
+    reports = [m for m in d.record.events("report") if m.sim_time < t_out]
     by: dict[str, int] = {}
     for m in reports:
         if m.robot != victim:
@@ -266,7 +252,7 @@ def reporter_takes_the_spill(d: RunData, fault: str = "") -> tuple[bool, dict[st
     took = next((s for s in ss if s.task == spill and s.robot != victim and s.start > t_out), None)
     end = _end(d)
     after_reports: dict[str, int] = {}
-    for m in events(d.record, "report"):
+    for m in d.record.events("report"):
         if t_out < m.sim_time <= end:
             after_reports[m.robot] = after_reports.get(m.robot, 0) + 1
     survivors = sorted({s.robot for s in ss if s.robot != victim})
@@ -314,7 +300,7 @@ def movers_interrupt_to_report(d: RunData, fault: str = "") -> tuple[bool, dict[
     end = _end(d)
     movers = sorted({s.robot for s in ss if s.task in MOVES and s.robot != victim})
     interrupted = _reports_between_moves(ss, t_out)
-    reports = [m.robot for m in events(d.record, "report") if t_out < m.sim_time <= end]
+    reports = [m.robot for m in d.record.events("report") if t_out < m.sim_time <= end]
     ok = bool(interrupted) and all(r != victim for r in reports) and bool(reports)
     return ok, {
         "removed": victim,
@@ -347,7 +333,7 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
                 key = (s.robot, s.behavior_set if s.task == FIND else s.task)
                 times.setdefault(key, []).append(s.length)
         per_site: dict[str, int] = {}
-        for m in events(rec, "delivered"):
+        for m in rec.events("delivered"):
             site = f"move-spill-{m.data.get('site', '')}"
             per_site[site] = per_site.get(site, 0) + 1
         for site, n in per_site.items():

@@ -33,7 +33,7 @@ from robot_agent.behavior import (
     Step,
     behavior,
 )
-from robot_agent.navigation import Navigator, pose_of, turn_to, wrap
+from robot_agent.navigation import Extent, Headway, Navigator, pose_of, steer, turn_to, wrap
 
 GOSSIP = 5.0
 """Sim seconds between two repetitions of what a robot knows done."""
@@ -161,12 +161,12 @@ class BoundaryPatrol(_PatrolTask):
         self.turn_began = 0.0
         self.found: tuple[float, float] | None = None
         self.travelled = 0.0
-        self.lo = (math.inf, math.inf)
-        self.hi = (-math.inf, -math.inf)
+        self.extent = Extent()
         """The extremes of its positions since the wall was found: a loop round the room
         reaches near every wall (a loop round a pillar, or circles where a teammate pushed
         it off the wall, do not)."""
-        self.last: tuple[float, float, float] | None = None
+        self.set_off = False
+        """Whether it has turned to the wall's heading (or given up turning) and set off."""
         self.stride: tuple[float, float] | None = None
         self.lost_since: float | None = None
         self.seeking: float | None = None
@@ -182,9 +182,8 @@ class BoundaryPatrol(_PatrolTask):
         self.phase = "to-wall"
         self.found = None
         self.travelled = 0.0
-        self.lo = (math.inf, math.inf)
-        self.hi = (-math.inf, -math.inf)
-        self.last = None
+        self.extent = Extent()
+        self.set_off = False
         self.turn_began = ctx.now
         pose = pose_of(ctx)
         board: Patrol = ctx.board
@@ -203,9 +202,9 @@ class BoundaryPatrol(_PatrolTask):
         x, y, h = pose
         board: Patrol = ctx.board
         cmd, there = turn_to(ctx, self.heading)
-        if not there and self.last is None and ctx.now - self.turn_began < TURN_TIMEOUT:
+        if not there and not self.set_off and ctx.now - self.turn_began < TURN_TIMEOUT:
             return Step.running(cmd)
-        self.last = (x, y, h)
+        self.set_off = True
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         wall = _distance_to_wall(x, y, self.heading, board.room)
         if ahead < NEAR or any(ctx.frame.bump):
@@ -219,15 +218,10 @@ class BoundaryPatrol(_PatrolTask):
             ctx.drive(self.speed, max(-1.2, min(1.2, 2.0 * wrap(self.heading - h))))
         )
 
-    def _spans_the_room(self, board: Patrol) -> bool:
-        return _spans(self.lo, self.hi, board.room)
-
     def _follow(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
         board: Patrol = ctx.board
-        self.last = (x, y, h)
-        self.lo = (min(self.lo[0], x), min(self.lo[1], y))
-        self.hi = (max(self.hi[0], x), max(self.hi[1], y))
+        self.extent.see(x, y)
         if self.stride is None or math.dist(self.stride, (x, y)) >= STRIDE:
             if self.stride is not None:
                 self.travelled += math.dist(self.stride, (x, y))
@@ -243,7 +237,7 @@ class BoundaryPatrol(_PatrolTask):
             self.found is not None
             and math.dist(self.found, (x, y)) < 0.4
             and self.travelled > 0.6 * board.perimeter
-            and self._spans_the_room(board)
+            and self.extent.near_every_wall(board.room, 0.6)
         ):
             board.finish(ctx, self.task)
             return Step.done()
@@ -274,12 +268,6 @@ class BoundaryPatrol(_PatrolTask):
         skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
         omega = 3.0 * (side - self.gap) + 4.0 * skew
         return Step.running(ctx.drive(self.speed, max(-1.2, min(1.2, omega))))
-
-
-def _spans(lo: tuple[float, float], hi: tuple[float, float], room: tuple[float, ...]) -> bool:
-    """Whether positions with these extremes came within 0.6 m of every wall."""
-    x0, y0, x1, y1 = room
-    return lo[0] < x0 + 0.6 and lo[1] < y0 + 0.6 and hi[0] > x1 - 0.6 and hi[1] > y1 - 0.6
 
 
 def _nearest_wall(x: float, y: float, room: tuple[float, float, float, float]) -> float:
@@ -325,13 +313,13 @@ class WanderSide(_PatrolTask):
         self.next_turn = 0.0
         self.turning_until = -math.inf
         self.veer = 1.0
-        self.track: list[tuple[float, tuple[float, float]]] = []
+        self.headway = Headway(STUCK_AFTER)
         self.backing_until = -math.inf
 
     def activate(self, ctx: Context) -> None:
         self.covered = 0.0
         self.last = None
-        self.track = []
+        self.headway.clear()
         self.next_turn = ctx.now + self.rng.uniform(4.0, 9.0)
         self.turning_until = -math.inf
         self.backing_until = -math.inf
@@ -344,7 +332,7 @@ class WanderSide(_PatrolTask):
         pose = pose_of(ctx)
         if pose is None:
             return Step.running(Command.stop())
-        x, y, h = pose
+        x, y, _ = pose
         board: Patrol = ctx.board
         mine = self._mine(x, board)
         if self.last is None or not mine:
@@ -357,7 +345,7 @@ class WanderSide(_PatrolTask):
             return Step.done()
         if ctx.now < self.backing_until:
             return Step.running(ctx.drive(-0.1, self.veer))
-        if self._stuck(ctx, (x, y)):
+        if self.headway.stuck(ctx.now, (x, y)):
             self.veer = self.rng.choice((-1.0, 1.0))
             self.backing_until = ctx.now + 2.0
             return Step.running(ctx.drive(-0.1, self.veer))
@@ -365,10 +353,7 @@ class WanderSide(_PatrolTask):
             mid = board.midline
             gx = mid - 1.0 if self.side == "left" else mid + 1.0
             gy = min(max(y, board.room[1] + 0.8), board.room[3] - 0.8)
-            err = wrap(math.atan2(gy - y, gx - x) - h)
-            if abs(err) > 0.6:
-                return Step.running(ctx.drive(0.0, math.copysign(1.2, err)))
-            return Step.running(ctx.drive(self.speed, max(-1.5, min(1.5, 2.5 * err))))
+            return Step.running(steer(ctx, (gx, gy), self.speed))
         left, right = ctx.ahead("left"), ctx.ahead("right")
         if min(left, right) < NEAR:
             # a wall, a pillar or a teammate: turn away from the nearer side for a while
@@ -383,16 +368,6 @@ class WanderSide(_PatrolTask):
         if ctx.now < self.turning_until:
             return Step.running(ctx.drive(0.08, 1.0 * self.veer))
         return Step.running(ctx.drive(self.speed))
-
-    def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
-        self.track.append((ctx.now, here))
-        while self.track and ctx.now - self.track[0][0] > STUCK_AFTER:
-            self.track.pop(0)
-        t0, p0 = self.track[0]
-        if ctx.now - t0 < STUCK_AFTER * 0.9 or math.dist(p0, here) > 0.05:
-            return False
-        self.track.clear()
-        return True
 
 
 # -- report ------------------------------------------------------------------------------

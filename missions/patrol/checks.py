@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from alliance_net.messages import MissionEvent
 from alliance_net.record import ActiveSpan as Span
 from chaos.expectations import RunData
 
@@ -31,17 +30,6 @@ def _completions(d: RunData) -> dict[str, Span]:
 def _team(d: RunData) -> list[str]:
     """The robots that decided at all in the run."""
     return sorted(d.traces)
-
-
-def _reports(d: RunData) -> list[MissionEvent]:
-    return sorted(
-        (
-            m
-            for _e, m in d.record.messages(MissionEvent)
-            if isinstance(m, MissionEvent) and m.kind == "report"
-        ),
-        key=lambda m: m.sim_time,
-    )
 
 
 def patrols_split(d: RunData) -> tuple[bool, dict[str, Any]]:
@@ -71,7 +59,7 @@ def report_after_patrols(d: RunData) -> tuple[bool, dict[str, Any]]:
     last = max(s.end for s in done.values())
     starts = [(s.robot, round(s.start, 2)) for s in d.spans if s.task == REPORT]
     early = [(r, t) for r, t in starts if t < last]
-    reports = _reports(d)
+    reports = d.record.events(REPORT)
     early_reports = [(m.robot, round(m.sim_time, 2)) for m in reports if m.sim_time < last]
     return bool(starts) and not early and not early_reports and bool(reports), {
         "last_patrol_done": round(last, 2),
