@@ -12,13 +12,17 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pytest
 
 from alliance_net.core.learning import Learner, LearningParams
 from alliance_net.core.params import BehaviorSetParams, RobotParams
+from alliance_net.messages import MissionEvent
+from alliance_net.record import ActiveSpan
 from missions.hazardous_waste.behaviors import Bounds, Site
-from missions.hazardous_waste.checks import best_plan
+from missions.hazardous_waste.checks import best_plan, one_robot_per_spill
 from tests.fleet_helpers import assert_no_fleet_process_left
 from tests.inproc_team import InProcessTeam
 
@@ -282,3 +286,29 @@ def test_a_robot_that_degrades_is_learned_slow_at_what_needs_the_sensor(tmp_path
     finally:
         for d in sorted(out.glob("trial-*")):
             assert_no_fleet_process_left(d)
+
+
+def test_two_robots_on_one_spill_is_a_clash_unless_one_took_over_after_phi() -> None:
+    def run(spans: list[ActiveSpan], delivered: list[float]) -> Any:
+        events = [
+            MissionEvent(robot="a", kind="delivered", sim_time=t, data={"site": "right"})
+            for t in delivered
+        ]
+        record = SimpleNamespace(events=lambda kind: events if kind == "delivered" else [])
+        return SimpleNamespace(spans=spans, record=record)
+
+    left = ActiveSpan("c", "move-spill-left", "move-spill-left", 0.0, 500.0, "done")
+    # b starts 40 s into a's object: a clash
+    a = ActiveSpan("a", "move-spill-right", "move-spill-right", 100.0, 200.0, "done")
+    b = ActiveSpan("b", "move-spill-right", "move-spill-right", 140.0, 180.0, "done")
+    ok, ev = one_robot_per_spill(run([left, a, b], []))  # type: ignore[arg-type]
+    assert not ok and ev["clashes"]["move-spill-right"][0][:2] == ("a", "b")
+    # b starts 95 s into a's object (a had been on the task since 10 s, its last delivery
+    # at 45 s): a takeover after φ = 90 s, which ALLIANCE calls for
+    a = ActiveSpan("a", "move-spill-right", "move-spill-right", 10.0, 200.0, "acquiesce_psi")
+    b = ActiveSpan("b", "move-spill-right", "move-spill-right", 140.0, 230.0, "done")
+    ok, ev = one_robot_per_spill(run([left, a, b], [45.0]))  # type: ignore[arg-type]
+    assert ok and ev["takeovers"]["move-spill-right"][0][:2] == ("a", "b")
+    # the same, but a delivered at 100 s: b came only 40 s into a's new object
+    ok, _ = one_robot_per_spill(run([left, a, b], [45.0, 100.0]))  # type: ignore[arg-type]
+    assert not ok

@@ -48,8 +48,9 @@ def _when(d: RunData, inj: dict[str, Any]) -> float:
     return float(d.fault_times.get(inj["id"], inj["sim_time"]))
 
 
-def _overlaps(ss: list[Span], task: str) -> list[tuple[str, str, float, float]]:
-    """Pairs of different robots on ``task`` at once for longer than TOGETHER."""
+def _overlaps(ss: list[Span], task: str) -> list[tuple[Span, Span, float]]:
+    """Pairs of activations of different robots on ``task`` at once for longer than
+    TOGETHER: (the one that started first, the other, how long both were on it)."""
     on = [s for s in ss if s.task == task]
     out = []
     for a, b in itertools.combinations(on, 2):
@@ -57,7 +58,8 @@ def _overlaps(ss: list[Span], task: str) -> list[tuple[str, str, float, float]]:
             continue
         both = min(a.end, b.end) - max(a.start, b.start)
         if both > TOGETHER:
-            out.append((a.robot, b.robot, max(a.start, b.start), round(both, 2)))
+            first, later = (a, b) if (a.start, a.robot) <= (b.start, b.robot) else (b, a)
+            out.append((first, later, round(both, 2)))
     return out
 
 
@@ -127,14 +129,36 @@ def one_finder_others_wait(d: RunData) -> tuple[bool, dict[str, Any]]:
     }
 
 
-def one_robot_per_spill(d: RunData) -> tuple[bool, dict[str, Any]]:
+def one_robot_per_spill(d: RunData, takeover_after: float = 90.0) -> tuple[bool, dict[str, Any]]:
     """Never two robots on one spill at a time (longer than a simultaneous start), and
-    each spill moved by some robot."""
+    each spill moved by some robot. One overlap is ALLIANCE's own and is allowed: a
+    takeover, a robot that starts on a spill once the teammate on it has worked on its
+    current object (since its activation, or the last delivery from that site) for
+    ``takeover_after`` s, the set's φ in mission.toml; the two then overlap until the
+    slower one gives up (ψ) or one of them delivers. Takeovers are listed apart."""
     ss = d.spans
-    clashes = {task: _overlaps(ss, task) for task in MOVES}
+    delivered = d.record.events("delivered")
+    clashes: dict[str, list[tuple[str, str, float, float]]] = {}
+    takeovers: dict[str, list[tuple[str, str, float, float]]] = {}
+    for task in MOVES:
+        site = task.removeprefix("move-spill-")
+        for first, later, both in _overlaps(ss, task):
+            since = max(
+                [first.start]
+                + [
+                    m.sim_time
+                    for m in delivered
+                    if m.data.get("site") == site and m.sim_time <= later.start
+                ]
+            )
+            seen = (first.robot, later.robot, round(later.start, 2), both)
+            if later.start - since >= takeover_after - TOGETHER:
+                takeovers.setdefault(task, []).append(seen)
+            else:
+                clashes.setdefault(task, []).append(seen)
     movers = {task: sorted({s.robot for s in ss if s.task == task}) for task in MOVES}
-    ok = all(not c for c in clashes.values()) and all(movers.values())
-    return ok, {"movers": movers, "clashes": {k: v for k, v in clashes.items() if v}}
+    ok = not clashes and all(movers.values())
+    return ok, {"movers": movers, "clashes": clashes, "takeovers": takeovers}
 
 
 def _busy(ss: list[Span], robot: str, tasks: tuple[str, ...], start: float, end: float) -> float:
