@@ -129,6 +129,9 @@ def agent(
     formulas: str = typer.Option(
         "mission", help="L-ALLIANCE's δ_fast formulas: mission (as its file says), paper, strict"
     ),
+    world: str = typer.Option(
+        "", help="a world (name or file) instead of the mission's own, as the world runs it"
+    ),
 ) -> None:
     """Run one robot's agent process."""
     import logging
@@ -139,7 +142,7 @@ def agent(
 
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s agent {robot} %(message)s")
     try:
-        m = load_mission(mission).with_formulas(formulas)
+        m = load_mission(mission, world or None).with_formulas(formulas)
         m.robot_params(robot)
     except (ConfigError, ValueError) as exc:
         _fail(exc)
@@ -332,7 +335,7 @@ def chaos(
         if scenario is None:
             scenario = default_package().default_scenario
         sc, m = load_checked(scenario, seed)
-        check_names(load_mission(sc.mission))
+        check_names(load_mission(sc.mission, sc.world or None))
         fleet: Fleet
         if attach is not None:
             fleet = AttachedFleet(attach, m, typer.echo)

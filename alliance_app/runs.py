@@ -86,6 +86,7 @@ def plan_for(
     shipped = pkg.knowledge_path() if pkg is not None and scenario.knowledge == "shipped" else None
     return Plan(
         mission=scenario.mission,
+        world=scenario.world or None,
         time_scale=scenario.time_scale,
         seed=scenario.seed,
         duration=scenario.duration,

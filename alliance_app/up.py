@@ -49,6 +49,8 @@ APP_COMMAND = (sys.executable, "-m", "alliance_app")
 class Plan:
     mission: str
     fleet: str | None = None
+    world: str | None = None
+    """A world (name or file) instead of the mission's own (a scenario's ``world``)."""
     time_scale: float = 1.0
     seed: int | None = None
     duration: float | None = None
@@ -172,6 +174,7 @@ class FleetRun:
                 "--seed",
                 str(self.seed),
                 *(("--formulas", plan.formulas) if plan.formulas != "mission" else ()),
+                *(("--world", plan.world) if plan.world else ()),
             )
             for r in mission.robots
         }

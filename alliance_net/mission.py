@@ -358,10 +358,15 @@ def mission_from_data(data: dict[str, Any], source: str) -> Mission:
     return mission
 
 
-def load_mission_file(name_or_path: str) -> Mission:
+def load_mission_file(name_or_path: str, world: str | None = None) -> Mission:
     """A mission file, or the name of an installed mission (by its package name), read and
-    checked as a file (the behaviors it names are checked by :mod:`robot_agent.mission`)."""
+    checked as a file (the behaviors it names are checked by :mod:`robot_agent.mission`).
+    ``world`` (a world's name or file) replaces the one the file names: the same mission
+    with another team or arena."""
     from alliance_net.missions import resolve
 
     path = resolve(name_or_path, "mission")
-    return mission_from_data(load_toml(path, "mission"), str(path))
+    data = load_toml(path, "mission")
+    if world:
+        data = {**data, "world": world}
+    return mission_from_data(data, str(path))

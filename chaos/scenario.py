@@ -277,6 +277,10 @@ class Scenario(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     seed: int | None = None
     time_scale: NonNegative = 0.0
     stop_on_complete: bool = False
+    world: str = ""
+    """A world (a shipped world's name, or a world file) instead of the mission's own: the
+    same mission with another team, such as two robots where the mission's world has
+    three."""
     knowledge: Literal["shipped", "none"] = "shipped"
     """The L-ALLIANCE knowledge the robots start with: what their mission package ships
     (its ``knowledge`` folder, when it has one), or none."""
@@ -426,10 +430,12 @@ def load_checked(name_or_path: str, seed: int | None = None) -> tuple[Scenario, 
         data = {**data, "seed": seed}
     sc = scenario_from_data(data, str(path))
     try:
-        mission = load_mission_file(sc.mission)
+        mission = load_mission_file(sc.mission, sc.world or None)
     except ConfigError as exc:
         if exc.source.startswith("mission "):  # an unknown name: the scenario's field
             raise ConfigError(str(path), "mission", exc.expected) from None
+        if sc.world and exc.source.startswith("world "):
+            raise ConfigError(str(path), "world", exc.expected) from None
         raise
     return scenario_from_data(data, str(path), mission), mission
 

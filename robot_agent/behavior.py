@@ -159,9 +159,10 @@ def forward_rays(body: BodyType, side: str) -> tuple[IrRay, ...]:
     for a ray straight ahead by where it sits on the body."""
 
     def on(r: IrRay) -> bool:
-        if abs(r.angle) > 60.0:
+        angle = (r.angle + 180.0) % 360.0 - 180.0  # a ring's 315° is 45° to the right
+        if abs(angle) > 60.0:
             return False
-        lean = r.angle if r.angle != 0.0 else r.offset[1]
+        lean = angle if angle != 0.0 else r.offset[1]
         return lean >= 0.0 if side == "left" else lean <= 0.0
 
     return tuple(r for r in body.sensors.ir if on(r))

@@ -38,7 +38,8 @@ def check_names(mission: Mission) -> Mission:
     return mission
 
 
-def load_mission(name_or_path: str) -> Mission:
-    """A mission file, or the name of an installed mission, ready for an agent."""
+def load_mission(name_or_path: str, world: str | None = None) -> Mission:
+    """A mission file, or the name of an installed mission, ready for an agent (``world``:
+    another world than the file's own)."""
     import_all()
-    return check_names(load_mission_file(name_or_path))
+    return check_names(load_mission_file(name_or_path, world))

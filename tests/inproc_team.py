@@ -78,7 +78,7 @@ class InProcessTeam:
         self.world.command(cmd)
 
     def _on_event(self, _key: str, m: MissionEvent, _sender: str) -> None:
-        self.world.hear_report(m.robot, m.kind, m.sim_time)  # the world's referee
+        self.world.hear_event(m.robot, m.kind, m.sim_time)  # the world's referee
         ident = (m.robot, m.seq, m.sim_time)
         if m.kind == "pushed" and ident not in self._events_seen:
             self._events_seen.add(ident)

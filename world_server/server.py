@@ -127,7 +127,9 @@ class WorldServer:
         bus.subscribe(keys.key("robot/*/heard"), Heard, self._on_heard)
         bus.subscribe(keys.chaos_world, WorldDirective, self._on_directive)
         bus.subscribe(keys.world_control, WorldControl, self._on_control)
-        if self.world.reports:  # the referee of a report objective hears every report
+        if self.world.reports or self.world.dispensers:
+            # the referee of a report objective and the people at a dispenser hear every
+            # robot's mission events, whatever the faults do to the robots' radio
             bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event, faults=False)
         bus.watch_members()
         self.paused = False
@@ -165,9 +167,9 @@ class WorldServer:
     def _on_event(self, key: str, ev: MissionEvent, sender: str) -> None:
         if key != self.bus.keys.event(ev.robot):
             return  # an event in another robot's name is not that robot's report
-        met = self.world.hear_report(ev.robot, ev.kind, ev.sim_time)
+        met = self.world.hear_event(ev.robot, ev.kind, ev.sim_time)
         if met is not None:
-            log.info("%s reported (%s) at sim time %.2f", ev.robot, met, ev.sim_time)
+            log.info("%s: %s at sim time %.2f", ev.robot, met, ev.sim_time)
 
     def _on_heard(self, key: str, h: Heard, sender: str) -> None:
         if key == self.bus.keys.heard(h.robot) and self._current(h.robot, h.boot):

@@ -39,6 +39,9 @@ from alliance_net.worlds.spec import RobotSpec, WorldObject, WorldSpec
 from world_server.raycast import make_caster
 
 CAT_STATIC, CAT_OBJECT, CAT_ROBOT = 1, 2, 4
+CAT_GRIP, CAT_RAY = 8, 16
+"""What the gripper's and the IRs' queries are (a baton carried high is seen by grippers,
+not by IRs, and touches nothing)."""
 BUMP_SECTORS = ("front", "left", "rear", "right")
 
 
@@ -64,7 +67,14 @@ class ObjectBody:
     shape: pymunk.Shape
     start: tuple[float, float]
     start_angle: float
-    held_by: str | None = None
+    holders: list[str] = field(default_factory=list)
+    """The robots whose grippers hold it, first grasp first (two during a hand-over)."""
+    loose_since: float = 0.0
+    """Sim time since when nobody holds it (for a dispenser's return of dropped objects)."""
+
+    @property
+    def held_by(self) -> str | None:
+        return self.holders[0] if self.holders else None
 
 
 @dataclass
@@ -146,9 +156,20 @@ class World:
         self.reports = [ob for ob in spec.objectives if ob.kind == "report"]
         self._reported: dict[str, tuple[float, str]] = {}
         """Report objective → (sim time, robot) of the first report that met it."""
+        self.dispensers = list(spec.dispensers)
+        self._pending: list[list[WorldObject]] = [[] for _ in self.dispensers]
+        """Per dispenser, the objects it has still to hand out, next first."""
+        self._asks: list[tuple[float, str, int]] = []
+        """(due sim time, robot, dispenser) of the asks heard and not yet answered."""
+        self._next_return = 0.0
+        self.handed: list[tuple[float, str, str]] = []
+        """(sim time, robot, object) of every object a dispenser handed out."""
         self._build_static()
         for o in spec.objects:
-            self._add_object(o)
+            if o.pending:
+                self._pending[self._dispenser_of(o)].append(o)
+            else:
+                self._add_object(o)
         for r in spec.robots:
             if not r.spare:
                 self.add_robot(r.id, r.body, r.position, r.heading, r.disabled_sensors)
@@ -206,6 +227,7 @@ class World:
             self._floor_friction(body, o)
         start = (body.position.x, body.position.y) if not o.static else o.position
         self.objects[o.name] = ObjectBody(o, body, shape, start, body.angle)
+        self.objects[o.name].loose_since = self.sim_time
 
     def _floor_friction(self, body: pymunk.Body, o: WorldObject) -> None:
         g = self.spec.physics.gravity
@@ -350,18 +372,29 @@ class World:
             self._track_coverage()
         if self._travel:
             self._track_travel()
+        if self._asks:
+            self._answer_asks()
+        if self.dispensers and self.sim_time >= self._next_return:
+            self._return_dropped()
+            self._next_return = self.sim_time + 0.5
 
     # -- gripper ---------------------------------------------------------------------------
 
     def _grip_point(self, r: RobotBody) -> pymunk.Vec2d:
-        return r.body.local_to_world((r.type.length / 2 + 0.04, 0.0))
+        return r.body.local_to_world((r.type.length / 2 + r.type.grip_reach, 0.0))
 
     def _in_gripper(self, r: RobotBody) -> ObjectBody | None:
         point = self._grip_point(r)
-        hits = self.space.point_query((point.x, point.y), 0.03, pymunk.ShapeFilter(mask=CAT_OBJECT))
+        hits = self.space.point_query(
+            (point.x, point.y),
+            r.type.grip_span,
+            pymunk.ShapeFilter(categories=CAT_GRIP, mask=CAT_OBJECT),
+        )
         for h in hits:
             for o in self.objects.values():
-                if o.shape is h.shape and o.spec.graspable and o.held_by in (None, r.id):
+                if o.shape is not h.shape or not o.spec.graspable:
+                    continue
+                if not o.holders or r.id in o.holders or o.spec.handover:
                     return o
         return None
 
@@ -373,17 +406,25 @@ class World:
         pin = pymunk.PivotJoint(r.body, o.body, anchor)
         keep = pymunk.GearJoint(r.body, o.body, o.body.angle - r.body.angle, 1.0)
         self.space.add(pin, keep)
-        o.shape.filter = pymunk.ShapeFilter(group=r.group, categories=CAT_OBJECT)
-        o.held_by = r.id
+        if o.spec.handover:
+            # carried high: clear of barriers, bodies and the other objects
+            o.shape.filter = pymunk.ShapeFilter(categories=CAT_OBJECT, mask=CAT_GRIP)
+        else:
+            o.shape.filter = pymunk.ShapeFilter(group=r.group, categories=CAT_OBJECT)
+        o.holders.append(r.id)
         r.held = o
         r.grip_joints = (pin, keep)
 
     def _release(self, r: RobotBody) -> None:
-        if r.held is None:
+        o = r.held
+        if o is None:
             return
         self.space.remove(*r.grip_joints)
-        r.held.shape.filter = pymunk.ShapeFilter(categories=CAT_OBJECT)
-        r.held.held_by = None
+        if r.id in o.holders:
+            o.holders.remove(r.id)
+        if not o.holders:
+            o.shape.filter = pymunk.ShapeFilter(categories=CAT_OBJECT)
+            o.loose_since = self.sim_time
         r.held = None
         r.grip_joints = ()
 
@@ -407,7 +448,7 @@ class World:
         ch, sh_ = math.cos(heading), math.sin(heading)
         noise = self.rng.standard_normal(len(r.rays) + 3)
         cast = self._cast
-        own = pymunk.ShapeFilter(group=r.group)
+        own = pymunk.ShapeFilter(group=r.group, categories=CAT_RAY)
         readings = [math.inf] * len(r.rays)
         extra = bool(r.noise)
         for k, (name, ox, oy, angle, rng_max, sigma0) in enumerate(r.live_rays):
@@ -533,6 +574,72 @@ class World:
                 return ob.name
         return None
 
+    def hear_event(self, robot: str, kind: str, sim_time: float) -> str | None:
+        """A robot's mission event, as the referees and the people of the world hear it:
+        a report (see :meth:`hear_report`) or an ask of a dispenser, answered ``delay``
+        later. Returns what it met or started, for the log."""
+        met = self.hear_report(robot, kind, sim_time)
+        if met is not None:
+            return f"report {met}"
+        r = self.robots.get(robot)
+        if r is None:
+            return None
+        for i, d in enumerate(self.dispensers):
+            if d.event == kind and self._pending[i] and self._in_zone(r.body.position, d.zone):
+                if not any(a[1] == robot and a[2] == i for a in self._asks):
+                    self._asks.append((max(sim_time, self.sim_time) + d.delay, robot, i))
+                return f"ask at {d.zone}"
+        return None
+
+    def _dispenser_of(self, o: WorldObject) -> int:
+        for i, d in enumerate(self.dispensers):
+            if o.kind == d.objects or o.name.startswith(d.objects):
+                return i
+        raise ValueError(f"no dispenser hands out {o.name!r}")  # the spec check forbids it
+
+    def _answer_asks(self) -> None:
+        due = [a for a in self._asks if a[0] <= self.sim_time + 1e-9]
+        if not due:
+            return
+        self._asks = [a for a in self._asks if a not in due]
+        for _, robot, i in due:
+            r = self.robots.get(robot)
+            d = self.dispensers[i]
+            if r is None or not self._pending[i] or not self._in_zone(r.body.position, d.zone):
+                continue
+            if r.gripper_closed or r.held is not None or self._in_gripper(r) is not None:
+                continue
+            spec = self._pending[i].pop(0)
+            at = self._grip_point(r)
+            self._add_object(
+                msgspec.structs.replace(
+                    spec,
+                    pending=False,
+                    position=(at.x, at.y),
+                    heading=math.degrees(r.body.angle),
+                )
+            )
+            self.handed.append((self.sim_time, robot, spec.name))
+
+    def _return_dropped(self) -> None:
+        """Objects dropped on the way (a robot died holding one, a hand-over failed) that
+        have lain loose long enough go back to their dispenser, to be handed out again."""
+        goals = [ob.zone for ob in self.spec.objectives if ob.kind == "deliver"]
+        for i, d in enumerate(self.dispensers):
+            if d.return_after <= 0:
+                continue
+            for o in list(self.objects.values()):
+                if o.holders or o.spec.static:
+                    continue
+                if not (o.spec.kind == d.objects or o.spec.name.startswith(d.objects)):
+                    continue
+                p = o.body.position
+                if self._in_zone(p, d.zone) or any(self._in_zone(p, z) for z in goals):
+                    continue
+                if self.sim_time - o.loose_since >= d.return_after:
+                    self._remove_object(o.spec.name)
+                    self._pending[i].insert(0, msgspec.structs.replace(o.spec, pending=True))
+
     def truth(self) -> WorldTruth:
         progress: dict[str, float] = {}
         done: list[bool] = []
@@ -560,15 +667,22 @@ class World:
                     for o in self.objects.values()
                     if o.spec.kind == ob.objects or o.spec.name.startswith(ob.objects)
                 ]
+                waiting = sum(
+                    1
+                    for q in self._pending
+                    for o in q
+                    if o.kind == ob.objects or o.name.startswith(ob.objects)
+                )
                 inside = sum(
                     1
                     for o in mine
                     if _in_rect(o.body.position, z.center, z.size) and o.held_by is None
                 )
+                total = len(mine) + waiting
                 progress[f"{ob.name}.delivered"] = float(inside)
-                progress[f"{ob.name}.total"] = float(len(mine))
-                progress[f"{ob.name}.progress"] = inside / len(mine) if mine else 1.0
-                done.append(inside == len(mine))
+                progress[f"{ob.name}.total"] = float(total)
+                progress[f"{ob.name}.progress"] = inside / total if total else 1.0
+                done.append(inside == total)
             elif ob.kind == "travel":
                 far = self._travelled[ob.name]
                 progress[f"{ob.name}.distance"] = far

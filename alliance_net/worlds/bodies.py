@@ -52,6 +52,12 @@ class BodyType(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Largest force the drive exerts, N (what the robot can shove against)."""
     turn_torque: Positive = 5.0
     gripper: bool = False
+    grip_reach: NonNegative = 0.04
+    """How far ahead of the body's front the gripper holds an object, m (the break-beam
+    sits there)."""
+    grip_span: Positive = 0.03
+    """How close to that point an object must be for the beam to see it and the gripper
+    to close on it, m."""
     sensors: Sensors = msgspec.field(default_factory=Sensors)
 
     @property

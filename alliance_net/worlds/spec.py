@@ -75,6 +75,28 @@ class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
     object then pivots about its far end when shoved at one end)."""
     graspable: bool = False
     static: bool = False
+    handover: bool = False
+    """Two grippers may hold it at once (a hand-over from one robot to another), and
+    while held it is carried high, clear of barriers, bodies and other objects (a
+    baton)."""
+    pending: bool = False
+    """Not in the world at the start: a dispenser hands it out (``position`` is unused)."""
+
+
+class Dispenser(Strict, frozen=True, forbid_unknown_fields=True):
+    """Someone at a zone (the human at the start of a relay) who hands the next pending
+    object to a robot that asks: a robot standing in ``zone`` with its gripper open and
+    empty broadcasts a mission event of kind ``event``, and ``delay`` sim seconds later,
+    if it is still there, the object is put between its gripper's fingers. An object that
+    lies dropped outside the zone and outside every deliver zone for ``return_after`` sim
+    seconds is picked up and handed out again (0: never)."""
+
+    zone: str
+    objects: str
+    """The object kind or name prefix handed out, in the order the objects are listed."""
+    event: str = "ask"
+    delay: NonNegative = 1.0
+    return_after: NonNegative = 0.0
 
 
 class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
@@ -139,6 +161,7 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
     zones: list[Zone] = msgspec.field(default_factory=list)
     objects: list[WorldObject] = msgspec.field(default_factory=list)
     objectives: list[Objective] = msgspec.field(default_factory=list)
+    dispensers: list[Dispenser] = msgspec.field(default_factory=list)
     body_types: dict[str, BodyType] = msgspec.field(default_factory=dict)
     physics: Physics = msgspec.field(default_factory=Physics)
     seed: int = 0
@@ -234,6 +257,8 @@ def _check(w: WorldSpec, source: str) -> None:
         if o.name in names:
             fail(f"objects[{i}].name", f"a unique name (duplicate {o.name!r})")
         names.add(o.name)
+        if o.pending and not o.graspable:
+            fail(f"objects[{i}].graspable", "true for a pending object (a dispenser hands it)")
         if not inside(o.position):
             fail(
                 f"objects[{i}].position",
@@ -251,6 +276,18 @@ def _check(w: WorldSpec, source: str) -> None:
                     f"barriers[{i}].openings[{j}]",
                     f"an opening within the barrier's {length:.2f} m",
                 )
+    for i, d in enumerate(w.dispensers):
+        if d.zone not in seen:
+            fail(f"dispensers[{i}].zone", f"one of the zones {sorted(seen)}")
+        if not any(
+            o.pending and (o.kind == d.objects or o.name.startswith(d.objects)) for o in w.objects
+        ):
+            fail(f"dispensers[{i}].objects", "an object kind or name prefix of pending objects")
+    for i, o in enumerate(w.objects):
+        if o.pending and not any(
+            o.kind == d.objects or o.name.startswith(d.objects) for d in w.dispensers
+        ):
+            fail(f"objects[{i}].pending", "an object some dispenser hands out (see dispensers)")
     ids: set[str] = set()
     for name, bt in w.body_types.items():
         if name != bt.name:
