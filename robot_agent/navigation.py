@@ -101,9 +101,13 @@ class Navigator:
     clear of (the other spill) are passed on the room's side, by a waypoint ``around`` m
     beyond them."""
 
-    def __init__(self, detour: float = 2.0, close: float = 0.0, around: float = 0.9) -> None:
+    def __init__(
+        self, detour: float = 2.0, close: float = 0.0, around: float = 0.9, blocked: float = 0.3
+    ) -> None:
         self.detour = detour
         self.close = close
+        self.blocked = blocked
+        """Something nearer than this ahead (m, as the forward IRs read) is in the way."""
         """Within this distance of the point, no detours (what is near is the point's)."""
         self.around = around
         self.until = -math.inf
@@ -140,7 +144,7 @@ class Navigator:
         err = wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
         left, right = ctx.ahead("left"), ctx.ahead("right")
         near = min(left, right)
-        ahead_blocked = near < 0.3 and math.dist(here, target) > max(near + 0.15, self.close)
+        ahead_blocked = near < self.blocked and math.dist(here, target) > max(near + 0.15, self.close)
         if ahead_blocked and abs(err) < 0.6:  # (far off course it turns in place first)
             if ctx.now - self.until > 8.0:
                 self.turn = -1.0 if left < right else 1.0

@@ -35,7 +35,7 @@ import math
 from typing import Any
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
-from robot_agent.navigation import Headway, Navigator, pose_of, steer, turn_to
+from robot_agent.navigation import Headway, Navigator, pose_of, steer, turn_to, wrap
 
 TRIES = 5
 """Approaches a taker makes at one offer (at lateral offsets of 0, ±5 and ±10 cm)."""
@@ -50,14 +50,42 @@ ASK_EVERY = 2.0
 """Sim seconds between two asks of the human at the start."""
 ARRIVED = 0.1
 """Within this distance (m) of a route's last point the robot is there."""
-PASSED = 0.3
-"""Within this distance (m) of a route's intermediate point the robot goes on to the next."""
+PASSED = 0.15
+"""Within this distance (m) of a route's intermediate point the robot goes on to the next
+(the points before and after an opening must be met closely, or the robot cuts the corner
+into the barrier's end)."""
+GATE = 0.7
+"""How far (m) before and after a barrier a route lines up with its opening."""
+YIELD = 8.0
+"""Sim seconds a robot that gave way at an opening waits aside before it tries again."""
 
 
 def _floats(value: Any) -> list[float]:
     if isinstance(value, (int, float)):
         return [float(value)]
     return [float(v) for v in str(value).split(",") if v.strip()]
+
+
+def _unmapped_ahead(ctx: Context, layout: Layout) -> float:
+    """The nearest thing within 25° of the heading that the map does not explain (a robot,
+    not a wall or a fence): an IR reading 15 cm or more short of where the map says its ray
+    meets a wall."""
+    pose = pose_of(ctx)
+    if pose is None:
+        return math.inf
+    x, y, h = pose
+    near = math.inf
+    for r in ctx.body.sensors.ir:
+        angle = (r.angle + 180.0) % 360.0 - 180.0  # a ring's 337.5° is -22.5°
+        reading = ctx.ir.get(r.name, math.inf)
+        if abs(angle) > 25.0 or reading == math.inf:
+            continue
+        ch, sh = math.cos(h), math.sin(h)
+        ox, oy = x + r.offset[0] * ch - r.offset[1] * sh, y + r.offset[0] * sh + r.offset[1] * ch
+        a = h + math.radians(angle)
+        if reading < layout.wall_distance((ox, oy), a) - 0.15:
+            near = min(near, reading)
+    return near
 
 
 class Layout:
@@ -74,6 +102,28 @@ class Layout:
         self.fence = float(args.get("fence", 0.05))
         self.start = (float(args.get("start_x", 0.6)), float(args.get("start_y", 1.5)))
         self.bin = (float(args.get("bin_x", 8.5)), float(args.get("bin_y", 1.5)))
+        self.opening = float(args.get("opening_width", 0.9))
+        self.room = (float(args.get("room_x1", 9.0)), float(args.get("room_y1", 4.0)))
+
+    def wall_distance(self, p: tuple[float, float], angle: float) -> float:
+        """How far from ``p`` a ray at ``angle`` meets the room's walls or a barrier (not in
+        its opening), by the map."""
+        dx, dy = math.cos(angle), math.sin(angle)
+        best = math.inf
+        w, h = self.room
+        for wall, d, origin in ((0.0, dx, p[0]), (w, dx, p[0]), (0.0, dy, p[1]), (h, dy, p[1])):
+            if abs(d) > 1e-9 and (t := (wall - origin) / d) > 0:
+                best = min(best, t)
+        for x, oy in zip(self.barriers, self.openings, strict=True):
+            if (
+                abs(dx) < 1e-9
+                or (t := (x - self.fence / 2 * math.copysign(1, dx) - p[0]) / dx) <= 0
+            ):
+                continue
+            yy = p[1] + t * dy
+            if abs(yy - oy) > self.opening / 2:
+                best = min(best, t)
+        return best
 
     @property
     def bays(self) -> int:
@@ -91,6 +141,20 @@ class Layout:
         """Where a taker waits (facing -x) on the far side of ``barrier``'s dock."""
         return (self.barriers[barrier - 1] + self.fence / 2 + half + 0.35, self.docks[barrier - 1])
 
+    def opening_near(self, here: tuple[float, float]) -> int | None:
+        """The barrier whose opening ``here`` is close to (in it, or about to go in)."""
+        for k, (x, y) in enumerate(zip(self.barriers, self.openings, strict=True), 1):
+            if abs(here[0] - x) < 1.4 and abs(here[1] - y) < 1.0:
+                return k
+        return None
+
+    def siding(self, barrier: int, here: tuple[float, float]) -> tuple[float, float]:
+        """Where a robot that gives way at ``barrier``'s opening waits, on its own side,
+        clear of the way in and out of the opening."""
+        x, y = self.barriers[barrier - 1], self.openings[barrier - 1]
+        side = 1.0 if here[0] > x else -1.0
+        return (x + side * 1.3, y - 0.45)
+
     def route(
         self, here: tuple[float, float], to: tuple[float, float]
     ) -> list[tuple[float, float]]:
@@ -101,7 +165,7 @@ class Layout:
         for bay in range(a, b, step):
             k = bay if step > 0 else bay - 1  # the barrier crossed
             x, y = self.barriers[k - 1], self.openings[k - 1]
-            points += [(x - 0.55 * step, y), (x + 0.55 * step, y)]
+            points += [(x - GATE * step, y), (x + GATE * step, y)]
         return [*points, to]
 
 
@@ -178,7 +242,8 @@ class RelayBay(BehaviorSet):
         self.grasp_timeout = float(args.get("grasp_timeout", 30.0))
         self.release_timeout = float(args.get("release_timeout", 10.0))
         self.spare_after = float(args.get("spare_after", 30.0))
-        self.nav = Navigator(detour=1.5, close=0.6)
+        self.nav = Navigator(detour=1.5, close=0.6, blocked=0.15)
+        """(A Nomad's ring IRs read from its skin: 15 cm is close.)"""
         self.headway = Headway(STUCK_AFTER)
         self.phase = "decide"
         self.since = 0.0
@@ -200,6 +265,7 @@ class RelayBay(BehaviorSet):
         self.let_go = -math.inf
         """The sim time of the last offer this robot gave up taking (it missed it)."""
         self.backed_from = (0.0, 0.0)
+        self.resume: tuple[tuple[float, float], str, float | None] = ((0.0, 0.0), "decide", None)
         self.active = False
         self.suppresses = ()
 
@@ -298,7 +364,7 @@ class RelayBay(BehaviorSet):
             else:
                 x, y = lay.barriers[bay - 1], lay.openings[bay - 1]
                 self.crossing = (bay, baton)
-                self._go(ctx, here, (x + 0.55, y), "crossed")
+                self._go(ctx, here, (x + GATE, y), "crossed")
             return Command(gripper="close")
         if ctx.frame.gripper == "closed":
             return Command(gripper="open")  # nothing (or no longer anything) in it
@@ -323,6 +389,8 @@ class RelayBay(BehaviorSet):
             if math.dist(here, self.path[0]) > (ARRIVED if last else PASSED):
                 break
             self.path.pop(0)
+        if self.path and self._give_way(ctx, board, here):
+            return Command(gripper=grip)
         if self.path:
             slow = 0.5 if len(self.path) == 1 and math.dist(here, self.path[0]) < 0.5 else 1.0
             c = self.nav.go(ctx, self.path[0], self.speed * slow)
@@ -333,6 +401,34 @@ class RelayBay(BehaviorSet):
                 return Command(c.left, c.right, grip)
         self._to(ctx, self.then)
         return Command(gripper=grip)
+
+    def _give_way(self, ctx: Context, board: Relay, here: tuple[float, float]) -> bool:
+        """The traffic rule at the openings, one robot wide: a robot on its way toward the
+        start gives way to one on its way toward the bin. Blocked near an opening, it goes
+        aside and waits ``YIELD`` s, then takes its route again."""
+        if self.then == "aside" or self.path[0][0] >= here[0] - 0.2:
+            return False  # going aside already, or heading toward the bin: right of way
+        pose = pose_of(ctx)
+        if pose is None:
+            return False
+        to = self.path[0]
+        off = abs(wrap(math.atan2(to[1] - here[1], to[0] - here[0]) - pose[2]))
+        if off > 0.5 or _unmapped_ahead(ctx, board.layout) > 0.45:
+            return False  # not yet on its way, or nothing but walls in the way
+        barrier = board.layout.opening_near(here)
+        if barrier is None:
+            return False
+        self.resume = (self.path[-1], self.then, self.face)
+        self.path = [board.layout.siding(barrier, here)]
+        self.then, self.face = "aside", None
+        return True
+
+    def _aside(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+        if ctx.now - self.since < YIELD:
+            return Command(gripper=self._grip(ctx))
+        to, then, face = self.resume
+        self._go(ctx, (pose[0], pose[1]), to, then, face)
+        return Command(gripper=self._grip(ctx))
 
     def _crossed(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
         if self.crossing is not None:
