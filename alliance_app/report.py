@@ -169,6 +169,14 @@ def draw(directory: str | Path) -> Path:
 
     # the arena: snapshots at the moments that matter, and an animation of the whole run
     scene = load_scene(d)
+    if _object_tracks(scene, faults, d / "objects.png"):
+        figures.append(
+            (
+                "objects.png",
+                "Where the objects that moved were (x and y over time): batons on their "
+                "way to the bin, spill objects, the box.",
+            )
+        )
     if arena.snapshots(scene, d / "arena.png") is not None:
         figures.insert(
             0,
@@ -184,6 +192,41 @@ def draw(directory: str | Path) -> Path:
     page = d / "report.html"
     page.write_text(_html(d, figures, faults, stats, foreign_control(rec)))
     return page
+
+
+def _object_tracks(scene: Any, faults: list[dict[str, Any]], path: Path) -> bool:
+    """Draw x and y over time of every object (not robot) that moved 20 cm or more, at
+    most 12 of them; False when none did."""
+    robots = {r.id for r in scene.world.robots} if scene.world is not None else set()
+    tracks: dict[str, list[tuple[float, float, float]]] = defaultdict(list)
+    for t, frame in zip(scene.times, scene.frames, strict=False):
+        for name, b in frame.items():
+            if name not in robots:
+                tracks[name].append((t, b.x, b.y))
+    moved = [
+        n
+        for n, pts in tracks.items()
+        if max(abs(p[1] - pts[0][1]) + abs(p[2] - pts[0][2]) for p in pts) >= 0.2
+    ]
+    moved = sorted(moved)[:12]
+    if not moved:
+        return False
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5.2), sharex=True)
+    for i, name in enumerate(moved):
+        pts = tracks[name]
+        for ax, k in zip(axes, (1, 2), strict=True):
+            ax.plot([p[0] for p in pts], [p[k] for p in pts], label=name, color=f"C{i % 10}")
+    for ax, label in zip(axes, ("x (m)", "y (m)"), strict=True):
+        ax.set_ylabel(label)
+        _mark_faults(ax, faults)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper left", fontsize=7, ncol=4)
+    axes[0].set_title("objects that moved: position over time")
+    axes[-1].set_xlabel("sim time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
 
 
 def _labels(d: Path) -> Callable[[str], str]:

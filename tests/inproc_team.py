@@ -51,11 +51,15 @@ class TeamRun:
 
 class InProcessTeam:
     def __init__(
-        self, mission: str = "box_pushing", seed: int = 1, knowledge_dir: Path | None = None
+        self,
+        mission: str = "box_pushing",
+        seed: int = 1,
+        knowledge_dir: Path | None = None,
+        world: str | None = None,
     ) -> None:
         self.knowledge_dir = knowledge_dir
         """Where each agent keeps its knowledge and memory (None: nowhere, as before)."""
-        self.mission = load_mission(mission)
+        self.mission = load_mission(mission, world)
         self.seed = seed
         self.hub = MemoryHub()
         self.keys = Keys(f"inproc-{seed}")

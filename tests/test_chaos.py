@@ -45,6 +45,9 @@ SHIPPED = [
     "patrol_nofault",
     "patrol_stuck_lossy",
     "patrol_join_die",
+    "baton_relay",
+    "baton_empty_bay",
+    "baton_two_robots",
 ]
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
@@ -200,6 +203,11 @@ HEAD = 'name = "x"\nmission = "box_pushing"\nduration = 100\n'
             "mission",
             "one of the shipped missions",
         ),
+        (
+            'name = "x"\nmission = "baton_passing"\nworld = "no_such_world"\nduration = 10\n',
+            "world",
+            "one of the shipped worlds",
+        ),
     ],
 )
 def test_a_scenario_is_checked_against_its_mission(
@@ -211,6 +219,14 @@ def test_a_scenario_is_checked_against_its_mission(
         load_checked(str(path))
     assert (info.value.source, info.value.field) == (str(path), field)
     assert expected in info.value.expected
+
+
+def test_a_scenario_may_run_its_mission_in_another_world() -> None:
+    sc, mission = load_checked("baton_two_robots")
+    assert sc.world == "baton_pair" and mission.world.name == "baton_pair"
+    assert mission.starting_robots == ["r1", "r3"]
+    _sc, own = load_checked("baton_relay")
+    assert own.world.name == "baton_passing" and own.starting_robots == ["r1", "r2", "r3"]
 
 
 def test_a_scenario_that_does_not_fit_its_mission_fails_before_any_process_starts(
