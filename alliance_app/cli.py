@@ -20,8 +20,14 @@ bench_app = typer.Typer(help="Benchmarks that print figures.", no_args_is_help=T
 app.add_typer(bench_app, name="bench")
 
 
+MODE_HELP = (
+    "peer (the default: peers connect to each other) or client (every message through the"
+    " router of --connect: alliance router)"
+)
+
+
 def _bus_config(
-    listen: list[str], connect: list[str], lease_ms: int, faults: bool = True
+    listen: list[str], connect: list[str], lease_ms: int, faults: bool = True, mode: str = "peer"
 ) -> BusConfig:
     from alliance_net.bus.config import BusConfig, check_endpoint, default_listen
 
@@ -30,8 +36,17 @@ def _bus_config(
             check_endpoint(e, "--listen")
         for e in connect:
             check_endpoint(e, "--connect")
+        if mode not in ("peer", "client"):
+            raise ValueError(f"--mode {mode!r}: expected peer or client")
+        if mode == "client" and not connect:
+            raise ValueError("--mode client: needs --connect, the router's endpoint")
     except ValueError as exc:
         _fail(exc)
+    if mode == "client":
+        # a client listens nowhere: everything goes through its router
+        return BusConfig(
+            mode="client", listen=(), connect=tuple(connect), lease_ms=lease_ms, faults=faults
+        )
     return BusConfig(
         listen=tuple(listen) or (default_listen(connect),),
         connect=tuple(connect),
@@ -47,6 +62,8 @@ def _open_bus(fleet: str, role: str, member: str, config: BusConfig) -> ZenohBus
     from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
     from alliance_net.keys import Keys
 
+    if config.mode == "client":
+        return _open_client(fleet, role, member, config)
     try:
         bus = ZenohBus(Keys(fleet), Member(role, member), config)
     except (BusOpenError, ValueError) as exc:
@@ -56,6 +73,50 @@ def _open_bus(fleet: str, role: str, member: str, config: BusConfig) -> ZenohBus
     return bus
 
 
+def _open_client(fleet: str, role: str, member: str, config: BusConfig) -> ZenohBus:
+    """A client session: Zenoh refuses to open one while no router can be reached, so try
+    again every second, saying so after 3 s and every 10 s, until a router answers or the
+    process is told to stop."""
+    import logging
+    import signal
+    import time
+
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
+    from alliance_net.keys import Keys
+
+    log = logging.getLogger("alliance.bus")
+    stop: list[int] = []
+    previous = {s: signal.signal(s, lambda n, _f: stop.append(n)) for s in (2, 15)}
+    start = time.monotonic()
+    next_warning = start + 3.0
+    try:
+        while True:
+            try:
+                return ZenohBus(Keys(fleet), Member(role, member), config)
+            except ValueError as exc:
+                _fail(exc)
+            except BusOpenError as exc:
+                if "Unable to connect" not in str(exc):
+                    _fail(exc)
+            if stop:
+                raise typer.Exit(1)
+            now = time.monotonic()
+            if now >= next_warning:
+                log.warning(
+                    "cannot reach the router at %s after %.0f s; still trying",
+                    ", ".join(config.connect),
+                    now - start,
+                )
+                next_warning = now + 10.0
+            time.sleep(1.0)
+            if stop:
+                raise typer.Exit(1)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 @app.command()
 def world(
     world_file: str = typer.Argument(..., help="a world file, or the name of a shipped world"),
@@ -63,6 +124,7 @@ def world(
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease: how soon a frozen peer is noticed"),
+    mode: str = typer.Option("peer", help=MODE_HELP),
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
     seed: int | None = typer.Option(None, help="noise seed (default: the world file's)"),
     duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
@@ -89,7 +151,7 @@ def world(
     except ConfigError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
-    config = _bus_config(listen, connect, lease_ms)
+    config = _bus_config(listen, connect, lease_ms, mode=mode)
     bus = _open_bus(fleet, "world", "world", config)
     try:
         server = WorldServer(
@@ -120,6 +182,7 @@ def agent(
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    mode: str = typer.Option("peer", help=MODE_HELP),
     knowledge: Path | None = typer.Option(None, help="directory of learned L-ALLIANCE knowledge"),
     seed: int = typer.Option(0, help="the run's seed (each behavior set draws its own stream)"),
     exit_without_world: float = typer.Option(
@@ -146,7 +209,7 @@ def agent(
         m.robot_params(robot)
     except (ConfigError, ValueError) as exc:
         _fail(exc)
-    config = _bus_config(listen, connect, lease_ms)
+    config = _bus_config(listen, connect, lease_ms, mode=mode)
     bus = _open_bus(fleet, "agent", robot, config)
     try:
         a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
@@ -157,12 +220,51 @@ def agent(
 
 
 @app.command()
+def router(
+    listen: list[str] = typer.Option(
+        [], help="endpoint to listen on (repeatable; default tcp/0.0.0.0:7447: every interface)"
+    ),
+    lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+) -> None:
+    """Run a Zenoh router for fleets whose processes are its clients (--mode client), on
+    this machine or across machines: only the router's endpoint need be reachable."""
+    import logging
+    import signal
+    import threading
+
+    from alliance_net.bus.config import BusConfig, check_endpoint
+    from alliance_net.bus.zenoh_bus import BusOpenError, open_session
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
+    try:
+        for e in listen:
+            check_endpoint(e, "--listen")
+        config = BusConfig(
+            mode="router", listen=tuple(listen) or ("tcp/0.0.0.0:7447",), lease_ms=lease_ms
+        )
+        session = open_session(config)
+    except (ValueError, BusOpenError) as exc:
+        _fail(exc)
+    done = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda _n, _f: done.set())
+    logging.getLogger("alliance.router").info(
+        "router %s listening on %s", session.info.zid(), ", ".join(config.listen)
+    )
+    try:
+        done.wait()
+    finally:
+        session.close()
+
+
+@app.command()
 def record(
     out: Path = typer.Option(..., help="run directory to append the record to"),
     fleet: str = typer.Option("default", help="fleet name"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    mode: str = typer.Option("peer", help=MODE_HELP),
     exit_without_world: float = typer.Option(
         60.0,
         help="stop when the world has been off the bus this many wall seconds (0: never)",
@@ -174,7 +276,7 @@ def record(
     from alliance_net.recorder import Recorder
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s recorder %(message)s")
-    config = _bus_config(listen, connect, lease_ms, faults=False)
+    config = _bus_config(listen, connect, lease_ms, faults=False, mode=mode)
     bus = _open_bus(fleet, "recorder", "recorder", config)
     try:
         r = Recorder(bus, out, exit_without_world=exit_without_world)
@@ -201,6 +303,9 @@ def up(
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
+    router: bool = typer.Option(
+        False, help="run every process as a client of a Zenoh router the launcher starts"
+    ),
 ) -> None:
     """Start a whole fleet on this machine, run the mission, stop everything, report.
 
@@ -229,6 +334,7 @@ def up(
             kill=parse_at(kill, "--kill"),
             seize=parse_at(seize, "--seize"),
             restart=parse_at(restart, "--restart"),
+            router=router,
         )
         sc = up_scenario(plan, m)
         check_against(sc, m, "alliance up")
@@ -313,6 +419,9 @@ def chaos(
         True, hidden=True, help="lockstep barrier on the robots' messages (off: to measure it)"
     ),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
+    router: bool = typer.Option(
+        False, help="run every process as a client of a Zenoh router the launcher starts"
+    ),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it.
 
@@ -341,7 +450,11 @@ def chaos(
             fleet = AttachedFleet(attach, m, typer.echo)
         else:
             plan = runs.plan_for(
-                sc, out, peer_barrier=peer_barrier, restart_recorder=restart_recorder
+                sc,
+                out,
+                peer_barrier=peer_barrier,
+                restart_recorder=restart_recorder,
+                router=router,
             )
             fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"

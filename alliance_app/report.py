@@ -173,8 +173,8 @@ def draw(directory: str | Path) -> Path:
         figures.append(
             (
                 "objects.png",
-                "Where the objects that moved were (x and y over time): batons on their "
-                "way to the bin, spill objects, the box.",
+                "Where the objects that moved were (x and y over time): what the robots "
+                "carried or shoved on their way.",
             )
         )
     if arena.snapshots(scene, d / "arena.png") is not None:

@@ -80,6 +80,7 @@ def plan_for(
     *,
     peer_barrier: bool = True,
     restart_recorder: bool = False,
+    router: bool = False,
 ) -> Plan:
     """The fleet a scenario runs on when the command line starts it."""
     pkg = package_of(scenario.mission)
@@ -95,4 +96,5 @@ def plan_for(
         seed_knowledge=shipped,
         peer_barrier=peer_barrier,
         restart_recorder=restart_recorder,
+        router=router,
     )

@@ -18,6 +18,7 @@ import math
 import os
 import shutil
 import signal
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -73,6 +74,9 @@ class Plan:
     peer_barrier: bool = True
     """Lockstep: the world waits for the robots' messages to each other, not only their
     answers (off only to measure what that costs)."""
+    router: bool = False
+    """Run the fleet through a Zenoh router (``alliance router``), every process its client,
+    as a fleet across machines runs; otherwise peer to peer."""
 
     @property
     def holds(self) -> bool:
@@ -85,6 +89,21 @@ class Plan:
         """The one seed of the run: the plan's (the scenario's or ``--seed``), else the
         world file's."""
         return self.seed if self.seed is not None else mission.world.seed
+
+
+def _wait_listening(endpoint: str, timeout: float) -> None:
+    """Wait until something accepts TCP connections at ``endpoint`` (the router started)."""
+    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+
+    def accepts() -> bool:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.5):
+                return True
+        except OSError:
+            return False
+
+    if not wait_until(accepts, timeout, interval=0.1):
+        raise RuntimeError(f"the router did not listen on {endpoint} within {timeout:.0f} s")
 
 
 def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
@@ -145,11 +164,20 @@ class FleetRun:
             self.check_robot(robot)
         self.endpoint = free_tcp_endpoint()
         self.keys = keys = Keys(self.name)
-        self.bus = bus = ZenohBus(  # an observer: no transport fault touches what it hears
-            keys, Member("launcher", "launcher"), BusConfig(listen=(self.endpoint,), faults=False)
-        )
-        self.seed = plan.run_seed(mission)
         self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
+        if plan.router:
+            # every process a client of one router, as across machines: the launcher starts
+            # it first, and it is the fleet's one endpoint
+            self.fleet.start(
+                "router", "router", self.fleet.argv("router", "--listen", self.endpoint)
+            )
+            _wait_listening(self.endpoint, plan.start_timeout)
+            config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
+        else:
+            config = BusConfig(listen=(self.endpoint,), faults=False)
+        # an observer: no transport fault touches what it hears
+        self.bus = bus = ZenohBus(keys, Member("launcher", "launcher"), config)
+        self.seed = plan.run_seed(mission)
         self.stop = StopFlag()
         pkg = package_of(mission.name)
         self.state = state = FleetWatch(
@@ -161,6 +189,8 @@ class FleetRun:
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
         common = ["--fleet", self.name, "--connect", self.endpoint]
+        if plan.router:
+            common += ["--mode", "client"]
         self.common = common
         self.agent_argv = {
             r: self.fleet.argv(

@@ -131,9 +131,10 @@ class Processes:
                 c.proc.wait(timeout=30)
 
     def stop_all(
-        self, grace: float = 5.0, last_roles: Sequence[str] = ("world", "recorder")
+        self, grace: float = 5.0, last_roles: Sequence[str] = ("world", "recorder", "router")
     ) -> None:
-        """Stop agents first, then the world, the recorder last (it records the rest)."""
+        """Stop agents first, then the world, then the recorder (it records the rest), the
+        router (if the fleet has one) last: every message goes through it."""
         order: list[list[Child]] = [
             [c for c in self.children if c.role not in last_roles],
             *([c for c in self.children if c.role == r] for r in last_roles),

@@ -12,6 +12,9 @@ from alliance_net.messages import Activity, BusStats, Clock, WorldEvent, WorldSt
 FUTURE_TOLERANCE = 5.0
 """Sim seconds a robot's broadcast may be stamped ahead of the clock this observer has
 seen; one stamped later (forged, or a broken clock) shows as unknown, not as working."""
+STALE = 2.5
+"""Sim seconds after a robot's last activity broadcast that the status line shows it idle
+(a robot broadcasts about once a second: one late or lost broadcast is not idleness)."""
 
 
 class FleetWatch:
@@ -82,7 +85,7 @@ class FleetWatch:
         robots = []
         for r, (task, at) in sorted(self.active.items()):
             age = self.sim_time - at
-            doing = "?" if age < -FUTURE_TOLERANCE else task if age < 1.0 else "idle"
+            doing = "?" if age < -FUTURE_TOLERANCE else task if age < STALE else "idle"
             robots.append(f"{r}: {doing}")
         progress = ""
         if self.truth is not None:

@@ -144,7 +144,8 @@ class Navigator:
         err = wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
         left, right = ctx.ahead("left"), ctx.ahead("right")
         near = min(left, right)
-        ahead_blocked = near < self.blocked and math.dist(here, target) > max(near + 0.15, self.close)
+        far = math.dist(here, target) > max(near + 0.15, self.close)
+        ahead_blocked = near < self.blocked and far
         if ahead_blocked and abs(err) < 0.6:  # (far off course it turns in place first)
             if ctx.now - self.until > 8.0:
                 self.turn = -1.0 if left < right else 1.0

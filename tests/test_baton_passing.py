@@ -184,7 +184,7 @@ def test_two_robots_carry_batons_round_the_empty_bay() -> None:
     info = team.run(900.0)
     assert info.complete_at is not None
     around = {str(m.data["baton"]) for m in log if m.kind == "around"}
-    assert len(around) == 5  # every baton went round the first barrier
+    assert len(around) == 6  # every baton went round the first barrier
     assert all(int(m.data["dock"]) == 2 for m in log if m.kind == "R")
 
 

@@ -232,7 +232,7 @@ class RelayBay(BehaviorSet):
 
     blackboard = Relay
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:  # type: ignore[override]
+    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
         super().__init__(name, task, args)
         self.bay = int(args.get("bay", 1))
         self.speed = float(args.get("speed", 0.4))

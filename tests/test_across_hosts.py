@@ -1,0 +1,194 @@
+"""A fleet across machines: three Linux network namespaces joined by veth pairs, hostA
+(router, world, recorder) and hostB, hostC (one agent each), every process a client of
+the router (``alliance router``, ``--mode client``). Real processes, real links; skipped,
+with the reason, where namespaces cannot be made (not root, no ``ip``)."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from alliance_net.messages import Activity, ActuatorCommand, MotivationTrace, WorldTruth
+from alliance_net.record import Record
+
+APP = [sys.executable, "-m", "alliance_app"]
+PORT = 7447
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=20)
+
+
+class Hosts:
+    """Namespaces ``<tag>A``, ``<tag>B``, ``<tag>C``; B and C each on a link of their own
+    to A (10.<n>.1.0/24 and 10.<n>.2.0/24), A's addresses ending in .1."""
+
+    def __init__(self, tag: str, net: int) -> None:
+        self.tag, self.net = tag, net
+        self.names = {h: f"{tag}{h}" for h in "ABC"}
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def make(self) -> None:
+        for ns in self.names.values():
+            _ip("netns", "add", ns)
+            _ip("-n", ns, "link", "set", "lo", "up")
+        for k, h in ((1, "B"), (2, "C")):
+            a_end, h_end = f"{self.tag}a{k}", f"{self.tag}{h.lower()}{k}"
+            _ip("link", "add", a_end, "type", "veth", "peer", "name", h_end)
+            _ip("link", "set", a_end, "netns", self.names["A"])
+            _ip("link", "set", h_end, "netns", self.names[h])
+            _ip("-n", self.names["A"], "addr", "add", f"10.{self.net}.{k}.1/24", "dev", a_end)
+            _ip("-n", self.names[h], "addr", "add", f"10.{self.net}.{k}.2/24", "dev", h_end)
+            _ip("-n", self.names["A"], "link", "set", a_end, "up")
+            _ip("-n", self.names[h], "link", "set", h_end, "up")
+
+    def link(self, k: int, up: bool) -> None:
+        _ip("-n", self.names["A"], "link", "set", f"{self.tag}a{k}", "up" if up else "down")
+
+    def run(self, host: str, args: list[str], log: Path) -> subprocess.Popen[bytes]:
+        out = open(log, "ab")  # noqa: SIM115 - the process writes it until it ends
+        p = subprocess.Popen(
+            ["ip", "netns", "exec", self.names[host], *APP, *args],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env={**os.environ, "PYTHONHASHSEED": "0"},
+        )
+        out.close()
+        self.procs.append(p)
+        return p
+
+    def stop_all(self) -> None:
+        """End every process this test started, by its process group; then the namespaces
+        (which removes the veth pairs with them)."""
+        for p in self.procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        deadline = time.monotonic() + 10
+        for p in self.procs:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
+        for ns in self.names.values():
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=20)
+
+
+@pytest.fixture
+def hosts() -> Iterator[Hosts]:
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2 (ip)")
+    h = Hosts(f"an{os.getpid() % 10000}", 200 + os.getpid() % 50)
+    try:
+        h.make()
+    except (subprocess.CalledProcessError, OSError) as exc:
+        h.stop_all()
+        pytest.skip(f"cannot make network namespaces here: {exc}")
+    try:
+        yield h
+    finally:
+        h.stop_all()
+
+
+def _start_fleet(hosts: Hosts, tmp: Path, fleet: str, time_scale: float, duration: float) -> None:
+    net = hosts.net
+    router = f"tcp/0.0.0.0:{PORT}"
+    hosts.run("A", ["router", "--listen", router], tmp / "router.log")
+    on_a = ["--fleet", fleet, "--mode", "client", "--connect", f"tcp/127.0.0.1:{PORT}"]
+    hosts.run("A", ["record", "--out", str(tmp), *on_a], tmp / "recorder.log")
+    for host, k, robot in (("B", 1, "r2-left"), ("C", 2, "r2-right")):
+        via = ["--fleet", fleet, "--mode", "client", "--connect", f"tcp/10.{net}.{k}.1:{PORT}"]
+        hosts.run(host, ["agent", "box_pushing", "--robot", robot, *via], tmp / f"{robot}.log")
+    hosts.run(
+        "A",
+        [
+            "world",
+            "box_pushing",
+            *on_a,
+            "--time-scale",
+            str(time_scale),
+            "--duration",
+            str(duration),
+            "--start-timeout",
+            "60",
+        ],
+        tmp / "world.log",
+    )
+
+
+def _world(hosts: Hosts) -> subprocess.Popen[bytes]:
+    return hosts.procs[-1]
+
+
+def _end_recorder(hosts: Hosts) -> None:
+    """Stop the recorder (SIGTERM: it writes out what it holds) and wait for it."""
+    recorder = hosts.procs[1]
+    os.killpg(recorder.pid, signal.SIGTERM)
+    recorder.wait(timeout=30)
+
+
+def _commands(rec: Record, robot: str) -> list[float]:
+    return sorted(
+        m.sim_time
+        for _e, m in rec.messages(ActuatorCommand)
+        if isinstance(m, ActuatorCommand) and m.robot == robot and m.seq >= 0
+    )
+
+
+def test_a_fleet_across_three_hosts_completes_and_records_every_agent(
+    hosts: Hosts, tmp_path: Path
+) -> None:
+    _start_fleet(hosts, tmp_path, "acrossA", time_scale=0.0, duration=200.0)
+    _world(hosts).wait(timeout=600)  # the world ends at its duration
+    _end_recorder(hosts)
+    rec = Record(tmp_path, "acrossA")
+    truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
+    assert truths and any(t.complete for t in truths), (tmp_path / "world.log").read_text()[-2000:]
+    for robot in ("r2-left", "r2-right"):
+        acts = [m for _e, m in rec.messages(Activity) if getattr(m, "robot", "") == robot]
+        traces = [m for _e, m in rec.messages(MotivationTrace) if getattr(m, "robot", "") == robot]
+        assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
+
+
+def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
+    """Real time (time scale 1): hostC's link goes down for 10 s once both agents command.
+    The agent on hostB goes on commanding (its worst gap is printed; the stall this guards
+    against was 8 s long), the recorder sees hostC's robot leave and come back, and that
+    robot commands again once the link is up."""
+    _start_fleet(hosts, tmp_path, "acrossB", time_scale=1.0, duration=28.0)
+    world = _world(hosts)
+    log = tmp_path / "r2-right.log"
+    deadline = time.monotonic() + 90
+    while (
+        "sensor frames arriving" not in log.read_text(errors="replace")
+        and time.monotonic() < deadline
+    ):
+        time.sleep(0.2)  # polling the agent's log for its first frame
+    time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
+    hosts.link(2, up=False)
+    time.sleep(10.0)  # the outage's length: what the test is about
+    hosts.link(2, up=True)
+    world.wait(timeout=120)
+    _end_recorder(hosts)
+    rec = Record(tmp_path, "acrossB")
+    left = _commands(rec, "r2-left")
+    assert len(left) > 100
+    worst = max(b - a for a, b in itertools.pairwise(left))
+    print(f"r2-left's longest gap between two commands: {worst:.2f} sim s")
+    assert worst < 1.0, f"r2-left stopped commanding for {worst:.2f} sim s"
+    seen = [(kind, member) for _t, kind, role, member in rec.membership() if role == "agent"]
+    assert ("leave", "r2-right") in seen
+    after = seen[seen.index(("leave", "r2-right")) :]
+    assert ("join", "r2-right") in after, seen
+    right = _commands(rec, "r2-right")
+    assert right and right[-1] > 22.0, "r2-right did not command again after the link came back"
