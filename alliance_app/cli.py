@@ -254,7 +254,7 @@ def router(
     try:
         done.wait()
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]
 
 
 @app.command()

@@ -160,6 +160,7 @@ def test_a_fleet_across_three_hosts_completes_and_records_every_agent(
         assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
 
 
+@pytest.mark.exclusive
 def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
     """Real time (time scale 1): hostC's link goes down for 10 s once both agents command.
     The agent on hostB goes on commanding (its worst gap is printed; the stall this guards

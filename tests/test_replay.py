@@ -30,6 +30,7 @@ def digests(scenario: str, tmp_path: Path, *extra: str, runs: int = 5) -> list[s
 
 
 @pytest.mark.slow
+@pytest.mark.exclusive
 @pytest.mark.parametrize("scenario", ["box_seize", "box_partition"])
 def test_five_runs_of_one_seed_decide_the_same_even_under_load(
     scenario: str, tmp_path: Path

@@ -5,7 +5,9 @@ The sender (this process) publishes :class:`Activity` messages of about 100 byte
 processes), so the receiver measures one-way latency directly. Latency is measured at
 a paced 1,000 messages/s; throughput with the sender publishing as fast as it can, from
 the first message the receiver sees to the last. Each is done with the fault layer on
-(no fault active: every message passes through the injector) and off.
+(no fault active: every message passes through the injector) and off, peer to peer; and
+once more with both processes clients of a Zenoh router (``alliance router``, a third
+process), the topology of a fleet across machines.
 """
 
 from __future__ import annotations
@@ -39,9 +41,19 @@ def _message(seq: int, sent: float) -> Activity:
     )
 
 
-def receiver(fleet: str, listen: str, faults: bool, expect: int) -> dict[str, Any]:
+def _config(endpoint: str, faults: bool, router: bool, listening: bool) -> BusConfig:
+    if router:
+        return BusConfig(mode="client", listen=(), connect=(endpoint,), faults=faults)
+    if listening:
+        return BusConfig(listen=(endpoint,), faults=faults)
+    return BusConfig(connect=(endpoint,), faults=faults)
+
+
+def receiver(
+    fleet: str, listen: str, faults: bool, expect: int, router: bool = False
+) -> dict[str, Any]:
     keys = Keys(fleet)
-    bus = ZenohBus(keys, Member("bench", "rx"), BusConfig(listen=(listen,), faults=faults))
+    bus = ZenohBus(keys, Member("bench", "rx"), _config(listen, faults, router, listening=True))
     latencies: list[float] = []
     first = last = 0.0
     count = 0
@@ -69,9 +81,9 @@ def receiver(fleet: str, listen: str, faults: bool, expect: int) -> dict[str, An
     return {"count": count, "latencies": latencies, "span": last - first}
 
 
-def _sender(fleet: str, connect: str, faults: bool) -> ZenohBus:
+def _sender(fleet: str, connect: str, faults: bool, router: bool = False) -> ZenohBus:
     keys = Keys(fleet)
-    bus = ZenohBus(keys, Member("bench", "tx"), BusConfig(connect=(connect,), faults=faults))
+    bus = ZenohBus(keys, Member("bench", "tx"), _config(connect, faults, router, listening=False))
     bus.watch_members()
     deadline = time.monotonic() + 30.0
     while ("bench", "rx") not in bus.members():
@@ -85,10 +97,13 @@ def _sender(fleet: str, connect: str, faults: bool) -> ZenohBus:
     return bus
 
 
-def _spawn_receiver(fleet: str, listen: str, faults: bool, expect: int) -> subprocess.Popen[str]:
+def _spawn_receiver(
+    fleet: str, listen: str, faults: bool, expect: int, router: bool = False
+) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "alliance_app.bench.bus", "--receiver", "--fleet", fleet]
     args += ["--listen", listen, "--expect", str(expect)]
     args += [] if faults else ["--no-faults"]
+    args += ["--router"] if router else []
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -104,12 +119,52 @@ def _finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
     return result
 
 
-def measure(faults: bool) -> dict[str, float]:
+def _start_router() -> tuple[subprocess.Popen[bytes], str]:
+    """An ``alliance router`` on a free loopback port, once it accepts connections."""
+    import socket
+
+    endpoint = free_tcp_endpoint()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "alliance_app", "router", "--listen", endpoint],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.5):
+                return proc, endpoint
+        except OSError:
+            time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError("the router did not start")
+
+
+def measure(faults: bool, router: bool = False) -> dict[str, float]:
+    routers: list[subprocess.Popen[bytes]] = []
+
+    def endpoint_for_run() -> str:
+        if not router:
+            return free_tcp_endpoint()
+        proc, endpoint = _start_router()
+        routers.append(proc)
+        return endpoint
+
+    try:
+        return _measure(faults, router, endpoint_for_run)
+    finally:
+        for proc in routers:
+            proc.terminate()
+            proc.wait(10)
+
+
+def _measure(faults: bool, router: bool, endpoint_for_run: Callable[[], str]) -> dict[str, float]:
     # latency, paced
     fleet = f"bench-{uuid.uuid4().hex[:8]}"
-    endpoint = free_tcp_endpoint()
-    proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES)
-    bus = _sender(fleet, endpoint, faults)
+    endpoint = endpoint_for_run()
+    proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES, router)
+    bus = _sender(fleet, endpoint, faults, router)
     key = bus.keys.activity("r1")
     period = 0.001
     next_at = time.monotonic()
@@ -122,9 +177,9 @@ def measure(faults: bool) -> dict[str, float]:
     bus.close()
     # throughput, flat out
     fleet = f"bench-{uuid.uuid4().hex[:8]}"
-    endpoint = free_tcp_endpoint()
-    proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES)
-    bus = _sender(fleet, endpoint, faults)
+    endpoint = endpoint_for_run()
+    proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES, router)
+    bus = _sender(fleet, endpoint, faults, router)
     key = bus.keys.activity("r1")
     for seq in range(THROUGHPUT_MESSAGES):
         bus.publish(key, _message(seq, time.monotonic()))
@@ -163,6 +218,18 @@ def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
         f"  fault layer overhead: latency {100 * (on['median_us'] / off['median_us'] - 1):+.1f} %,"
         f" throughput {100 * (1 - on['rate'] / off['rate']):+.1f} % lower"
     )
+    via = [measure(True, router=True) for _ in range(repeats)]
+    r = {k: statistics.median(x[k] for x in via) for k in via[0]}
+    echo(
+        f"  through a router (both clients, fault layer on): latency median"
+        f" {r['median_us']:7.1f} us  p99 {r['p99_us']:7.1f} us"
+        f"  ({int(r['lat_count'])}/{LATENCY_MESSAGES});  throughput {r['rate']:9.0f} msg/s"
+        f" ({int(r['thr_count'])}/{THROUGHPUT_MESSAGES})"
+    )
+    echo(
+        f"  router against peer to peer: latency x{r['median_us'] / on['median_us']:.2f},"
+        f" throughput x{r['rate'] / on['rate']:.2f}"
+    )
     echo(f"bus latency median: {on['median_us']:.1f} us")
     return float(on["median_us"])
 
@@ -174,9 +241,10 @@ def main() -> None:
     p.add_argument("--listen")
     p.add_argument("--expect", type=int, default=0)
     p.add_argument("--no-faults", action="store_true")
+    p.add_argument("--router", action="store_true")
     ns = p.parse_args()
     if ns.receiver:
-        result = receiver(ns.fleet, ns.listen, not ns.no_faults, ns.expect)
+        result = receiver(ns.fleet, ns.listen, not ns.no_faults, ns.expect, ns.router)
         sys.stdout.write(msgspec.json.encode(result).decode() + "\n")
     else:
         run()
