@@ -258,6 +258,25 @@ def router(
 
 
 @app.command()
+def down(
+    directory: Path = typer.Argument(..., help="a running fleet's run directory (its fleet.json)"),
+    grace: float = typer.Option(30.0, help="wall seconds to wait for the launcher to stop all"),
+) -> None:
+    """Stop a fleet started by alliance up (or alliance chaos) on this machine: its launcher
+    first, which stops its processes and writes the record out; then whatever of the
+    fleet's processes is still there (a launcher killed by SIGKILL leaves none running, but
+    a frozen one is thawed and stopped here). Acts only on the pids of the fleet.json, and
+    only while each is still one of this project's processes."""
+    from alliance_app.down import stop_fleet
+
+    try:
+        stopped = stop_fleet(directory, grace, typer.echo)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    typer.echo(f"fleet stopped: {stopped} processes ended, none left")
+
+
+@app.command()
 def record(
     out: Path = typer.Option(..., help="run directory to append the record to"),
     fleet: str = typer.Option("default", help="fleet name"),

@@ -5,6 +5,8 @@ from __future__ import annotations
 import itertools
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -190,3 +192,39 @@ def test_children_die_with_a_launcher_killed_by_sigkill(tmp_path: Path) -> None:
     assert wait_until(lambda: not any(running(p) for p in pids), 60.0), [
         p for p in pids if running(p)
     ]
+
+
+def test_alliance_down_stops_a_running_fleet_frozen_members_too(tmp_path: Path) -> None:
+    out = tmp_path / "down"
+    proc = start_up(out, "--time-scale", "1")
+    try:
+        assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
+        procs = meta(out)["processes"]
+        agent = next(p["pid"] for p in procs if p["role"] == "agent")
+        os.kill(agent, signal.SIGSTOP)  # a frozen member must not outlive the fleet
+        done = subprocess.run(
+            [sys.executable, "-m", "alliance_app", "down", str(out)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr
+        assert "none left" in done.stdout
+        assert proc.wait(timeout=60) is not None
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        assert proc.stdout is not None
+        proc.stdout.close()
+    assert_no_fleet_process_left(out)
+    assert meta(out).get("state") == "stopped"
+    again = subprocess.run(
+        [sys.executable, "-m", "alliance_app", "down", str(tmp_path / "nothing")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert again.returncode == 2 and "no fleet.json" in again.stderr
