@@ -26,8 +26,32 @@ MODE_HELP = (
 )
 
 
+KEYS_HELP = "the fleet's credentials folder (alliance keys init): every link mutual TLS"
+
+
 def _bus_config(
-    listen: list[str], connect: list[str], lease_ms: int, faults: bool = True, mode: str = "peer"
+    listen: list[str],
+    connect: list[str],
+    lease_ms: int,
+    faults: bool = True,
+    mode: str = "peer",
+    keys: Path | None = None,
+    name: str = "",
+) -> BusConfig:
+    config = _plain_config(listen, connect, lease_ms, faults, mode)
+    if keys is None:
+        return config
+    from alliance_net.bus.config import with_keys
+
+    try:
+        return with_keys(config, str(keys), name)
+    except ValueError as exc:
+        _fail(exc)
+        raise  # (unreachable: _fail exits)
+
+
+def _plain_config(
+    listen: list[str], connect: list[str], lease_ms: int, faults: bool, mode: str
 ) -> BusConfig:
     from alliance_net.bus.config import BusConfig, check_endpoint, default_listen
 
@@ -125,6 +149,7 @@ def world(
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease: how soon a frozen peer is noticed"),
     mode: str = typer.Option("peer", help=MODE_HELP),
+    keys: Path | None = typer.Option(None, help=KEYS_HELP),
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
     seed: int | None = typer.Option(None, help="noise seed (default: the world file's)"),
     duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
@@ -151,7 +176,7 @@ def world(
     except ConfigError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
-    config = _bus_config(listen, connect, lease_ms, mode=mode)
+    config = _bus_config(listen, connect, lease_ms, mode=mode, keys=keys, name="world")
     bus = _open_bus(fleet, "world", "world", config)
     try:
         server = WorldServer(
@@ -183,6 +208,7 @@ def agent(
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     mode: str = typer.Option("peer", help=MODE_HELP),
+    keys: Path | None = typer.Option(None, help=KEYS_HELP),
     knowledge: Path | None = typer.Option(None, help="directory of learned L-ALLIANCE knowledge"),
     seed: int = typer.Option(0, help="the run's seed (each behavior set draws its own stream)"),
     exit_without_world: float = typer.Option(
@@ -209,7 +235,7 @@ def agent(
         m.robot_params(robot)
     except (ConfigError, ValueError) as exc:
         _fail(exc)
-    config = _bus_config(listen, connect, lease_ms, mode=mode)
+    config = _bus_config(listen, connect, lease_ms, mode=mode, keys=keys, name=f"agent-{robot}")
     bus = _open_bus(fleet, "agent", robot, config)
     try:
         a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
@@ -225,6 +251,7 @@ def router(
         [], help="endpoint to listen on (repeatable; default tcp/0.0.0.0:7447: every interface)"
     ),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    keys: Path | None = typer.Option(None, help=KEYS_HELP),
 ) -> None:
     """Run a Zenoh router for fleets whose processes are its clients (--mode client), on
     this machine or across machines: only the router's endpoint need be reachable."""
@@ -232,7 +259,7 @@ def router(
     import signal
     import threading
 
-    from alliance_net.bus.config import BusConfig, check_endpoint
+    from alliance_net.bus.config import BusConfig, check_endpoint, with_keys
     from alliance_net.bus.zenoh_bus import BusOpenError, open_session
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
@@ -242,6 +269,8 @@ def router(
         config = BusConfig(
             mode="router", listen=tuple(listen) or ("tcp/0.0.0.0:7447",), lease_ms=lease_ms
         )
+        if keys is not None:
+            config = with_keys(config, str(keys), "router")
         session = open_session(config)
     except (ValueError, BusOpenError) as exc:
         _fail(exc)
@@ -255,6 +284,35 @@ def router(
         done.wait()
     finally:
         session.close()  # type: ignore[no-untyped-call]
+
+
+keys_app = typer.Typer(help="A fleet's credentials: certificate authority and certificates.")
+app.add_typer(keys_app, name="keys")
+
+
+@keys_app.command("init")
+def keys_init(
+    folder: Path = typer.Argument(..., help="where to write them (a new folder)"),
+    fleet: str = typer.Option("default", help="the fleet's name (in the authority's name)"),
+    robots: str = typer.Option(..., help="the robots' ids, comma-separated (spares too)"),
+    hosts: str = typer.Option(
+        "127.0.0.1", help="the addresses the members listen on, comma-separated (IPs or names)"
+    ),
+) -> None:
+    """Make a fleet's certificate authority and a certificate and key for each member:
+    world, recorder, launcher, router, chaos, and agent-<robot> for each robot. Give each
+    machine the files of what it runs, and ca.pem (never ca.key but to the one that
+    issues more)."""
+    from alliance_net.bus.credentials import make_fleet_keys
+
+    ids = [r.strip() for r in robots.split(",") if r.strip()]
+    if not ids:
+        _fail(ValueError("--robots: expected robot ids, comma-separated"))
+    try:
+        make_fleet_keys(folder, fleet, ids, [h.strip() for h in hosts.split(",") if h.strip()])
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    typer.echo(f"{folder}: a fleet authority and {5 + len(ids)} members' certificates")
 
 
 @app.command()
@@ -284,6 +342,7 @@ def record(
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     mode: str = typer.Option("peer", help=MODE_HELP),
+    keys: Path | None = typer.Option(None, help=KEYS_HELP),
     exit_without_world: float = typer.Option(
         60.0,
         help="stop when the world has been off the bus this many wall seconds (0: never)",
@@ -295,7 +354,9 @@ def record(
     from alliance_net.recorder import Recorder
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s recorder %(message)s")
-    config = _bus_config(listen, connect, lease_ms, faults=False, mode=mode)
+    config = _bus_config(
+        listen, connect, lease_ms, faults=False, mode=mode, keys=keys, name="recorder"
+    )
     bus = _open_bus(fleet, "recorder", "recorder", config)
     try:
         r = Recorder(bus, out, exit_without_world=exit_without_world)
@@ -324,6 +385,9 @@ def up(
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool = typer.Option(
         False, help="run every process as a client of a Zenoh router the launcher starts"
+    ),
+    secure: bool = typer.Option(
+        False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
     ),
 ) -> None:
     """Start a whole fleet on this machine, run the mission, stop everything, report.
@@ -354,6 +418,7 @@ def up(
             seize=parse_at(seize, "--seize"),
             restart=parse_at(restart, "--restart"),
             router=router,
+            secure=secure,
         )
         sc = up_scenario(plan, m)
         check_against(sc, m, "alliance up")
@@ -441,6 +506,9 @@ def chaos(
     router: bool = typer.Option(
         False, help="run every process as a client of a Zenoh router the launcher starts"
     ),
+    secure: bool = typer.Option(
+        False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
+    ),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it.
 
@@ -474,6 +542,7 @@ def chaos(
                 peer_barrier=peer_barrier,
                 restart_recorder=restart_recorder,
                 router=router,
+                secure=secure,
             )
             fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"

@@ -81,6 +81,7 @@ def plan_for(
     peer_barrier: bool = True,
     restart_recorder: bool = False,
     router: bool = False,
+    secure: bool = False,
 ) -> Plan:
     """The fleet a scenario runs on when the command line starts it."""
     pkg = package_of(scenario.mission)
@@ -97,4 +98,5 @@ def plan_for(
         peer_barrier=peer_barrier,
         restart_recorder=restart_recorder,
         router=router,
+        secure=secure,
     )

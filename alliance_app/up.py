@@ -30,7 +30,8 @@ import msgspec
 
 from alliance_app.scene import WORLD_FILE
 from alliance_net.bus.base import Member
-from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint, with_keys
+from alliance_net.bus.credentials import make_fleet_keys
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.launcher import Processes
@@ -77,6 +78,9 @@ class Plan:
     router: bool = False
     """Run the fleet through a Zenoh router (``alliance router``), every process its client,
     as a fleet across machines runs; otherwise peer to peer."""
+    secure: bool = False
+    """Mutual TLS on every link, with credentials made for the run (``<out>/keys``): only
+    the fleet's own processes can join it."""
 
     @property
     def holds(self) -> bool:
@@ -93,7 +97,7 @@ class Plan:
 
 def _wait_listening(endpoint: str, timeout: float) -> None:
     """Wait until something accepts TCP connections at ``endpoint`` (the router started)."""
-    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    host, _, port = endpoint.split("/", 1)[1].rpartition(":")
 
     def accepts() -> bool:
         try:
@@ -163,18 +167,26 @@ class FleetRun:
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
         self.endpoint = free_tcp_endpoint()
+        secured: list[str] = []
+        if plan.secure:
+            self.credentials = self.out / "keys"
+            make_fleet_keys(self.credentials, self.name, mission.robots)
+            self.endpoint = "tls/" + self.endpoint.removeprefix("tcp/")
+            secured = ["--keys", str(self.credentials)]
         self.keys = keys = Keys(self.name)
         self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
         if plan.router:
             # every process a client of one router, as across machines: the launcher starts
             # it first, and it is the fleet's one endpoint
             self.fleet.start(
-                "router", "router", self.fleet.argv("router", "--listen", self.endpoint)
+                "router", "router", self.fleet.argv("router", "--listen", self.endpoint, *secured)
             )
             _wait_listening(self.endpoint, plan.start_timeout)
             config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
         else:
             config = BusConfig(listen=(self.endpoint,), faults=False)
+        if plan.secure:
+            config = with_keys(config, str(self.credentials), "launcher")
         # an observer: no transport fault touches what it hears
         self.bus = bus = ZenohBus(keys, Member("launcher", "launcher"), config)
         self.seed = plan.run_seed(mission)
@@ -188,7 +200,7 @@ class FleetRun:
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
-        common = ["--fleet", self.name, "--connect", self.endpoint]
+        common = ["--fleet", self.name, "--connect", self.endpoint, *secured]
         if plan.router:
             common += ["--mode", "client"]
         self.common = common
@@ -257,6 +269,10 @@ class FleetRun:
         """Start recorder, agents and world; False if stopped by a signal meanwhile."""
         fleet, mission, plan = self.fleet, self.mission, self.plan
         self.echo(f"fleet {self.name}: mission {mission.spec.name}, record in {self.out}")
+        if self.plan.secure:
+            self.echo(f"secured: mutual TLS on every link, credentials in {self.credentials}")
+        else:
+            self.echo("open: any process of this machine can join this fleet (--secure: TLS)")
         try:
             fleet.start("recorder", "recorder", self._recorder_argv)
             self.wait_alive([("recorder", "recorder")])

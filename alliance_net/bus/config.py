@@ -31,10 +31,37 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """When the transmit queue is full, wait (nothing is lost) or drop the message."""
     faults: bool = True
     """Apply the fleet's transport fault directives (off only to measure the layer's cost)."""
+    tls_ca: str = ""
+    """The fleet authority's certificate (PEM file). With it every link is mutual TLS: a
+    process is admitted only with a certificate the authority signed, and every endpoint
+    must be ``tls/...``."""
+    tls_cert: str = ""
+    """This process's certificate (PEM file), signed by the fleet's authority."""
+    tls_key: str = ""
+    """This process's private key (PEM file)."""
+
+    def __post_init__(self) -> None:
+        if self.tls_ca:
+            if not (self.tls_cert and self.tls_key):
+                raise ValueError("mutual TLS needs this process's certificate and key too")
+            for e in (*self.listen, *self.connect):
+                if not e.startswith("tls/"):
+                    raise ValueError(f"endpoint {e!r}: a secured fleet's endpoints are tls/...")
 
     def zenoh_settings(self) -> dict[str, str]:
         """The Zenoh configuration keys this sets, as JSON5 values."""
-        return {
+        tls: dict[str, str] = {}
+        if self.tls_ca:
+            base = "transport/link/tls/"
+            tls = {
+                base + "root_ca_certificate": json.dumps(self.tls_ca),
+                base + "listen_certificate": json.dumps(self.tls_cert),
+                base + "listen_private_key": json.dumps(self.tls_key),
+                base + "connect_certificate": json.dumps(self.tls_cert),
+                base + "connect_private_key": json.dumps(self.tls_key),
+                base + "enable_mtls": "true",
+            }
+        return tls | {
             "mode": json.dumps(self.mode),
             "listen/endpoints": json.dumps(list(self.listen)),
             "connect/endpoints": json.dumps(list(self.connect)),
@@ -93,6 +120,30 @@ def default_listen(connect: tuple[str, ...] | list[str]) -> str:
             return f"{proto}/0.0.0.0:0"
         return f"{proto}/[{local}]:0" if ":" in local else f"{proto}/{local}:0"
     return "tcp/127.0.0.1:0"
+
+
+def with_keys(config: BusConfig, folder: str, name: str) -> BusConfig:
+    """``config`` secured with the fleet credentials in ``folder`` (see
+    :mod:`alliance_net.bus.credentials`) of member ``name``: its tcp endpoints become tls."""
+    import os.path
+
+    for f in ("ca.pem", f"{name}.pem", f"{name}.key"):
+        if not os.path.isfile(os.path.join(folder, f)):
+            raise ValueError(f"--keys {folder!r}: no {f} (make them with alliance keys init)")
+
+    def tls(endpoints: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(
+            "tls/" + e.removeprefix("tcp/") if e.startswith("tcp/") else e for e in endpoints
+        )
+
+    return msgspec.structs.replace(
+        config,
+        listen=tls(config.listen),
+        connect=tls(config.connect),
+        tls_ca=os.path.join(folder, "ca.pem"),
+        tls_cert=os.path.join(folder, f"{name}.pem"),
+        tls_key=os.path.join(folder, f"{name}.key"),
+    )
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
