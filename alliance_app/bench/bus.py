@@ -20,12 +20,13 @@ import sys
 import time
 import uuid
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import msgspec
 
 from alliance_net.bus.base import Member
-from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.config import BusConfig, free_tcp_endpoint, with_keys
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.codec import encode
 from alliance_net.keys import Keys
@@ -41,19 +42,28 @@ def _message(seq: int, sent: float) -> Activity:
     )
 
 
-def _config(endpoint: str, faults: bool, router: bool, listening: bool) -> BusConfig:
+KEYS: dict[str, str] = {}
+"""The credentials folder of the TLS runs (made once per benchmark), when there is one."""
+
+
+def _config(
+    endpoint: str, faults: bool, router: bool, listening: bool, keys: str = ""
+) -> BusConfig:
     if router:
-        return BusConfig(mode="client", listen=(), connect=(endpoint,), faults=faults)
-    if listening:
-        return BusConfig(listen=(endpoint,), faults=faults)
-    return BusConfig(connect=(endpoint,), faults=faults)
+        c = BusConfig(mode="client", listen=(), connect=(endpoint,), faults=faults)
+    elif listening:
+        c = BusConfig(listen=(endpoint,), faults=faults)
+    else:
+        c = BusConfig(connect=(endpoint,), faults=faults)
+    return with_keys(c, keys, "world" if listening else "recorder") if keys else c
 
 
 def receiver(
-    fleet: str, listen: str, faults: bool, expect: int, router: bool = False
+    fleet: str, listen: str, faults: bool, expect: int, router: bool = False, tls: str = ""
 ) -> dict[str, Any]:
     keys = Keys(fleet)
-    bus = ZenohBus(keys, Member("bench", "rx"), _config(listen, faults, router, listening=True))
+    config = _config(listen, faults, router, listening=True, keys=tls)
+    bus = ZenohBus(keys, Member("bench", "rx"), config)
     latencies: list[float] = []
     first = last = 0.0
     count = 0
@@ -81,9 +91,12 @@ def receiver(
     return {"count": count, "latencies": latencies, "span": last - first}
 
 
-def _sender(fleet: str, connect: str, faults: bool, router: bool = False) -> ZenohBus:
+def _sender(
+    fleet: str, connect: str, faults: bool, router: bool = False, tls: str = ""
+) -> ZenohBus:
     keys = Keys(fleet)
-    bus = ZenohBus(keys, Member("bench", "tx"), _config(connect, faults, router, listening=False))
+    config = _config(connect, faults, router, listening=False, keys=tls)
+    bus = ZenohBus(keys, Member("bench", "tx"), config)
     bus.watch_members()
     deadline = time.monotonic() + 30.0
     while ("bench", "rx") not in bus.members():
@@ -98,12 +111,13 @@ def _sender(fleet: str, connect: str, faults: bool, router: bool = False) -> Zen
 
 
 def _spawn_receiver(
-    fleet: str, listen: str, faults: bool, expect: int, router: bool = False
+    fleet: str, listen: str, faults: bool, expect: int, router: bool = False, tls: str = ""
 ) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "alliance_app.bench.bus", "--receiver", "--fleet", fleet]
     args += ["--listen", listen, "--expect", str(expect)]
     args += [] if faults else ["--no-faults"]
     args += ["--router"] if router else []
+    args += ["--tls", tls] if tls else []
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -119,17 +133,20 @@ def _finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
     return result
 
 
-def _start_router() -> tuple[subprocess.Popen[bytes], str]:
+def _start_router(tls: str = "") -> tuple[subprocess.Popen[bytes], str]:
     """An ``alliance router`` on a free loopback port, once it accepts connections."""
     import socket
 
     endpoint = free_tcp_endpoint()
+    if tls:
+        endpoint = "tls/" + endpoint.removeprefix("tcp/")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "alliance_app", "router", "--listen", endpoint],
+        [sys.executable, "-m", "alliance_app", "router", "--listen", endpoint]
+        + (["--keys", tls] if tls else []),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    host, _, port = endpoint.split("/", 1)[1].rpartition(":")
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
         try:
@@ -141,30 +158,32 @@ def _start_router() -> tuple[subprocess.Popen[bytes], str]:
     raise RuntimeError("the router did not start")
 
 
-def measure(faults: bool, router: bool = False) -> dict[str, float]:
+def measure(faults: bool, router: bool = False, tls: str = "") -> dict[str, float]:
     routers: list[subprocess.Popen[bytes]] = []
 
     def endpoint_for_run() -> str:
         if not router:
             return free_tcp_endpoint()
-        proc, endpoint = _start_router()
+        proc, endpoint = _start_router(tls)
         routers.append(proc)
         return endpoint
 
     try:
-        return _measure(faults, router, endpoint_for_run)
+        return _measure(faults, router, endpoint_for_run, tls)
     finally:
         for proc in routers:
             proc.terminate()
             proc.wait(10)
 
 
-def _measure(faults: bool, router: bool, endpoint_for_run: Callable[[], str]) -> dict[str, float]:
+def _measure(
+    faults: bool, router: bool, endpoint_for_run: Callable[[], str], tls: str = ""
+) -> dict[str, float]:
     # latency, paced
     fleet = f"bench-{uuid.uuid4().hex[:8]}"
     endpoint = endpoint_for_run()
-    proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES, router)
-    bus = _sender(fleet, endpoint, faults, router)
+    proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES, router, tls)
+    bus = _sender(fleet, endpoint, faults, router, tls)
     key = bus.keys.activity("r1")
     period = 0.001
     next_at = time.monotonic()
@@ -178,8 +197,8 @@ def _measure(faults: bool, router: bool, endpoint_for_run: Callable[[], str]) ->
     # throughput, flat out
     fleet = f"bench-{uuid.uuid4().hex[:8]}"
     endpoint = endpoint_for_run()
-    proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES, router)
-    bus = _sender(fleet, endpoint, faults, router)
+    proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES, router, tls)
+    bus = _sender(fleet, endpoint, faults, router, tls)
     key = bus.keys.activity("r1")
     for seq in range(THROUGHPUT_MESSAGES):
         bus.publish(key, _message(seq, time.monotonic()))
@@ -230,6 +249,23 @@ def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
         f"  router against peer to peer: latency x{r['median_us'] / on['median_us']:.2f},"
         f" throughput x{r['rate'] / on['rate']:.2f}"
     )
+    import tempfile
+
+    from alliance_net.bus.credentials import make_fleet_keys
+
+    with tempfile.TemporaryDirectory() as folder:
+        make_fleet_keys(Path(folder), "bench", [])
+        sec = [measure(True, router=True, tls=folder) for _ in range(repeats)]
+    t = {k: statistics.median(x[k] for x in sec) for k in sec[0]}
+    echo(
+        f"  through a router with mutual TLS: latency median {t['median_us']:7.1f} us"
+        f"  p99 {t['p99_us']:7.1f} us  ({int(t['lat_count'])}/{LATENCY_MESSAGES});"
+        f"  throughput {t['rate']:9.0f} msg/s ({int(t['thr_count'])}/{THROUGHPUT_MESSAGES})"
+    )
+    echo(
+        f"  TLS against open peer to peer: latency x{t['median_us'] / on['median_us']:.2f},"
+        f" throughput x{t['rate'] / on['rate']:.2f}"
+    )
     echo(f"bus latency median: {on['median_us']:.1f} us")
     return float(on["median_us"])
 
@@ -242,9 +278,10 @@ def main() -> None:
     p.add_argument("--expect", type=int, default=0)
     p.add_argument("--no-faults", action="store_true")
     p.add_argument("--router", action="store_true")
+    p.add_argument("--tls", default="")
     ns = p.parse_args()
     if ns.receiver:
-        result = receiver(ns.fleet, ns.listen, not ns.no_faults, ns.expect, ns.router)
+        result = receiver(ns.fleet, ns.listen, not ns.no_faults, ns.expect, ns.router, ns.tls)
         sys.stdout.write(msgspec.json.encode(result).decode() + "\n")
     else:
         run()
