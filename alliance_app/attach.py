@@ -20,7 +20,7 @@ from typing import Any
 import msgspec
 
 from alliance_net.bus.base import Member
-from alliance_net.bus.config import BusConfig
+from alliance_net.bus.config import BusConfig, with_keys
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.launcher import read_meta
@@ -62,9 +62,10 @@ class AttachedFleet:
                 f"{meta_path}: the fleet runs mission {meta.get('mission')!r}, "
                 f"the scenario is for {mission.name!r}"
             )
-        self.bus = bus = ZenohBus(
-            keys, Member("chaos", f"chaos-{os.getpid()}"), BusConfig(connect=tuple(meta["connect"]))
-        )
+        config = BusConfig(connect=tuple(meta["connect"]))
+        if meta.get("keys"):  # a secured fleet: join it with the chaos role's credentials
+            config = with_keys(config, str(meta["keys"]), "chaos")
+        self.bus = bus = ZenohBus(keys, Member("chaos", f"chaos-{os.getpid()}"), config)
         self.robots = mission.robots
         self.seed = int(meta.get("seed", 0))
         pkg = package_of(mission.name)

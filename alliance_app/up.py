@@ -200,6 +200,9 @@ class FleetRun:
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
+        if plan.secure:
+            # where an attached controller finds the chaos role's credentials
+            self.extra_meta["keys"] = str(self.credentials.resolve())
         common = ["--fleet", self.name, "--connect", self.endpoint, *secured]
         if plan.router:
             common += ["--mode", "client"]

@@ -327,14 +327,15 @@ def test_a_random_schedule_is_seeded_and_expanded(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path) -> None:
+@pytest.mark.parametrize("secure", [False, True], ids=["open", "secured"])
+def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path, secure: bool) -> None:
     import signal
 
     from alliance_net.waiting import wait_until
     from tests.fleet_helpers import finish, meta, running, start_up
 
     fleet_dir = tmp_path / "fleet"
-    up = start_up(fleet_dir, "--time-scale", "2")
+    up = start_up(fleet_dir, "--time-scale", "2", *(["--secure"] if secure else []))
     try:
         assert wait_until(lambda: meta(fleet_dir).get("state") == "running", 120.0)
         scenario = tmp_path / "attached.toml"
@@ -353,6 +354,7 @@ def test_a_scenario_attached_to_a_running_fleet(tmp_path: Path) -> None:
         assert verdict["passed"] is True
         victim = next(p for p in meta(fleet_dir)["processes"] if p["id"] == "r2-right")
         assert not running(victim["pid"])  # killed by the attached controller
+        assert bool(meta(fleet_dir).get("keys")) == secure  # (the chaos role's credentials)
     finally:
         if up.poll() is None:
             up.send_signal(signal.SIGTERM)
