@@ -1,9 +1,11 @@
 """A secured fleet (``alliance up --secure``: mutual TLS on every link, credentials made
-for the run) admits only its own processes. A rogue on the same machine connects to the
-endpoint in fleet.json three ways (plain TCP; TLS with the fleet's public authority
-certificate but no certificate of its own; TLS with a certificate of another authority)
-and tries the attacks of an open fleet: activity in a robot's name, a pause of the
-world, a body removed, a transport fault on every frame. None of it reaches the fleet."""
+for the run, access control by certificate name) admits only its own processes, each
+only in its own name. A rogue on the same machine connects to the endpoint in fleet.json
+four ways (plain TCP; TLS with the fleet's public authority certificate but no
+certificate of its own; TLS with a certificate of another authority; TLS with a valid
+certificate of another robot) and tries the attacks of an open fleet: activity in a
+robot's name, a pause of the world, a body removed, a transport fault on every frame.
+None of it reaches the fleet."""
 
 from __future__ import annotations
 
@@ -95,6 +97,18 @@ def test_a_secured_fleet_admits_none_of_a_rogues_messages(tmp_path: Path) -> Non
             ),
         }
         assert seen == dict.fromkeys(seen, 0), seen  # no member's token reached the rogue
+        # a rogue holding a valid certificate, r2-left's, is a member: it sees the tokens,
+        # but the fleet's access control takes nothing from it that is not r2-left's
+        insider = _session(
+            endpoint,
+            {
+                "root_ca_certificate": ca,
+                "connect_certificate": str(out / "keys" / "agent-r2-left.pem"),
+                "connect_private_key": str(out / "keys" / "agent-r2-left.key"),
+                "enable_mtls": True,
+            },
+        )
+        assert _attack(insider, keys) > 0
         _code, text = finish(proc, 180.0)  # the mission need not complete in 25 s
         assert "secured: mutual TLS on every link" in text
     finally:

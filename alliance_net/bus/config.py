@@ -6,6 +6,7 @@ import ipaddress
 import json
 import re
 import socket
+from pathlib import Path
 from typing import Annotated, Literal
 
 import msgspec
@@ -39,6 +40,9 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """This process's certificate (PEM file), signed by the fleet's authority."""
     tls_key: str = ""
     """This process's private key (PEM file)."""
+    acl: str = ""
+    """Zenoh access control (JSON) this process applies to what it receives, by the
+    certificate name of the sender (a secured fleet's ``acl.json``)."""
 
     def __post_init__(self) -> None:
         if self.tls_ca:
@@ -61,6 +65,8 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
                 base + "connect_private_key": json.dumps(self.tls_key),
                 base + "enable_mtls": "true",
             }
+            if self.acl:
+                tls["access_control"] = self.acl
         return tls | {
             "mode": json.dumps(self.mode),
             "listen/endpoints": json.dumps(list(self.listen)),
@@ -136,6 +142,7 @@ def with_keys(config: BusConfig, folder: str, name: str) -> BusConfig:
             "tls/" + e.removeprefix("tcp/") if e.startswith("tcp/") else e for e in endpoints
         )
 
+    acl = os.path.join(folder, "acl.json")
     return msgspec.structs.replace(
         config,
         listen=tls(config.listen),
@@ -143,6 +150,7 @@ def with_keys(config: BusConfig, folder: str, name: str) -> BusConfig:
         tls_ca=os.path.join(folder, "ca.pem"),
         tls_cert=os.path.join(folder, f"{name}.pem"),
         tls_key=os.path.join(folder, f"{name}.key"),
+        acl=Path(acl).read_text() if os.path.isfile(acl) else "",
     )
 
 

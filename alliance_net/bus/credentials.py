@@ -3,14 +3,18 @@ key per member (``world``, ``recorder``, ``launcher``, ``router``, ``agent-<robo
 in one folder. Zenoh's TLS links then admit only processes holding a certificate the
 fleet's authority signed, both ways (``enable_mtls``).
 
-Files: ``ca.pem``, ``ca.key`` (the authority; it signs more members later), and
-``<member>.pem`` / ``<member>.key``. Keys are written readable by their owner only.
+Files: ``ca.pem``, ``ca.key`` (the authority; it signs more members later),
+``<member>.pem`` / ``<member>.key`` (keys readable by their owner only), and
+``acl.json``: Zenoh access control that every member applies to what it receives, by the
+sender's certificate name, so that an authenticated member still cannot speak for
+another (:func:`fleet_acl`).
 """
 
 from __future__ import annotations
 
 import datetime
 import ipaddress
+import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -100,7 +104,113 @@ def issue(folder: Path, members: Iterable[str], hosts: Iterable[str] = ("127.0.0
 def make_fleet_keys(
     folder: Path, fleet: str, robots: Iterable[str], hosts: Iterable[str] = ("127.0.0.1",)
 ) -> None:
-    """An authority and a certificate for every member of a fleet of ``robots``."""
+    """An authority, a certificate for every member of a fleet of ``robots``, and the
+    fleet's access control (``acl.json``)."""
+    ids = list(robots)
     init_authority(folder, fleet)
     roles = ["world", "recorder", "launcher", "router", "chaos"]
-    issue(folder, [*roles, *(member_name("agent", r) for r in robots)], hosts)
+    issue(folder, [*roles, *(member_name("agent", r) for r in ids)], hosts)
+    (folder / "acl.json").write_text(json.dumps(fleet_acl(fleet, ids), indent=1))
+
+
+OTHER_MESSAGES = (
+    "delete",
+    "declare_subscriber",
+    "query",
+    "reply",
+    "declare_queryable",
+    "liveliness_query",
+    "declare_liveliness_subscriber",
+)
+
+
+def fleet_acl(fleet: str, robots: Iterable[str]) -> dict[str, object]:
+    """Zenoh access control for a secured fleet, applied by every member to what reaches
+    it, by the certificate name of the link it came on:
+
+    - only the world publishes frames, the clock, state, truth and world events;
+    - only agent X publishes under ``robot/X/``;
+    - only the launcher and the chaos role publish under ``chaos/`` and ``world/control``;
+    - each member publishes its own statistics and declares its own liveliness token;
+    - the router (whose links carry everyone's messages when the fleet runs through it)
+      is trusted: the router itself applies these rules to its clients.
+
+    Anything else (subscriptions, queries, replies) is allowed among members; every
+    message from outside the fleet is denied."""
+    p = f"alliance/{fleet}"
+    own: dict[str, list[str]] = {
+        "world": [f"{p}/world/**", f"{p}/clock", f"{p}/stats/world/**"],
+        "recorder": [f"{p}/stats/recorder/**"],
+        "launcher": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/stats/launcher/**"],
+        "chaos": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/stats/chaos/**"],
+    }
+    alive = {
+        "world": [f"{p}/alive/world/**"],
+        "recorder": [f"{p}/alive/recorder/**"],
+        "launcher": [f"{p}/alive/launcher/**"],
+        "chaos": [f"{p}/alive/chaos/**"],
+    }
+    for r in robots:
+        own[member_name("agent", r)] = [f"{p}/robot/{r}/**", f"{p}/stats/agent/{r}"]
+        alive[member_name("agent", r)] = [f"{p}/alive/agent/{r}"]
+    members = [*own, "router"]
+    rules: list[dict[str, object]] = [
+        {
+            "id": "members-subscribe-and-query",
+            "messages": list(OTHER_MESSAGES),
+            "flows": ["ingress", "egress"],
+            "permission": "allow",
+            "key_exprs": [f"{p}/**"],
+        },
+        {
+            "id": "anything-out",
+            "messages": ["put", "liveliness_token", *OTHER_MESSAGES],
+            "flows": ["egress"],
+            "permission": "allow",
+            "key_exprs": ["**"],
+        },
+        {
+            "id": "router-relays",
+            "messages": ["put", "liveliness_token", *OTHER_MESSAGES],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": ["**"],
+        },
+    ]
+    policies: list[dict[str, object]] = [
+        {
+            "id": "members",
+            "rules": ["members-subscribe-and-query", "anything-out"],
+            "subjects": members,
+        },
+        {"id": "router", "rules": ["router-relays"], "subjects": ["router"]},
+    ]
+    for name, keys in own.items():
+        rules.append(
+            {
+                "id": f"put-{name}",
+                "messages": ["put"],
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": keys,
+            }
+        )
+        rules.append(
+            {
+                "id": f"alive-{name}",
+                "messages": ["liveliness_token"],
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": alive[name],
+            }
+        )
+        policies.append(
+            {"id": f"own-{name}", "rules": [f"put-{name}", f"alive-{name}"], "subjects": [name]}
+        )
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": [{"id": m, "cert_common_names": [m]} for m in members],
+        "policies": policies,
+    }
