@@ -55,7 +55,16 @@ def _config(
         c = BusConfig(listen=(endpoint,), faults=faults)
     else:
         c = BusConfig(connect=(endpoint,), faults=faults)
-    return with_keys(c, keys, "world" if listening else "recorder") if keys else c
+    # under the fleet's access control the receiver is its recorder, the sender its agent r1
+    return with_keys(c, keys, "recorder" if listening else "agent-r1") if keys else c
+
+
+TLS_FLEET = "benchtls"
+"""The fleet name of the runs with mutual TLS and access control (its keys name it)."""
+
+
+def _rx(tls: str) -> Member:
+    return Member("recorder", "recorder") if tls else Member("bench", "rx")
 
 
 def receiver(
@@ -63,7 +72,7 @@ def receiver(
 ) -> dict[str, Any]:
     keys = Keys(fleet)
     config = _config(listen, faults, router, listening=True, keys=tls)
-    bus = ZenohBus(keys, Member("bench", "rx"), config)
+    bus = ZenohBus(keys, _rx(tls), config)
     latencies: list[float] = []
     first = last = 0.0
     count = 0
@@ -96,10 +105,11 @@ def _sender(
 ) -> ZenohBus:
     keys = Keys(fleet)
     config = _config(connect, faults, router, listening=False, keys=tls)
-    bus = ZenohBus(keys, Member("bench", "tx"), config)
+    bus = ZenohBus(keys, Member("agent", "r1") if tls else Member("bench", "tx"), config)
     bus.watch_members()
     deadline = time.monotonic() + 30.0
-    while ("bench", "rx") not in bus.members():
+    rx = _rx(tls)
+    while (rx.role, rx.id) not in bus.members():
         if time.monotonic() > deadline:
             raise RuntimeError("the receiver never appeared")
         bus.dispatch(0.05)
@@ -180,7 +190,7 @@ def _measure(
     faults: bool, router: bool, endpoint_for_run: Callable[[], str], tls: str = ""
 ) -> dict[str, float]:
     # latency, paced
-    fleet = f"bench-{uuid.uuid4().hex[:8]}"
+    fleet = TLS_FLEET if tls else f"bench-{uuid.uuid4().hex[:8]}"
     endpoint = endpoint_for_run()
     proc = _spawn_receiver(fleet, endpoint, faults, LATENCY_MESSAGES, router, tls)
     bus = _sender(fleet, endpoint, faults, router, tls)
@@ -195,7 +205,7 @@ def _measure(
     lat = _finish(proc)
     bus.close()
     # throughput, flat out
-    fleet = f"bench-{uuid.uuid4().hex[:8]}"
+    fleet = TLS_FLEET if tls else f"bench-{uuid.uuid4().hex[:8]}"
     endpoint = endpoint_for_run()
     proc = _spawn_receiver(fleet, endpoint, faults, THROUGHPUT_MESSAGES, router, tls)
     bus = _sender(fleet, endpoint, faults, router, tls)
@@ -254,17 +264,17 @@ def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
     from alliance_net.bus.credentials import make_fleet_keys
 
     with tempfile.TemporaryDirectory() as folder:
-        make_fleet_keys(Path(folder), "bench", [])
+        make_fleet_keys(Path(folder), TLS_FLEET, ["r1"])
         sec = [measure(True, router=True, tls=folder) for _ in range(repeats)]
     t = {k: statistics.median(x[k] for x in sec) for k in sec[0]}
     echo(
-        f"  through a router with mutual TLS: latency median {t['median_us']:7.1f} us"
-        f"  p99 {t['p99_us']:7.1f} us  ({int(t['lat_count'])}/{LATENCY_MESSAGES});"
+        "  through a router with mutual TLS and access control:"
+        f" latency median {t['median_us']:7.1f} us  p99 {t['p99_us']:7.1f} us  ({int(t['lat_count'])}/{LATENCY_MESSAGES});"
         f"  throughput {t['rate']:9.0f} msg/s ({int(t['thr_count'])}/{THROUGHPUT_MESSAGES})"
     )
     echo(
-        f"  TLS against open peer to peer: latency x{t['median_us'] / on['median_us']:.2f},"
-        f" throughput x{t['rate'] / on['rate']:.2f}"
+        "  TLS and access control against open peer to peer:"
+        f" latency x{t['median_us'] / on['median_us']:.2f}, throughput x{t['rate'] / on['rate']:.2f}"
     )
     echo(f"bus latency median: {on['median_us']:.1f} us")
     return float(on["median_us"])
