@@ -269,12 +269,14 @@ def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
     t = {k: statistics.median(x[k] for x in sec) for k in sec[0]}
     echo(
         "  through a router with mutual TLS and access control:"
-        f" latency median {t['median_us']:7.1f} us  p99 {t['p99_us']:7.1f} us  ({int(t['lat_count'])}/{LATENCY_MESSAGES});"
+        f" latency median {t['median_us']:7.1f} us  p99 {t['p99_us']:7.1f} us"
+        f"  ({int(t['lat_count'])}/{LATENCY_MESSAGES});"
         f"  throughput {t['rate']:9.0f} msg/s ({int(t['thr_count'])}/{THROUGHPUT_MESSAGES})"
     )
     echo(
         "  TLS and access control against open peer to peer:"
-        f" latency x{t['median_us'] / on['median_us']:.2f}, throughput x{t['rate'] / on['rate']:.2f}"
+        f" latency x{t['median_us'] / on['median_us']:.2f},"
+        f" throughput x{t['rate'] / on['rate']:.2f}"
     )
     echo(f"bus latency median: {on['median_us']:.1f} us")
     return float(on["median_us"])
