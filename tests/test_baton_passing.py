@@ -11,7 +11,7 @@ import pytest
 from inproc_team import InProcessTeam
 
 from alliance_net.errors import ConfigError
-from alliance_net.messages import ActuatorCommand, MissionEvent
+from alliance_net.messages import ActuatorCommand, MissionEvent, WorldFault
 from alliance_net.worlds.spec import world_from_data
 from missions.baton_passing.behaviors import Layout
 from world_server.world import World
@@ -200,3 +200,22 @@ def test_a_spare_takes_up_a_bay_nobody_has_announced_for_a_while() -> None:
     assert info.complete_at is not None
     took = [(t, task) for t, r, task in info.activations if r == "r4"]
     assert took and took[0][1] == "bay-2" and took[0][0] >= 40.0 + 30.0  # spare_after
+
+
+def test_a_taker_that_never_grasps_makes_the_giver_go_round_after_its_timeout() -> None:
+    """The robot of bay 2 is held where it waits (it announces its bay, but can never
+    take): the giver offers at the first dock, hears no G for grasp_timeout, and carries
+    the baton round the barrier itself; the baton still reaches the bin."""
+    team = InProcessTeam("baton_passing", seed=2)
+    log: list[MissionEvent] = []
+    team.wbus.subscribe(
+        team.keys.key("robot/*/event"), MissionEvent, lambda _k, m, _s: log.append(m)
+    )
+    hold = WorldFault(id="h", kind="hold", robot="r2")
+    team.run(100.0, at={15.0: lambda t: t.world.apply_fault(hold)})
+    offers = [m.sim_time for m in log if m.kind == "D" and int(m.data["dock"]) == 1]
+    around = [m.sim_time for m in log if m.kind == "around" and int(m.data["barrier"]) == 1]
+    assert offers and around
+    assert around[0] - offers[0] >= 30.0  # grasp_timeout, then the way round
+    assert not any(m.kind == "G" and int(m.data["dock"]) == 1 for m in log)
+    assert any(m.kind == "binned" for m in log)
