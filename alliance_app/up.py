@@ -18,7 +18,6 @@ import math
 import os
 import shutil
 import signal
-import socket
 import sys
 import time
 from collections.abc import Callable
@@ -39,7 +38,7 @@ from alliance_net.messages import WorldControl, WorldFault, WorldHeal
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
-from alliance_net.waiting import wait_until
+from alliance_net.waiting import wait_listening, wait_until
 from alliance_net.watch import FleetWatch
 from chaos.scenario import Kill, MissionComplete, Restart, Scenario, Seize
 
@@ -96,17 +95,7 @@ class Plan:
 
 
 def _wait_listening(endpoint: str, timeout: float) -> None:
-    """Wait until something accepts TCP connections at ``endpoint`` (the router started)."""
-    host, _, port = endpoint.split("/", 1)[1].rpartition(":")
-
-    def accepts() -> bool:
-        try:
-            with socket.create_connection((host, int(port)), timeout=0.5):
-                return True
-        except OSError:
-            return False
-
-    if not wait_until(accepts, timeout, interval=0.1):
+    if not wait_listening(endpoint, timeout):
         raise RuntimeError(f"the router did not listen on {endpoint} within {timeout:.0f} s")
 
 

@@ -25,3 +25,20 @@ def wait_until(
             time.sleep(interval)
         else:
             poll(interval)
+
+
+def wait_listening(endpoint: str, timeout: float) -> bool:
+    """Wait until something accepts TCP connections at ``endpoint`` (``tcp/`` or ``tls/``
+    ``host:port``, a router that has started, say); returns whether it did in time."""
+    import socket
+
+    host, _, port = endpoint.split("/", 1)[1].rpartition(":")
+
+    def accepts() -> bool:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
+                return True
+        except OSError:
+            return False
+
+    return wait_until(accepts, timeout, interval=0.1)

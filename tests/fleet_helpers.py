@@ -10,6 +10,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from alliance_app.down import ours
 from alliance_net.waiting import wait_until
 
 
@@ -49,15 +50,9 @@ def meta(out: Path) -> dict[str, Any]:
 
 
 def running(pid: int) -> bool:
-    """Whether ``pid`` is a live process (zombies and reused pids of others do not count)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            state = f.read().rsplit(")", 1)[1].split()[0]
-        with open(f"/proc/{pid}/cmdline", "rb") as f:
-            cmd = f.read()
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state != "Z" and b"alliance_app" in cmd
+    """Whether ``pid`` is a live process of this project (zombies and reused pids of
+    others do not count)."""
+    return ours(pid)
 
 
 def assert_no_fleet_process_left(out: Path) -> None:

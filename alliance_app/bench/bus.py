@@ -31,6 +31,7 @@ from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.codec import encode
 from alliance_net.keys import Keys
 from alliance_net.messages import Activity
+from alliance_net.waiting import wait_listening
 
 LATENCY_MESSAGES = 3000
 THROUGHPUT_MESSAGES = 100_000
@@ -145,8 +146,6 @@ def _finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
 
 def _start_router(tls: str = "") -> tuple[subprocess.Popen[bytes], str]:
     """An ``alliance router`` on a free loopback port, once it accepts connections."""
-    import socket
-
     endpoint = free_tcp_endpoint()
     if tls:
         endpoint = "tls/" + endpoint.removeprefix("tcp/")
@@ -156,14 +155,8 @@ def _start_router(tls: str = "") -> tuple[subprocess.Popen[bytes], str]:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    host, _, port = endpoint.split("/", 1)[1].rpartition(":")
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection((host, int(port)), timeout=0.5):
-                return proc, endpoint
-        except OSError:
-            time.sleep(0.1)
+    if wait_listening(endpoint, 30.0):
+        return proc, endpoint
     proc.kill()
     raise RuntimeError("the router did not start")
 

@@ -35,7 +35,7 @@ import math
 from typing import Any
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
-from robot_agent.navigation import Headway, Navigator, pose_of, steer, turn_to, wrap
+from robot_agent.navigation import Navigator, pose_of, steer, turn_to, wrap
 
 TRIES = 5
 """Approaches a taker makes at one offer (at lateral offsets of 0, ±5 and ±10 cm)."""
@@ -244,7 +244,6 @@ class RelayBay(BehaviorSet):
         self.spare_after = float(args.get("spare_after", 30.0))
         self.nav = Navigator(detour=1.5, close=0.6, blocked=0.15)
         """(A Nomad's ring IRs read from its skin: 15 cm is close.)"""
-        self.headway = Headway(STUCK_AFTER)
         self.phase = "decide"
         self.since = 0.0
         self.path: list[tuple[float, float]] = []
@@ -319,7 +318,6 @@ class RelayBay(BehaviorSet):
 
     def _to(self, ctx: Context, phase: str) -> None:
         self.phase, self.since = phase, ctx.now
-        self.headway.clear()
         if phase == "offer":
             self.offer_at = ctx.now
 
@@ -494,7 +492,7 @@ class RelayBay(BehaviorSet):
             else:
                 self._back(ctx, "take")
             return Command(gripper="open")
-        return self._drive(ctx, pose, target, 0.08, "open")
+        return self._drive(ctx, target, 0.08, "open")
 
     def _wait_release(
         self, ctx: Context, board: Relay, pose: tuple[float, float, float]
@@ -533,7 +531,7 @@ class RelayBay(BehaviorSet):
             self._back(ctx, "decide")
             return Command(gripper="close")
         if pose[0] < x - 0.06 and ctx.ahead("left") > 0.05 and ctx.ahead("right") > 0.05:
-            return self._drive(ctx, pose, (x + 0.5, lay.docks[barrier - 1]), 0.1, "close")
+            return self._drive(ctx, (x + 0.5, lay.docks[barrier - 1]), 0.1, "close")
         if ctx.now - self.last_said >= self.offer_every:
             other = "high" if self.height == "low" else "low"
             ctx.emit("D", {"dock": barrier, "height": other, "baton": self._baton(ctx)})
@@ -572,13 +570,6 @@ class RelayBay(BehaviorSet):
             return Command(gripper="open")  # held fast from the other side: let go
         return Command(-0.2, -0.2, grip)
 
-    def _drive(
-        self,
-        ctx: Context,
-        pose: tuple[float, float, float],
-        target: tuple[float, float],
-        v: float,
-        grip: str,
-    ) -> Command:
+    def _drive(self, ctx: Context, target: tuple[float, float], v: float, grip: str) -> Command:
         c = steer(ctx, target, v)
         return Command(c.left, c.right, grip)
