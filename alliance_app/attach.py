@@ -9,6 +9,7 @@ checked against.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -19,9 +20,13 @@ from typing import Any
 
 import msgspec
 
+from alliance_app.deployed import DeployedProcesses, RemoteChild
+from alliance_app.process_faults import ProcessFaults
+from alliance_app.up import _wait_alive
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, with_keys
 from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.deployment import load_deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import read_meta
 from alliance_net.messages import WorldFault, WorldTruth
@@ -54,6 +59,7 @@ class AttachedFleet:
         self.out = directory
         self.name = str(meta["fleet"])
         self.keys = keys = Keys(self.name)
+        self.meta = meta
         self.pids = {
             (p["role"], p["id"]): int(p["pid"]) for p in meta["processes"] if p.get("exit") is None
         }
@@ -62,7 +68,10 @@ class AttachedFleet:
                 f"{meta_path}: the fleet runs mission {meta.get('mission')!r}, "
                 f"the scenario is for {mission.name!r}"
             )
-        config = BusConfig(connect=tuple(meta["connect"]))
+        if meta.get("hosts"):  # a fleet across machines: a client of its router
+            config = BusConfig(mode="client", listen=(), connect=tuple(meta["connect"]))
+        else:
+            config = BusConfig(connect=tuple(meta["connect"]))
         if meta.get("keys"):  # a secured fleet: join it with the chaos role's credentials
             config = with_keys(config, str(meta["keys"]), "chaos")
         self.bus = bus = ZenohBus(keys, Member("chaos", f"chaos-{os.getpid()}"), config)
@@ -183,3 +192,62 @@ def _recorded_until(out: Path) -> float:
     """The sim time of the last ground truth in a record (-1 when none)."""
     truths = (m.sim_time for _e, m in Record(out).messages(WorldTruth) if isinstance(m, WorldTruth))
     return max(truths, default=-1.0)
+
+
+class AttachedDeployment(ProcessFaults, AttachedFleet):
+    """An attached fleet across machines (``alliance up DEPLOYMENT``): every process fault,
+    restart, add and replace included, is carried out by the host daemon of the victim's
+    machine, as the fleet's own launcher would (:class:`ProcessFaults`). Each fault's entry
+    names the host that carried it out."""
+
+    fleet: DeployedProcesses
+
+    def __init__(
+        self, directory: Path, mission: Mission, echo: Callable[[str], None] = print
+    ) -> None:
+        AttachedFleet.__init__(self, directory, mission, echo)
+        meta = self.meta
+        try:
+            deployment = load_deployment(str(meta["deployment"]), mission.robots)
+        except (KeyError, OSError, ValueError) as exc:
+            raise ValueError(f"{directory / 'fleet.json'}: its deployment: {exc}") from None
+        self.mission = mission
+        self.fleet = fleet = DeployedProcesses(
+            deployment, directory, str(meta.get("launcher_host", "")), None, write=False
+        )
+        client = fleet.bind(self.bus)
+        for p in meta["processes"]:
+            fleet.children.append(
+                RemoteChild(p["role"], p["id"], list(p["argv"]), p["host"], int(p["pid"]), client)
+            )
+        self.agent_argv = {r: list(a) for r, a in meta.get("agent_args", {}).items()}
+        self._seized: set[str] = set()
+        missing = client.wait_hosts(30.0, self.stop)
+        if missing and not self.stop.is_set():
+            raise RuntimeError(f"the host daemons of {', '.join(missing)} are not on the bus")
+
+    def wait_alive(self, members: list[tuple[str, str]]) -> None:
+        _wait_alive(self.bus, self.fleet, members, 60.0, self.stop)
+
+    def record_fault(self, kind: str, **detail: object) -> None:
+        robot = str(detail.get("robot", ""))
+        role = str(detail.get("role", "agent"))
+        if robot:
+            with contextlib.suppress(ValueError):
+                detail["host"] = self.fleet.deployment.host_of(role, robot)
+        AttachedFleet.record_fault(self, kind, **detail)
+
+    def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
+        return ProcessFaults.signal(self, role, member, sig)
+
+
+def attach(directory: Path, mission: Mission, echo: Callable[[str], None] = print) -> AttachedFleet:
+    """The fleet of ``directory``: across machines (fleet.json names its hosts) or on this
+    machine."""
+    try:
+        across = bool(read_meta(directory).get("hosts"))
+    except (OSError, msgspec.DecodeError):
+        across = False  # (AttachedFleet says what is wrong with the file)
+    if across:
+        return AttachedDeployment(directory, mission, echo)
+    return AttachedFleet(directory, mission, echo)

@@ -286,6 +286,72 @@ def router(
         session.close()  # type: ignore[no-untyped-call]
 
 
+def _is_deployment(arg: str) -> bool:
+    """Whether ``arg`` names a deployment file (a TOML file with ``[[hosts]]``)."""
+    import tomllib
+
+    p = Path(arg)
+    if p.suffix != ".toml" or not p.is_file():
+        return False
+    try:
+        return "hosts" in tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError):
+        return False
+
+
+def _load_deployment(path: Path):  # type: ignore[no-untyped-def]
+    from alliance_net.deployment import load_deployment
+    from robot_agent.mission import load_mission
+
+    first = load_deployment(path)
+    mission = load_mission(first.spec.mission, first.spec.world or None)
+    return load_deployment(path, mission.robots, mission.starting_robots), mission
+
+
+@app.command()
+def host(
+    deployment: Path = typer.Argument(..., help="the fleet's deployment file (TOML)"),
+    name: str = typer.Option(..., help="which of the deployment's hosts this machine is"),
+    out: Path | None = typer.Option(
+        None, help="this host's run directory (default: the deployment's out)"
+    ),
+) -> None:
+    """Run the host daemon of one machine of a fleet across machines: it runs the router if
+    the deployment puts it here, then starts, supervises and signals this host's processes
+    as alliance up and alliance chaos --attach ask, until alliance down (or SIGTERM)."""
+    import logging
+    import sys
+
+    from alliance_app.host import run_host
+    from alliance_net.bus.credentials import member_name
+    from alliance_net.errors import ConfigError
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s host %(message)s")
+    try:
+        d, _mission = _load_deployment(deployment)
+        d.host(name)
+    except (ConfigError, ValueError) as exc:
+        _fail(exc)
+    keys = d.keys()
+
+    def open_bus(connect: str) -> ZenohBus:
+        config = _bus_config(
+            [],
+            [connect],
+            d.spec.lease_ms,
+            faults=False,
+            mode="client",
+            keys=keys,
+            name=member_name("host", name),
+        )
+        return _open_bus(d.fleet, "host", name, config)
+
+    try:
+        run_host(d, name, [sys.executable, "-m", "alliance_app"], open_bus, out)
+    except (RuntimeError, OSError) as exc:
+        _fail(exc)
+
+
 keys_app = typer.Typer(help="A fleet's credentials: certificate authority and certificates.")
 app.add_typer(keys_app, name="keys")
 
@@ -319,16 +385,21 @@ def keys_init(
 def down(
     directory: Path = typer.Argument(..., help="a running fleet's run directory (its fleet.json)"),
     grace: float = typer.Option(30.0, help="wall seconds to wait for the launcher to stop all"),
+    keep_hosts: bool = typer.Option(
+        False, help="a fleet across machines: leave the host daemons running for the next up"
+    ),
 ) -> None:
     """Stop a fleet started by alliance up (or alliance chaos) on this machine: its launcher
     first, which stops its processes and writes the record out; then whatever of the
     fleet's processes is still there (a launcher killed by SIGKILL leaves none running, but
     a frozen one is thawed and stopped here). Acts only on the pids of the fleet.json, and
-    only while each is still one of this project's processes."""
+    only while each is still one of this project's processes. A fleet across machines
+    (alliance up DEPLOYMENT) is stopped through its host daemons, on every host, and the
+    daemons exit after (the router's last) unless --keep-hosts."""
     from alliance_app.down import stop_fleet
 
     try:
-        stopped = stop_fleet(directory, grace, typer.echo)
+        stopped = stop_fleet(directory, grace, typer.echo, keep_hosts)
     except (OSError, ValueError) as exc:
         _fail(exc)
     typer.echo(f"fleet stopped: {stopped} processes ended, none left")
@@ -369,7 +440,9 @@ def record(
 @app.command()
 def up(
     mission: str | None = typer.Argument(
-        None, help="a mission file, or an installed mission's name (default: the default one)"
+        None,
+        help="a mission file, an installed mission's name (default: the default one), or a"
+        " deployment file (its [[hosts]]: a fleet across machines, through their alliance host)",
     ),
     fleet: str | None = typer.Option(None, help="fleet name (default: <mission>-<pid>)"),
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
@@ -389,8 +462,15 @@ def up(
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
     ),
+    run: str | None = typer.Option(
+        None, help="with a deployment: the run's name under its out (default: date and time)"
+    ),
+    on_host: str | None = typer.Option(
+        None, "--host", help="with a deployment: the host this is (default: the recorder's)"
+    ),
 ) -> None:
-    """Start a whole fleet on this machine, run the mission, stop everything, report.
+    """Start a whole fleet, run the mission, stop everything, report: on this machine, or
+    across machines through the host daemons of a deployment file.
 
     Exit status 0 exactly when the mission completed."""
     from alliance_app import runs
@@ -403,10 +483,24 @@ def up(
     try:
         if mission is None:
             mission = default_package().name
-        m = load_mission(mission)
+        deployment = None
+        if _is_deployment(mission):
+            if out is not None or router or secure or fleet is not None:
+                raise ValueError(
+                    "--out, --fleet, --router and --secure: a deployment file says these"
+                    " (out, fleet, its router, secure)"
+                )
+            deployment, m = _load_deployment(Path(mission))
+            mission = deployment.spec.mission
+        else:
+            m = load_mission(mission)
         pkg = package_of(m.name)
         plan = Plan(
             mission=mission,
+            deployment=deployment,
+            host=on_host,
+            run=run,
+            world=deployment.spec.world or None if deployment is not None else None,
             seed_knowledge=pkg.knowledge_path() if pkg is not None else None,
             fleet=fleet,
             time_scale=time_scale,
@@ -520,7 +614,7 @@ def chaos(
         _list_scenarios()
         return
     from alliance_app import runs
-    from alliance_app.attach import AttachedFleet
+    from alliance_app.attach import attach as attach_to
     from alliance_app.up import FleetRun
     from alliance_net.missions import default_package
     from chaos.fleet import Fleet
@@ -534,7 +628,7 @@ def chaos(
         check_names(load_mission(sc.mission, sc.world or None))
         fleet: Fleet
         if attach is not None:
-            fleet = AttachedFleet(attach, m, typer.echo)
+            fleet = attach_to(attach, m, typer.echo)
         else:
             plan = runs.plan_for(
                 sc,

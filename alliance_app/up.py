@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -27,14 +26,17 @@ from typing import Any
 
 import msgspec
 
+from alliance_app.deployed import DeployedProcesses
+from alliance_app.process_faults import ProcessFaults
 from alliance_app.scene import WORLD_FILE
-from alliance_net.bus.base import Member
+from alliance_net.bus.base import Bus, Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint, with_keys
 from alliance_net.bus.credentials import make_fleet_keys
-from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
+from alliance_net.deployment import Deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import Processes
-from alliance_net.messages import WorldControl, WorldFault, WorldHeal
+from alliance_net.messages import WorldControl
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
@@ -80,6 +82,15 @@ class Plan:
     secure: bool = False
     """Mutual TLS on every link, with credentials made for the run (``<out>/keys``): only
     the fleet's own processes can join it."""
+    deployment: Deployment | None = None
+    """A fleet across machines: every process started by the host daemon the deployment
+    puts it on (``alliance host``), as a client of its router; the run directory is
+    ``<out>/<run>`` on every host."""
+    host: str | None = None
+    """The deployment's host this launcher runs on (default: the recorder's, whose run
+    directory then holds the record, fleet.json and the verdict together)."""
+    run: str | None = None
+    """The run's name under the deployment's ``out`` (default: the date and time)."""
 
     @property
     def holds(self) -> bool:
@@ -97,6 +108,22 @@ class Plan:
 def _wait_listening(endpoint: str, timeout: float) -> None:
     if not wait_listening(endpoint, timeout):
         raise RuntimeError(f"the router did not listen on {endpoint} within {timeout:.0f} s")
+
+
+def _open_client(keys: Keys, config: BusConfig, timeout: float) -> ZenohBus:
+    """The launcher's client session to a deployment's router: Zenoh refuses to open one
+    while the router cannot be reached, so try again every second until ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return ZenohBus(keys, Member("launcher", "launcher"), config)
+        except BusOpenError as exc:
+            if "Unable to connect" not in str(exc) or time.monotonic() >= deadline:
+                raise RuntimeError(
+                    f"cannot reach the deployment's router at {config.connect[0]}: is "
+                    "alliance host running on the router's host?"
+                ) from None
+        time.sleep(1.0)
 
 
 def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
@@ -132,7 +159,7 @@ def seed_knowledge(plan: Plan, mission: Mission) -> list[str]:
     return done
 
 
-class FleetRun:
+class FleetRun(ProcessFaults):
     """A running fleet this process started: its processes, its bus, what it has seen.
 
     The chaos controller drives it (for ``alliance chaos`` and ``alliance up`` alike).
@@ -144,40 +171,80 @@ class FleetRun:
         self.plan = plan
         self.echo = echo
         self.mission = mission
-        self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
-        self.out = plan.out or Path("runs") / self.name
+        deployment = plan.deployment
+        if deployment is not None:
+            self.name = deployment.fleet
+            run = plan.run or time.strftime("%Y%m%d-%H%M%S")
+            self.out = deployment.out() / run
+        else:
+            self.name = plan.fleet or f"{mission.spec.name}-{os.getpid()}"
+            self.out = plan.out or Path("runs") / self.name
         self.out.mkdir(parents=True, exist_ok=True)
+        run_knowledge = plan.knowledge is None
         if plan.knowledge is None:
             plan.knowledge = self.out / "knowledge"
         # the world the run is in, for the viewers and snapshots of its record
         (self.out / WORLD_FILE).write_bytes(msgspec.json.encode(mission.world))
-        self.seeded = seed_knowledge(plan, mission)
+        self.seeded = seed_knowledge(plan, mission) if deployment is None else []
         """The robots whose knowledge came from ``plan.seed_knowledge`` in this run."""
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
-        self.endpoint = free_tcp_endpoint()
         secured: list[str] = []
-        if plan.secure:
-            self.credentials = self.out / "keys"
-            make_fleet_keys(self.credentials, self.name, mission.robots)
-            self.endpoint = "tls/" + self.endpoint.removeprefix("tcp/")
-            secured = ["--keys", str(self.credentials)]
         self.keys = keys = Keys(self.name)
-        self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
-        if plan.router:
-            # every process a client of one router, as across machines: the launcher starts
-            # it first, and it is the fleet's one endpoint
-            self.fleet.start(
-                "router", "router", self.fleet.argv("router", "--listen", self.endpoint, *secured)
+        self.fleet: Processes | DeployedProcesses
+        if deployment is not None:
+            # every process a client of the deployment's router, started by the daemon of
+            # its host; this launcher too is a client, on the host it runs on
+            host = plan.host or deployment.host_of("recorder", "recorder")
+            deployment.host(host)
+            self.endpoint = deployment.connect(host)
+            keys_dir = deployment.keys()
+            if keys_dir is not None:
+                self.credentials = keys_dir
+                secured = ["--keys", str(keys_dir)]
+            self.fleet = DeployedProcesses(
+                deployment, self.out, host, plan.knowledge if run_knowledge else None
             )
-            _wait_listening(self.endpoint, plan.start_timeout)
-            config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
+            if plan.seed_knowledge is not None:
+                self.fleet.knowledge_from = "shipped"
+            config = BusConfig(
+                mode="client",
+                listen=(),
+                connect=(self.endpoint,),
+                faults=False,
+                lease_ms=deployment.spec.lease_ms,
+            )
+            plan.router = True
         else:
-            config = BusConfig(listen=(self.endpoint,), faults=False)
-        if plan.secure:
+            self.endpoint = free_tcp_endpoint()
+            if plan.secure:
+                self.credentials = self.out / "keys"
+                make_fleet_keys(self.credentials, self.name, mission.robots)
+                self.endpoint = "tls/" + self.endpoint.removeprefix("tcp/")
+                secured = ["--keys", str(self.credentials)]
+            self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
+            if plan.router:
+                # every process a client of one router, as across machines: the launcher
+                # starts it first, and it is the fleet's one endpoint
+                self.fleet.start(
+                    "router",
+                    "router",
+                    self.fleet.argv("router", "--listen", self.endpoint, *secured),
+                )
+                _wait_listening(self.endpoint, plan.start_timeout)
+                config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
+            else:
+                config = BusConfig(listen=(self.endpoint,), faults=False)
+        if secured:
             config = with_keys(config, str(self.credentials), "launcher")
         # an observer: no transport fault touches what it hears
-        self.bus = bus = ZenohBus(keys, Member("launcher", "launcher"), config)
+        self.bus = bus = (
+            _open_client(keys, config, plan.start_timeout)
+            if deployment is not None
+            else ZenohBus(keys, Member("launcher", "launcher"), config)
+        )
+        if isinstance(self.fleet, DeployedProcesses):
+            self.hosts = self.fleet.bind(bus)
         self.seed = plan.run_seed(mission)
         self.stop = StopFlag()
         pkg = package_of(mission.name)
@@ -189,7 +256,7 @@ class FleetRun:
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
-        if plan.secure:
+        if secured:
             # where an attached controller finds the chaos role's credentials
             self.extra_meta["keys"] = str(self.credentials.resolve())
         common = ["--fleet", self.name, "--connect", self.endpoint, *secured]
@@ -230,12 +297,6 @@ class FleetRun:
     def interrupted(self) -> bool:
         return self.stop.is_set()
 
-    def check_robot(self, robot: str) -> None:
-        if robot not in self.mission.robots:
-            raise ValueError(
-                f"no robot {robot!r} in mission {self.mission.spec.name} ({self.mission.robots})"
-            )
-
     def __enter__(self) -> FleetRun:
         self._restore = self.stop.catch_signals()
         return self
@@ -248,24 +309,25 @@ class FleetRun:
         self._restore()
         self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
 
-    @property
-    def sim_time(self) -> float:
-        return self.state.sim_time
-
-    def at(self) -> str:
-        return self.state.at()
-
     # -- starting ----------------------------------------------------------------------
 
     def start(self) -> bool:
         """Start recorder, agents and world; False if stopped by a signal meanwhile."""
         fleet, mission, plan = self.fleet, self.mission, self.plan
         self.echo(f"fleet {self.name}: mission {mission.spec.name}, record in {self.out}")
-        if self.plan.secure:
+        deployed = isinstance(fleet, DeployedProcesses)
+        if hasattr(self, "credentials"):
             self.echo(f"secured: mutual TLS on every link, credentials in {self.credentials}")
+        elif deployed:
+            self.echo(
+                "open: any process that reaches the router can join this fleet"
+                " (secure = true in the deployment: TLS)"
+            )
         else:
             self.echo("open: any process of this machine can join this fleet (--secure: TLS)")
         try:
+            if isinstance(fleet, DeployedProcesses):
+                self._wait_hosts(fleet)
             fleet.start("recorder", "recorder", self._recorder_argv)
             self.wait_alive([("recorder", "recorder")])
             for r in mission.starting_robots:
@@ -288,131 +350,35 @@ class FleetRun:
         except _Stopped:
             return False
         self.echo(f"all {2 + len(mission.starting_robots)} processes alive; running")
+        if isinstance(fleet, DeployedProcesses):
+            # how an attached controller starts any robot's agent (restart, add, replace)
+            self.extra_meta["agent_args"] = {
+                r: fleet.portable(a) for r, a in self.agent_argv.items()
+            }
         fleet.write_meta({"state": "running", **self.extra_meta})
         return True
 
+    def _wait_hosts(self, fleet: DeployedProcesses) -> None:
+        d = fleet.deployment
+        self.echo(f"waiting for the host daemons: {', '.join(d.hosts)}")
+        missing = self.hosts.wait_hosts(self.plan.start_timeout, self.stop)
+        if self.stop.is_set():
+            raise _Stopped
+        if missing:
+            raise RuntimeError(
+                f"no host daemon on the bus after {self.plan.start_timeout:.0f} s for "
+                + ", ".join(missing)
+                + f" (run there: alliance host {d.source} --name {missing[0]})"
+            )
+        recorder_host = d.host_of("recorder", "recorder")
+        if recorder_host != fleet.host:
+            self.echo(
+                f"the record is kept on {recorder_host}, in its {d.out()}/{self.out.name}; "
+                "run alliance report there"
+            )
+
     def wait_alive(self, members: list[tuple[str, str]]) -> None:
         _wait_alive(self.bus, self.fleet, members, self.plan.start_timeout, self.stop)
-
-    # -- faults the launcher itself can cause ----------------------------------------------
-
-    def record_fault(self, kind: str, **detail: object) -> None:
-        self.faults.append({"sim_time": self.sim_time, "wall": time.time(), "kind": kind, **detail})
-        self.fleet.write_meta({"faults": self.faults, **self.extra_meta})
-
-    def _control(self, **what: tuple[str, ...]) -> None:
-        """Tell the world which agents were stopped (``gone``), thawed (``back``) or started
-        (``started``) on purpose, so that the lockstep barrier stops or starts waiting for
-        them at this very step."""
-        self.bus.publish(self.keys.world_control, WorldControl(**what))  # type: ignore[arg-type]
-
-    def _world(self, directive: WorldFault | WorldHeal, event: str) -> None:
-        """Send a world directive; the controller waits for the world's word on it before
-        time goes on (``world_expected``)."""
-        self.bus.publish(self.keys.chaos_world, directive)
-        ids = (directive.id,) if isinstance(directive, WorldFault) else directive.ids
-        self.world_expected.extend((i, event) for i in ids)
-
-    def _running(self, robot: str) -> bool:
-        c = self.fleet.child("agent", robot)
-        return c is not None and c.alive()
-
-    def _end_running(self, robot: str) -> bool:
-        """Kill the robot's agent if one runs (a frozen one too); whether one did."""
-        if not self._running(robot):
-            return False
-        self.fleet.signal("agent", robot, signal.SIGCONT)
-        self.fleet.signal("agent", robot, signal.SIGKILL)
-        return True
-
-    def _boot(self, robot: str) -> None:
-        """Start the robot's agent while the world is paused, wait until it is on the bus,
-        then let the world run on."""
-        self.fleet.start("agent", robot, self.agent_argv[robot])
-        try:
-            self.wait_alive([("agent", robot)])
-            self._control(started=(robot,))
-        finally:
-            self.bus.publish(self.keys.world_control, WorldControl(paused=False))
-
-    def kill(self, robot: str) -> None:
-        self.fleet.signal("agent", robot, signal.SIGKILL)
-        self._control(gone=(robot,))
-        self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
-        self.record_fault("kill", robot=robot)
-
-    def seize(self, robot: str) -> None:
-        self.fleet.signal("agent", robot, signal.SIGKILL)
-        self._control(gone=(robot,))
-        self._world(WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot), "applied")
-        self._seized.add(robot)
-        self.echo(f"{self.at()} fault: {robot} seized (killed, body removed)")
-        self.record_fault("seize", robot=robot)
-
-    def restart(self, robot: str) -> None:
-        # pause the world while the agent boots, so it misses no sim time
-        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
-        if self._end_running(robot):  # never two agents for one body
-            self._control(gone=(robot,))
-            self.echo(f"{self.at()} restart of {robot}, whose agent still ran: killed it first")
-            self.record_fault("kill", robot=robot, reason="restart of a running agent")
-        if robot in self._seized:  # its body comes back too
-            self._world(WorldHeal(ids=(f"seize-{robot}",)), "healed")
-            self._seized.discard(robot)
-        self._boot(robot)
-        self.echo(f"{self.at()} agent {robot} restarted")
-        self.record_fault("restart", robot=robot)
-
-    def add(self, robot: str) -> None:
-        """Put the spare ``robot`` into the arena where the world file places it and start
-        its agent (a new member joining the running team)."""
-        self.check_robot(robot)
-        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
-        if self._end_running(robot):  # never two agents for one body
-            self.echo(f"{self.at()} add of {robot}, whose agent still ran: killed it first")
-        self._world(WorldFault(id=f"add-{robot}", kind="add_body", robot=robot), "applied")
-        self._boot(robot)
-        self.echo(f"{self.at()} fault: {robot} added (a new member joins)")
-        self.record_fault("add", robot=robot)
-
-    def replace(self, old: str, new: str) -> None:
-        """Take robot ``old`` out (process killed, body removed) and put robot ``new`` (a
-        spare of the world, perhaps of another type) where ``old`` stood, with its agent."""
-        self.check_robot(new)
-        # pause first: the world would otherwise run on while the launcher works
-        self.bus.publish(self.keys.world_control, WorldControl(paused=True))
-        pose = self.state.bodies.get(old)
-        self.fleet.signal("agent", old, signal.SIGCONT)  # a frozen one dies as well
-        self.fleet.signal("agent", old, signal.SIGKILL)
-        self._control(gone=(old,))
-        if self._end_running(new):  # the spare's agent must not run twice
-            self.echo(f"{self.at()} replace by {new}, whose agent still ran: killed it first")
-        self._world(WorldFault(id=f"seize-{old}", kind="remove_body", robot=old), "applied")
-        self._seized.add(old)
-        add = WorldFault(
-            id=f"add-{new}",
-            kind="add_body",
-            robot=new,
-            position=None if pose is None else (pose[0], pose[1]),
-            heading=0.0 if pose is None else math.degrees(pose[2]),
-        )
-        self._world(add, "applied")
-        self._boot(new)
-        self.echo(f"{self.at()} fault: {old} replaced by {new}")
-        self.record_fault("replace", robot=old, by=new)
-
-    def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
-        done = self.fleet.signal(role, member, sig)
-        if done and role == "agent":
-            if sig in (signal.SIGSTOP, signal.SIGTERM, signal.SIGKILL):
-                self._control(gone=(member,))
-            elif sig == signal.SIGCONT:
-                self._control(back=(member,))
-        self.echo(
-            f"{self.at()} fault: {sig.name} to {role} {member}" + ("" if done else " (not running)")
-        )
-        self.record_fault(sig.name.lower(), role=role, robot=member)
-        return done
 
     # -- the loop --------------------------------------------------------------------------
 
@@ -423,11 +389,11 @@ class FleetRun:
             return f"stopping on {self.stop.reason}"
         recorder = self.fleet.child("recorder", "recorder")
         if recorder is not None and not recorder.alive() and self.plan.restart_recorder:
-            self._restart_recorder(recorder.proc.returncode)
+            self._restart_recorder(recorder.returncode)
         for role in ("world", "recorder"):
             c = self.fleet.child(role, role)
             if c is not None and not c.alive():
-                return f"{role} exited with code {c.proc.returncode}; stopping"
+                return f"{role} exited with code {c.returncode}; stopping"
         return None
 
     def _restart_recorder(self, code: int | None) -> None:
@@ -471,8 +437,8 @@ def up_scenario(plan: Plan, mission: Mission) -> Scenario:
 
 
 def _wait_alive(
-    bus: ZenohBus,
-    fleet: Processes,
+    bus: Bus,
+    fleet: Processes | DeployedProcesses,
     members: list[tuple[str, str]],
     timeout: float,
     stop: StopFlag,
@@ -494,7 +460,7 @@ def _wait_alive(
             c = fleet.child(role, member)
             if c is not None and not c.alive():
                 raise RuntimeError(
-                    f"{role} {member} exited with code {c.proc.returncode} (see {fleet.out}/logs)"
+                    f"{role} {member} exited with code {c.returncode} (see {fleet.out}/logs)"
                 )
         return all(up(m) for m in members)
 

@@ -102,6 +102,9 @@ class Keys:
     def host_ctl(self, host: str) -> str:
         return self.key(f"host/{check_chunk(host, 'host name')}/ctl")
 
+    def host_status(self, host: str) -> str:
+        return self.key(f"host/{check_chunk(host, 'host name')}/status")
+
     def alive(self, role: str, member: str) -> str:
         return self.key(f"alive/{check_chunk(role, 'role')}/{check_chunk(member, 'member id')}")
 

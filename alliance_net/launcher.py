@@ -49,6 +49,10 @@ class Child:
     def pid(self) -> int:
         return self.proc.pid
 
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.poll()
+
     def alive(self) -> bool:
         return self.proc.poll() is None
 
@@ -61,9 +65,16 @@ class Processes:
     """
 
     def __init__(
-        self, name: str, out: Path, connect: Sequence[str], command: Sequence[str]
+        self,
+        name: str,
+        out: Path,
+        connect: Sequence[str],
+        command: Sequence[str],
+        meta_name: str = "fleet.json",
     ) -> None:
         self.name = name
+        self.meta_name = meta_name
+        """The file (in ``out``) that says what runs: fleet.json, or a host daemon's own."""
         self.out = out
         self.connect = list(connect)
         self.command = list(command)
@@ -77,8 +88,13 @@ class Processes:
     def argv(self, *args: str) -> list[str]:
         return [*self.command, *args]
 
-    def start(self, role: str, member: str, argv: list[str]) -> Child:
-        log = open(self.out / "logs" / f"{role}-{member}.log", "ab")  # noqa: SIM115
+    def start(
+        self, role: str, member: str, argv: list[str], logs: Path | None = None
+    ) -> Child:
+        """Start a child, its output appended to ``logs`` (default ``out/logs``)."""
+        folder = logs or self.out / "logs"
+        folder.mkdir(parents=True, exist_ok=True)
+        log = open(folder / f"{role}-{member}.log", "ab")  # noqa: SIM115
         # the same hash order in every process and every run (sets of strings iterate in
         # hash order): one seed replays a run
         env = {**os.environ, "PYTHONHASHSEED": "0"}
@@ -175,7 +191,7 @@ class Processes:
             if "state" in extra:
                 self.state = str(extra["state"])
         data = self.meta()
-        path = self.out / "fleet.json"
+        path = self.out / self.meta_name
         tmp = path.with_suffix(".tmp")
         tmp.write_bytes(msgspec.json.format(msgspec.json.encode(data), indent=2))
         os.replace(tmp, path)

@@ -263,13 +263,59 @@ class HealDirective(Message, tag="heal", frozen=True, kw_only=True):
 
 
 class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
-    """A request to a host daemon: start, stop or signal a process of the fleet."""
+    """A request to a host daemon (``alliance host``), on ``host/<name>/ctl``:
 
-    request: Literal["start", "stop", "signal"] = "signal"
+    - ``start``: start ``role``/``id`` with ``args`` (after the daemon's own command; the
+      words ``@out``, ``@knowledge``, ``@keys`` and ``@connect`` become that host's run
+      directory, knowledge folder, credentials and router endpoint); ``knowledge_from =
+      "shipped"`` first copies the mission's shipped knowledge of the robot, if the host
+      has none;
+    - ``signal``: send ``signal`` to it (SIGKILL waits until it is gone);
+    - ``stop``: SIGTERM (thawed first), a grace, SIGKILL; ``id = "*"``: every process of
+      that role (``role = "*"``: every process but the router);
+    - ``status``: only the report;
+    - ``exit``: stop everything, the router last, and end the daemon.
+
+    The daemon answers each request with a :class:`HostReport` whose ``reply_to`` is
+    (``requester``, ``seq``); a request sent again with the same numbers is not done twice.
+    """
+
+    request: Literal["start", "stop", "signal", "status", "exit"] = "signal"
     role: Id = "agent"
     id: Id
     signal: str = "SIGTERM"
     args: tuple[str, ...] = ()
+    requester: str = ""
+    seq: int = 0
+    knowledge_from: str = ""
+    grace: float = 5.0
+    run: str = ""
+    """The run it belongs to: a started process's output goes to ``<out>/<run>/logs``."""
+
+
+class HostProcess(msgspec.Struct, frozen=True, array_like=True):
+    role: str
+    id: str
+    pid: int
+    started: float
+    exit: int | None = None
+    """Its exit status once it has ended (negative: the signal that ended it)."""
+
+
+class HostReport(Message, tag="host", frozen=True, kw_only=True):
+    """What a host daemon runs, on ``host/<name>/status``: every second, on every change,
+    and in answer to a request (``reply_to``, ``ok``, ``error``, ``pid``)."""
+
+    host: Id
+    pid: int
+    """The daemon's own process id."""
+    processes: tuple[HostProcess, ...] = ()
+    reply_to: tuple[str, int] = ("", 0)
+    ok: bool = True
+    error: str = ""
+    result: int = 0
+    """The started process's pid (start), whether a signal reached one (signal: 1 or 0)."""
+    exiting: bool = False
 
 
 WorldFaultKind = Literal[
@@ -398,6 +444,7 @@ ALL_TYPES: tuple[type[Message], ...] = (
     FaultDirective,
     HealDirective,
     ProcessControl,
+    HostReport,
     WorldFault,
     WorldHeal,
     WorldControl,

@@ -21,6 +21,7 @@ from alliance_net.messages import (
     FaultDirective,
     HealDirective,
     Heard,
+    HostReport,
     MissionEvent,
     MotivationTrace,
     ProcessControl,
@@ -53,6 +54,7 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
     ("chaos/transport", TransportDirective),
     ("chaos/world", WorldDirective),
     ("host/*/ctl", ProcessControl),
+    ("host/*/status", HostReport),
     ("stats/*/*", BusStats),
 )
 """(key pattern, the type every message on it has)."""
