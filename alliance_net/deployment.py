@@ -4,7 +4,7 @@ router (``alliance host DEPLOYMENT --name H`` on every host, ``alliance up DEPLO
 A deployment is a TOML file::
 
     fleet = "lab"
-    mission = "box_pushing"     # an installed mission, or a mission file on every host
+    mission = "patrol"          # an installed mission, or a mission file on every host
     out = "/srv/alliance/lab"   # each host's run directory (relative: to where it runs)
     secure = false              # true: mutual TLS and access control, credentials in `keys`
     keys = "lab-keys"           # the credentials folder on every host (alliance keys init)
@@ -20,7 +20,7 @@ A deployment is a TOML file::
 
     [[hosts]]
     name = "hostB"
-    robots = ["r2-left"]        # agents this host runs (spares too: started when added)
+    robots = ["r1"]             # agents this host runs (spares too: started when added)
     connect = "tcp/10.0.0.1:7447"   # optional: the router as this host reaches it
 
 Every process is a client of the one router. A host reaches it on ``connect`` if given;
@@ -168,7 +168,7 @@ def _check(
         fail("hosts", "at least one [[hosts]] table")
     names = [h.name for h in spec.hosts]
     for i, h in enumerate(spec.hosts):
-        if names.count(h.name) > 1:
+        if h.name in names[:i]:
             fail(f"hosts[{i}].name", f"a name no other host has ({h.name!r} is given twice)")
         if h.connect:
             try:

@@ -6,6 +6,7 @@ with the reason, where namespaces cannot be made (not root, no ``ip``)."""
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import shutil
 import signal
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from alliance_app.down import ours
 from alliance_net.messages import Activity, ActuatorCommand, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 
@@ -193,3 +195,75 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     assert ("join", "r2-right") in after, seen
     right = _commands(rec, "r2-right")
     assert right and right[-1] > 22.0, "r2-right did not command again after the link came back"
+
+
+def _deployment(hosts: Hosts, tmp: Path, fleet: str) -> Path:
+    net = hosts.net
+    path = tmp / "deploy.toml"
+    path.write_text(
+        f'fleet = "{fleet}"\nmission = "box_pushing"\nout = "{tmp / "runs"}"\n'
+        f'[router]\nhost = "hostA"\nlisten = "tcp/0.0.0.0:{PORT}"\n'
+        f'[[hosts]]\nname = "hostA"\naddress = "10.{net}.1.1"\nruns = ["world", "recorder"]\n'
+        '[[hosts]]\nname = "hostB"\nrobots = ["r2-left"]\n'
+        f'[[hosts]]\nname = "hostC"\nrobots = ["r2-right"]\nconnect = "tcp/10.{net}.2.1:{PORT}"\n'
+    )
+    return path
+
+
+def _cli(hosts: Hosts, host: str, args: list[str], timeout: float) -> tuple[int, str]:
+    p = subprocess.run(
+        ["ip", "netns", "exec", hosts.names[host], *APP, *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
+    return p.returncode, p.stdout + p.stderr
+
+
+@pytest.mark.exclusive
+def test_a_deployment_through_host_daemons_on_three_hosts(hosts: Hosts, tmp_path: Path) -> None:
+    """``alliance host`` on each of hostA, hostB and hostC, ``alliance up DEPLOYMENT`` on
+    hostA: box pushing completes in lockstep and the record holds every agent's traffic.
+    Then in real time, ``alliance chaos box_seize --attach`` passes with the seize carried
+    out by hostC's daemon, and ``alliance down`` leaves no process on any host."""
+    deploy = _deployment(hosts, tmp_path, "acrossD")
+    daemons = {
+        h: hosts.run(h[-1], ["host", str(deploy), "--name", h], tmp_path / f"{h}.log")
+        for h in ("hostA", "hostB", "hostC")
+    }
+    code, text = _cli(
+        hosts, "A", ["up", str(deploy), "--time-scale", "0", "--duration", "300", "--run", "l"], 600
+    )
+    assert code == 0, text
+    rec = Record(tmp_path / "runs" / "l", "acrossD")
+    truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
+    assert truths and truths[-1].complete
+    for robot in ("r2-left", "r2-right"):
+        acts = [m for _e, m in rec.messages(Activity) if getattr(m, "robot", "") == robot]
+        traces = [m for _e, m in rec.messages(MotivationTrace) if getattr(m, "robot", "") == robot]
+        assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
+
+    live = tmp_path / "runs" / "live"
+    up = hosts.run("A", ["up", str(deploy), "--time-scale", "2", "--run", "live"], tmp_path / "up")
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and '"state": "running"' not in (
+        (live / "fleet.json").read_text() if (live / "fleet.json").is_file() else ""
+    ):
+        time.sleep(0.2)  # polling fleet.json for the running state
+    code, text = _cli(hosts, "A", ["chaos", "box_seize", "--attach", str(live)], 600)
+    assert code == 0, text
+    faults = json.loads((live / "chaos.json").read_text())["faults"]
+    assert [(f["kind"], f["host"]) for f in faults] == [("seize", "hostC")], faults
+    assert "SIGKILL to agent r2-right" in (tmp_path / "hostC.log").read_text()
+    code, text = _cli(hosts, "A", ["down", str(live)], 120)
+    assert code == 0 and "none left" in text, text
+    up.wait(60)
+    for h, p in daemons.items():
+        assert p.wait(30) == 0, (h, (tmp_path / f"{h}.log").read_text()[-2000:])
+    started = [
+        p["pid"]
+        for h in daemons
+        for p in json.loads((tmp_path / "runs" / f"host-{h}.json").read_text())["processes"]
+    ]
+    assert started and not any(ours(p) for p in started)  # (one pid space for all hosts)
