@@ -360,25 +360,40 @@ app.add_typer(keys_app, name="keys")
 def keys_init(
     folder: Path = typer.Argument(..., help="where to write them (a new folder)"),
     fleet: str = typer.Option("default", help="the fleet's name (in the authority's name)"),
-    robots: str = typer.Option(..., help="the robots' ids, comma-separated (spares too)"),
+    robots: str = typer.Option("", help="the robots' ids, comma-separated (spares too)"),
     hosts: str = typer.Option(
         "127.0.0.1", help="the addresses the members listen on, comma-separated (IPs or names)"
     ),
+    deployment: Path | None = typer.Option(
+        None,
+        help="a deployment file: its fleet, its mission's robots, a certificate for each"
+        " host daemon (host-<name>), valid for every address it names",
+    ),
 ) -> None:
     """Make a fleet's certificate authority and a certificate and key for each member:
-    world, recorder, launcher, router, chaos, and agent-<robot> for each robot. Give each
-    machine the files of what it runs, and ca.pem (never ca.key but to the one that
-    issues more)."""
+    world, recorder, launcher, router, chaos, agent-<robot> for each robot (and host-<name>
+    for each host daemon of a deployment). Give each machine the files of what it runs, and
+    ca.pem (never ca.key but to the one that issues more)."""
     from alliance_net.bus.credentials import make_fleet_keys
+    from alliance_net.errors import ConfigError
 
     ids = [r.strip() for r in robots.split(",") if r.strip()]
+    addresses = [h.strip() for h in hosts.split(",") if h.strip()]
+    daemons: list[str] = []
+    if deployment is not None:
+        try:
+            d, m = _load_deployment(deployment)
+        except (ConfigError, ValueError) as exc:
+            _fail(exc)
+        fleet, ids, daemons = d.fleet, ids or m.robots, d.hosts
+        addresses = sorted({*addresses, *d.addresses()})
     if not ids:
-        _fail(ValueError("--robots: expected robot ids, comma-separated"))
+        _fail(ValueError("--robots: expected robot ids, comma-separated (or --deployment)"))
     try:
-        make_fleet_keys(folder, fleet, ids, [h.strip() for h in hosts.split(",") if h.strip()])
+        members = make_fleet_keys(folder, fleet, ids, addresses, daemons)
     except (OSError, ValueError) as exc:
         _fail(exc)
-    typer.echo(f"{folder}: a fleet authority and {5 + len(ids)} members' certificates")
+    typer.echo(f"{folder}: a fleet authority and {len(members)} members' certificates")
 
 
 @app.command()

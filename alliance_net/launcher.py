@@ -88,9 +88,7 @@ class Processes:
     def argv(self, *args: str) -> list[str]:
         return [*self.command, *args]
 
-    def start(
-        self, role: str, member: str, argv: list[str], logs: Path | None = None
-    ) -> Child:
+    def start(self, role: str, member: str, argv: list[str], logs: Path | None = None) -> Child:
         """Start a child, its output appended to ``logs`` (default ``out/logs``)."""
         folder = logs or self.out / "logs"
         folder.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,7 @@ test_across_hosts.py."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -197,6 +198,11 @@ def run_cli(*args: str, timeout: float = 600.0) -> tuple[int, str]:
     return p.returncode, p.stdout + p.stderr
 
 
+def fleet_running(run: Path) -> bool:
+    path = run / "fleet.json"
+    return path.is_file() and '"state": "running"' in path.read_text()
+
+
 def every_agent_recorded(rec: Record, robots: list[str]) -> list[str]:
     """The robots whose activity, traces or commands are missing from the record."""
     missing = []
@@ -242,14 +248,7 @@ def test_up_through_three_host_daemons_then_attach_then_down(
     )
     live = tmp_path / "runs" / "live"
     try:
-        assert wait_until(
-            lambda: (
-                (live / "fleet.json").is_file()
-                and json.loads((live / "fleet.json").read_text()).get("state") == "running"
-            ),
-            120.0,
-            interval=0.2,
-        )
+        assert wait_until(lambda: fleet_running(live), 120.0, interval=0.2)
         scenario = tmp_path / "seize.toml"
         scenario.write_text(
             'name = "seize-through-daemons"\nmission = "box_pushing"\nduration = 45.0\n'
@@ -283,3 +282,84 @@ def test_up_through_three_host_daemons_then_attach_then_down(
         for p in json.loads((tmp_path / "runs" / f"host-{h}.json").read_text())["processes"]
     ]
     assert pids and not any(ours(p) for p in pids)
+
+
+@pytest.mark.slow
+def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue(
+    tmp_path: Path,
+) -> None:
+    """``secure = true``: every daemon, the router and every process under mutual TLS with
+    the credentials of ``alliance keys init --deployment``. The mission's decisions are
+    those of the same deployment open (one digest); a rogue holding r2-right's valid
+    certificate can neither speak for r2-left, pause the world, nor have a daemon kill an
+    agent (``host/*/ctl`` is the launcher's and the chaos role's only)."""
+    from alliance_net.codec import encode
+    from alliance_net.keys import Keys
+    from alliance_net.messages import Clock, ProcessControl, WorldControl
+    from tests.test_secure import _session
+
+    digests = {}
+    for secure in (False, True):
+        (tmp_path / ("secure" if secure else "open")).mkdir()
+        d = Daemons(tmp_path / ("secure" if secure else "open"))
+        keys = d.tmp / "keys"
+        if secure:
+            d.path.write_text(
+                d.path.read_text().replace('out = "', f'secure = true\nkeys = "{keys}"\nout = "', 1)
+            )
+            code, text = run_cli("keys", "init", str(keys), "--deployment", str(d.path))
+            assert code == 0 and "host-hostB" in os.listdir(keys)[0] + " ".join(os.listdir(keys)), (
+                text
+            )
+        d.start()
+        try:
+            code, text = run_cli(
+                "up", str(d.path), "--time-scale", "0", "--duration", "300", "--run", "l"
+            )
+            assert code == 0, text
+            assert ("secured: mutual TLS" in text) == secure, text
+            digests[secure] = json.loads((d.tmp / "runs" / "l" / "verdict.json").read_text())[
+                "digest"
+            ]["sha256"]
+            if not secure:
+                continue
+            up = subprocess.Popen(
+                [*APP, "up", str(d.path), "--time-scale", "1", "--duration", "12", "--run", "rt"],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+            run = d.tmp / "runs" / "rt"
+            assert wait_until(functools.partial(fleet_running, run), 120.0, interval=0.2)
+            info = json.loads((run / "fleet.json").read_text())
+            endpoint = "tls/" + info["connect"][0].split("/", 1)[1]
+            rogue = _session(
+                endpoint,
+                {
+                    "root_ca_certificate": str(keys / "ca.pem"),
+                    "connect_certificate": str(keys / "agent-r2-right.pem"),
+                    "connect_private_key": str(keys / "agent-r2-right.key"),
+                    "enable_mtls": True,
+                },
+            )
+            fk = Keys(d.fleet)
+            kill = ProcessControl(
+                request="signal", role="agent", id="r2-left", signal="SIGKILL", seq=1
+            )
+            for _ in range(10):
+                rogue.put(fk.host_ctl("hostB"), encode(kill))
+                rogue.put(fk.world_control, encode(WorldControl(paused=True)))
+            assert up.wait(120) in (0, 1)  # ran to its duration, mission complete or not
+            rogue.close()  # type: ignore[no-untyped-call]
+            rec = Record(run)
+            clocks = [m.sim_time for _e, m in rec.messages(Clock) if isinstance(m, Clock)]
+            assert clocks and max(clocks) >= 11.0  # never paused
+            assert "SIGKILL" not in d.log("hostB"), d.log("hostB")
+            left = [p for p in info["processes"] if p["id"] == "r2-left"]
+            assert left and json.loads((d.tmp / "runs" / "host-hostB.json").read_text())[
+                "processes"
+            ][-1]["exit"] in (0, -15)  # stopped at the end, not killed
+        finally:
+            run_cli("down", str(d.tmp / "runs" / "l"))
+            d.stop()
+    assert digests[True] == digests[False]

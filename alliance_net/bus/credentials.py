@@ -28,8 +28,11 @@ VALID_DAYS = 365
 
 
 def member_name(role: str, member: str) -> str:
-    """The credential file stem of a bus member: its role, or ``agent-<robot>``."""
-    return f"agent-{member}" if role == "agent" else role
+    """The credential file stem of a bus member: its role, ``agent-<robot>`` or
+    ``host-<name>`` (a host daemon of a deployment)."""
+    if role in ("agent", "host"):
+        return f"{role}-{member}"
+    return role
 
 
 def _write_key(path: Path, key: ec.EllipticCurvePrivateKey) -> None:
@@ -101,16 +104,29 @@ def issue(folder: Path, members: Iterable[str], hosts: Iterable[str] = ("127.0.0
         (folder / f"{m}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
 
 
+ROLES = ("world", "recorder", "launcher", "router", "chaos")
+
+
 def make_fleet_keys(
-    folder: Path, fleet: str, robots: Iterable[str], hosts: Iterable[str] = ("127.0.0.1",)
-) -> None:
-    """An authority, a certificate for every member of a fleet of ``robots``, and the
-    fleet's access control (``acl.json``)."""
-    ids = list(robots)
+    folder: Path,
+    fleet: str,
+    robots: Iterable[str],
+    hosts: Iterable[str] = ("127.0.0.1",),
+    daemons: Iterable[str] = (),
+) -> list[str]:
+    """An authority, a certificate for every member of a fleet of ``robots`` (and of the
+    host daemons ``daemons`` of a deployment), and the fleet's access control
+    (``acl.json``); returns the members."""
+    ids, names = list(robots), list(daemons)
     init_authority(folder, fleet)
-    roles = ["world", "recorder", "launcher", "router", "chaos"]
-    issue(folder, [*roles, *(member_name("agent", r) for r in ids)], hosts)
-    (folder / "acl.json").write_text(json.dumps(fleet_acl(fleet, ids), indent=1))
+    members = [
+        *ROLES,
+        *(member_name("agent", r) for r in ids),
+        *(member_name("host", h) for h in names),
+    ]
+    issue(folder, members, hosts)
+    (folder / "acl.json").write_text(json.dumps(fleet_acl(fleet, ids, names), indent=1))
+    return members
 
 
 OTHER_MESSAGES = (
@@ -124,13 +140,15 @@ OTHER_MESSAGES = (
 )
 
 
-def fleet_acl(fleet: str, robots: Iterable[str]) -> dict[str, object]:
+def fleet_acl(fleet: str, robots: Iterable[str], daemons: Iterable[str] = ()) -> dict[str, object]:
     """Zenoh access control for a secured fleet, applied by every member to what reaches
     it, by the certificate name of the link it came on:
 
     - only the world publishes frames, the clock, state, truth and world events;
     - only agent X publishes under ``robot/X/``;
-    - only the launcher and the chaos role publish under ``chaos/`` and ``world/control``;
+    - only the launcher and the chaos role publish under ``chaos/`` and ``world/control``,
+      and send requests to the host daemons (``host/*/ctl``);
+    - only host daemon H reports on ``host/H/status``;
     - each member publishes its own statistics and declares its own liveliness token;
     - the router (whose links carry everyone's messages when the fleet runs through it)
       is trusted: the router itself applies these rules to its clients.
@@ -141,8 +159,13 @@ def fleet_acl(fleet: str, robots: Iterable[str]) -> dict[str, object]:
     own: dict[str, list[str]] = {
         "world": [f"{p}/world/**", f"{p}/clock", f"{p}/stats/world/**"],
         "recorder": [f"{p}/stats/recorder/**"],
-        "launcher": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/stats/launcher/**"],
-        "chaos": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/stats/chaos/**"],
+        "launcher": [
+            f"{p}/chaos/**",
+            f"{p}/world/control",
+            f"{p}/host/*/ctl",
+            f"{p}/stats/launcher/**",
+        ],
+        "chaos": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/host/*/ctl", f"{p}/stats/chaos/**"],
     }
     alive = {
         "world": [f"{p}/alive/world/**"],
@@ -153,6 +176,9 @@ def fleet_acl(fleet: str, robots: Iterable[str]) -> dict[str, object]:
     for r in robots:
         own[member_name("agent", r)] = [f"{p}/robot/{r}/**", f"{p}/stats/agent/{r}"]
         alive[member_name("agent", r)] = [f"{p}/alive/agent/{r}"]
+    for h in daemons:
+        own[member_name("host", h)] = [f"{p}/host/{h}/status", f"{p}/stats/host/{h}"]
+        alive[member_name("host", h)] = [f"{p}/alive/host/{h}"]
     members = [*own, "router"]
     rules: list[dict[str, object]] = [
         {
