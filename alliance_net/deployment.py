@@ -136,8 +136,13 @@ class Deployment:
         return Path(self.spec.keys) if self.spec.secure else None
 
     def addresses(self) -> list[str]:
-        """Every host address named (what the certificates must be valid for)."""
-        return ["127.0.0.1", *(h.address for h in self.spec.hosts if h.address)]
+        """Every address the deployment names for its hosts and its router (what the
+        certificates must be valid for)."""
+        found = ["127.0.0.1", *(h.address for h in self.spec.hosts if h.address)]
+        for h in self.spec.hosts:
+            if h.connect:
+                found.append(h.connect.split("/", 1)[1].rsplit(":", 1)[0].strip("[]"))
+        return list(dict.fromkeys(found))
 
 
 def load_deployment(

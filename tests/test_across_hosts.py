@@ -19,7 +19,15 @@ from pathlib import Path
 import pytest
 
 from alliance_app.down import ours
-from alliance_net.messages import Activity, ActuatorCommand, MotivationTrace, WorldTruth
+from alliance_net.messages import (
+    Activity,
+    ActuatorCommand,
+    FaultDirective,
+    MotivationTrace,
+    WorldControl,
+    WorldFault,
+    WorldTruth,
+)
 from alliance_net.record import Record
 
 APP = [sys.executable, "-m", "alliance_app"]
@@ -31,19 +39,20 @@ def _ip(*args: str) -> None:
 
 
 class Hosts:
-    """Namespaces ``<tag>A``, ``<tag>B``, ``<tag>C``; B and C each on a link of their own
-    to A (10.<n>.1.0/24 and 10.<n>.2.0/24), A's addresses ending in .1."""
+    """Namespaces ``<tag>A``, ``<tag>B``, ``<tag>C``, ``<tag>D``; B, C and D each on a link
+    of their own to A (10.<n>.1.0/24, 10.<n>.2.0/24, 10.<n>.3.0/24), A's addresses ending
+    in .1 (D is where a rogue runs)."""
 
     def __init__(self, tag: str, net: int) -> None:
         self.tag, self.net = tag, net
-        self.names = {h: f"{tag}{h}" for h in "ABC"}
+        self.names = {h: f"{tag}{h}" for h in "ABCD"}
         self.procs: list[subprocess.Popen[bytes]] = []
 
     def make(self) -> None:
         for ns in self.names.values():
             _ip("netns", "add", ns)
             _ip("-n", ns, "link", "set", "lo", "up")
-        for k, h in ((1, "B"), (2, "C")):
+        for k, h in ((1, "B"), (2, "C"), (3, "D")):
             a_end, h_end = f"{self.tag}a{k}", f"{self.tag}{h.lower()}{k}"
             _ip("link", "add", a_end, "type", "veth", "peer", "name", h_end)
             _ip("link", "set", a_end, "netns", self.names["A"])
@@ -202,6 +211,7 @@ def _deployment(hosts: Hosts, tmp: Path, fleet: str) -> Path:
     path = tmp / "deploy.toml"
     path.write_text(
         f'fleet = "{fleet}"\nmission = "box_pushing"\nout = "{tmp / "runs"}"\n'
+        f'secure = true\nkeys = "{tmp / "keys"}"\n'
         f'[router]\nhost = "hostA"\nlisten = "tcp/0.0.0.0:{PORT}"\n'
         f'[[hosts]]\nname = "hostA"\naddress = "10.{net}.1.1"\nruns = ["world", "recorder"]\n'
         '[[hosts]]\nname = "hostB"\nrobots = ["r2-left"]\n'
@@ -211,8 +221,12 @@ def _deployment(hosts: Hosts, tmp: Path, fleet: str) -> Path:
 
 
 def _cli(hosts: Hosts, host: str, args: list[str], timeout: float) -> tuple[int, str]:
+    return _in(hosts, host, [*APP, *args], timeout)
+
+
+def _in(hosts: Hosts, host: str, argv: list[str], timeout: float) -> tuple[int, str]:
     p = subprocess.run(
-        ["ip", "netns", "exec", hosts.names[host], *APP, *args],
+        ["ip", "netns", "exec", hosts.names[host], *argv],
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -221,13 +235,29 @@ def _cli(hosts: Hosts, host: str, args: list[str], timeout: float) -> tuple[int,
     return p.returncode, p.stdout + p.stderr
 
 
+ROGUE = [sys.executable, str(Path(__file__).parent / "rogue_client.py")]
+
+
 @pytest.mark.exclusive
-def test_a_deployment_through_host_daemons_on_three_hosts(hosts: Hosts, tmp_path: Path) -> None:
+def test_a_secured_deployment_through_host_daemons_on_three_hosts(
+    hosts: Hosts, tmp_path: Path
+) -> None:
     """``alliance host`` on each of hostA, hostB and hostC, ``alliance up DEPLOYMENT`` on
-    hostA: box pushing completes in lockstep and the record holds every agent's traffic.
-    Then in real time, ``alliance chaos box_seize --attach`` passes with the seize carried
-    out by hostC's daemon, and ``alliance down`` leaves no process on any host."""
+    hostA, every link mutual TLS: box pushing completes in lockstep and the record holds
+    every agent's traffic. Then in real time, ``alliance chaos box_seize --attach`` passes
+    with the seize carried out by hostC's daemon, while a rogue in a fourth namespace
+    attacks, without a certificate and with r2-left's valid one, and gets nothing in;
+    ``alliance down`` leaves no process on any host."""
     deploy = _deployment(hosts, tmp_path, "acrossD")
+    keys = tmp_path / "keys"
+    rogue_at = f"10.{hosts.net}.3.1"
+    code, text = _cli(
+        hosts,
+        "A",
+        ["keys", "init", str(keys), "--deployment", str(deploy), "--hosts", rogue_at],
+        60,
+    )
+    assert code == 0, text
     daemons = {
         h: hosts.run(h[-1], ["host", str(deploy), "--name", h], tmp_path / f"{h}.log")
         for h in ("hostA", "hostB", "hostC")
@@ -236,6 +266,7 @@ def test_a_deployment_through_host_daemons_on_three_hosts(hosts: Hosts, tmp_path
         hosts, "A", ["up", str(deploy), "--time-scale", "0", "--duration", "300", "--run", "l"], 600
     )
     assert code == 0, text
+    assert "secured: mutual TLS on every link" in text
     rec = Record(tmp_path / "runs" / "l", "acrossD")
     truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
     assert truths and truths[-1].complete
@@ -251,11 +282,34 @@ def test_a_deployment_through_host_daemons_on_three_hosts(hosts: Hosts, tmp_path
         (live / "fleet.json").read_text() if (live / "fleet.json").is_file() else ""
     ):
         time.sleep(0.2)  # polling fleet.json for the running state
+    endpoint = f"tls/{rogue_at}:{PORT}"
+    seen = {}
+    rogue = subprocess.Popen(
+        [
+            "ip",
+            "netns",
+            "exec",
+            hosts.names["D"],
+            *ROGUE,
+            endpoint,
+            "acrossD",
+            str(keys / "ca.pem"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     code, text = _cli(hosts, "A", ["chaos", "box_seize", "--attach", str(live)], 600)
+    seen["tls without a certificate"] = json.loads(rogue.communicate(timeout=60)[0])["tokens"]
     assert code == 0, text
+    # a valid certificate of another robot: r2-left's, while forging r2-right's activity
+    creds = [str(keys / f) for f in ("ca.pem", "agent-r2-left.pem", "agent-r2-left.key")]
+    _rc, out = _in(hosts, "D", [*ROGUE, endpoint, "acrossD", *creds], 60)
+    seen["r2-left's certificate"] = json.loads(out.strip().splitlines()[-1])["tokens"]
+    assert seen["tls without a certificate"] == 0 and seen["r2-left's certificate"] > 0, seen
     faults = json.loads((live / "chaos.json").read_text())["faults"]
     assert [(f["kind"], f["host"]) for f in faults] == [("seize", "hostC")], faults
-    assert "SIGKILL to agent r2-right" in (tmp_path / "hostC.log").read_text()
+    # the seize's kill, and not the rogue's (its requests to hostC's daemon never reach it)
+    assert (tmp_path / "hostC.log").read_text().count("SIGKILL to agent") == 1
     code, text = _cli(hosts, "A", ["down", str(live)], 120)
     assert code == 0 and "none left" in text, text
     up.wait(60)
@@ -267,3 +321,10 @@ def test_a_deployment_through_host_daemons_on_three_hosts(hosts: Hosts, tmp_path
         for p in json.loads((tmp_path / "runs" / f"host-{h}.json").read_text())["processes"]
     ]
     assert started and not any(ours(p) for p in started)  # (one pid space for all hosts)
+    rec = Record(live, "acrossD")
+    spoofed = [m for _e, m in rec.messages(Activity) if getattr(m, "task", "") == "spoofed-task"]
+    paused = [m for _e, m in rec.messages(WorldControl) if getattr(m, "paused", None)]
+    rogue_faults = [
+        m for _e, m in rec.messages(WorldFault, FaultDirective) if "rogue" in getattr(m, "id", "")
+    ]
+    assert (spoofed, paused, rogue_faults) == ([], [], [])

@@ -363,3 +363,10 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
             run_cli("down", str(d.tmp / "runs" / "l"))
             d.stop()
     assert digests[True] == digests[False]
+
+
+def test_the_example_deployment_of_the_readme_loads() -> None:
+    path = Path(__file__).parent.parent / "docs" / "lab-deployment.toml"
+    d = load_deployment(path, ROBOTS, STARTING)
+    assert d.connect("hostC") == "tcp/10.0.0.1:7447"
+    assert d.host_of("agent", "genghis") == "hostC"
