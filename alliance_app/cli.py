@@ -252,36 +252,74 @@ def router(
     ),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     keys: Path | None = typer.Option(None, help=KEYS_HELP),
+    fleet: str | None = typer.Option(
+        None,
+        help="the fleet whose router this is: with --keys, what it refuses (failed handshakes,"
+        " denied messages) is counted and published on stats/router/router",
+    ),
 ) -> None:
     """Run a Zenoh router for fleets whose processes are its clients (--mode client), on
     this machine or across machines: only the router's endpoint need be reachable."""
     import logging
+    import os
     import signal
     import threading
 
+    import zenoh
+
     from alliance_net.bus.config import BusConfig, check_endpoint, with_keys
+    from alliance_net.bus.rejections import ZENOH_LOG, LogTap
     from alliance_net.bus.zenoh_bus import BusOpenError, open_session
+    from alliance_net.codec import encode
+    from alliance_net.keys import Keys
+    from alliance_net.messages import BusStats
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
+    log = logging.getLogger("alliance.router")
+    tap = None
     try:
         for e in listen:
             check_endpoint(e, "--listen")
+        fleet_keys = Keys(fleet) if fleet else None
         config = BusConfig(
             mode="router", listen=tuple(listen) or ("tcp/0.0.0.0:7447",), lease_ms=lease_ms
         )
         if keys is not None:
             config = with_keys(config, str(keys), "router")
+            if fleet_keys is not None:
+                tap = LogTap(fleet_keys.prefix)
+                tap.start()
+                os.environ.setdefault("RUST_LOG", ZENOH_LOG)
+                zenoh.init_log_from_env_or("warn")
         session = open_session(config)
     except (ValueError, BusOpenError) as exc:
         _fail(exc)
     done = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda _n, _f: done.set())
-    logging.getLogger("alliance.router").info(
-        "router %s listening on %s", session.info.zid(), ", ".join(config.listen)
-    )
+    log.info("router %s listening on %s", session.info.zid(), ", ".join(config.listen))
+
+    def publish(final: bool) -> None:
+        if tap is None or fleet_keys is None:
+            return
+        counts = tap.snapshot()
+        msg = BusStats(
+            role="router",
+            id="router",
+            counters={"rejected": sum(counts.values())},
+            rejected=counts,
+            final=final,
+        )
+        session.put(fleet_keys.stats("router", "router"), encode(msg))
+
     try:
-        done.wait()
+        last: dict[str, int] = {}
+        while not done.wait(1.0):
+            if tap is not None and tap.snapshot() != last:
+                last = tap.snapshot()
+                log.warning("refused so far: %s", last)
+                publish(False)
+        publish(True)
     finally:
         session.close()  # type: ignore[no-untyped-call]
 

@@ -44,7 +44,7 @@ records, the router (every message goes through it) last."""
 
 
 def router_argv(deployment: Deployment) -> list[str]:
-    argv = ["router", "--listen", deployment.spec.router.listen]
+    argv = ["router", "--listen", deployment.spec.router.listen, "--fleet", deployment.fleet]
     keys = deployment.keys()
     if keys is not None:
         argv += ["--keys", str(keys)]

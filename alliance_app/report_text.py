@@ -7,7 +7,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
-from alliance_net.messages import MissionEvent, WorldTruth
+from alliance_net.messages import BusStats, MissionEvent, WorldTruth
 from alliance_net.record import Record
 
 
@@ -54,6 +54,11 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
     if record.undecodable:
         lines.append(f"  {record.undecodable} recorded messages could not be decoded")
     lines.extend(f"  warning: {w}" for w in missing_traffic(directory, record))
+    refused = rejections(record)
+    if refused:
+        total = sum(refused.values())
+        top = "; ".join(f"{k} x{n}" for k, n in sorted(refused.items(), key=lambda kv: -kv[1])[:6])
+        lines.append(f"  warning: the router refused {total} attempts to get in: {top}")
     from alliance_app.report import foreign_control
 
     foreign = foreign_control(record)
@@ -64,6 +69,16 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
             f"(senders {senders}): see the report"
         )
     return "\n".join(lines)
+
+
+def rejections(record: Record) -> dict[str, int]:
+    """What the fleet's router refused (its last statistics in the record): failed TLS
+    handshakes and denied messages, each with how many times."""
+    last: dict[str, int] = {}
+    for e, m in record.messages(BusStats):
+        if isinstance(m, BusStats) and m.role == "router" and m.rejected and e.key:
+            last = dict(m.rejected)
+    return last
 
 
 def missing_traffic(directory: Path, record: Record) -> list[str]:

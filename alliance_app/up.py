@@ -229,7 +229,9 @@ class FleetRun(ProcessFaults):
                 self.fleet.start(
                     "router",
                     "router",
-                    self.fleet.argv("router", "--listen", self.endpoint, *secured),
+                    self.fleet.argv(
+                        "router", "--listen", self.endpoint, "--fleet", self.name, *secured
+                    ),
                 )
                 _wait_listening(self.endpoint, plan.start_timeout)
                 config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)

@@ -430,6 +430,10 @@ class BusStats(Message, tag="stats", frozen=True, kw_only=True):
     """Sent when the bus closed (the last word of that member)."""
     faults: tuple[str, ...] = ()
     """The transport faults in force at this member (sent at once when they change)."""
+    rejected: dict[str, int] = msgspec.field(default_factory=dict)
+    """What a secured fleet refused at this member (its router): failed TLS handshakes
+    (``handshake: <why>``) and messages its access control denied (``denied <certificate
+    name> <what> <key>``), with how many times."""
 
 
 ALL_TYPES: tuple[type[Message], ...] = (

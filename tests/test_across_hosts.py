@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from alliance_app.down import ours
+from alliance_app.report_text import rejections
 from alliance_net.messages import (
     Activity,
     ActuatorCommand,
@@ -328,3 +329,7 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
         m for _e, m in rec.messages(WorldFault, FaultDirective) if "rogue" in getattr(m, "id", "")
     ]
     assert (spoofed, paused, rogue_faults) == ([], [], [])
+    refused = rejections(rec)  # what the router refused, counted and recorded
+    assert any(k.startswith("handshake: ") for k in refused), refused
+    assert refused.get("denied agent-r2-left put robot/r2-right/activity", 0) > 0, refused
+    assert refused.get("denied agent-r2-left put host/hostC/ctl", 0) > 0, refused

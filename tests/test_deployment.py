@@ -20,6 +20,7 @@ import pytest
 from alliance_app.deployed import DeployedProcesses
 from alliance_app.down import ours
 from alliance_app.host import HostDaemon
+from alliance_app.report_text import rejections
 from alliance_net.bus.config import free_tcp_endpoint
 from alliance_net.deployment import load_deployment
 from alliance_net.errors import ConfigError
@@ -354,6 +355,10 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
             rec = Record(run)
             clocks = [m.sim_time for _e, m in rec.messages(Clock) if isinstance(m, Clock)]
             assert clocks and max(clocks) >= 11.0  # never paused
+            refused = rejections(rec)  # counted by the router, recorded, in the summary
+            assert refused.get("denied agent-r2-right put world/control", 0) >= 10, refused
+            assert refused.get("denied agent-r2-right put host/hostB/ctl", 0) >= 10, refused
+            assert "the router refused" in (run / "summary.txt").read_text()
             assert "SIGKILL" not in d.log("hostB"), d.log("hostB")
             left = [p for p in info["processes"] if p["id"] == "r2-left"]
             assert left and json.loads((d.tmp / "runs" / "host-hostB.json").read_text())[

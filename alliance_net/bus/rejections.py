@@ -1,0 +1,129 @@
+"""Counting what a secured fleet's router refused: failed TLS handshakes and messages its
+access control denied.
+
+Zenoh does not tell the application about either; it logs them. So the router process
+(``alliance router``, the one place every message of a routed fleet passes) sends Zenoh's
+log into a pipe of its own and reads it: a WARN of the TLS link on accepting a connection
+is a rejected handshake, and a TRACE of the access control saying "is unauthorized to
+Put (ingress) on KEY" is a denied message, with the certificate name it came with. The
+rest of the log goes on to where it went before.
+
+:class:`Refusals` is the pure part (log lines in, counts out); :class:`LogTap` is the
+pipe and its reader thread.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import threading
+from collections import Counter
+from typing import IO
+
+ZENOH_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
+"""The Zenoh log levels the router asks for (``RUST_LOG``): warnings, and the access
+control's decisions (it logs an allowed key once, when it caches it; a denied message
+every time)."""
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_DENIED = re.compile(
+    r"CertCommonName\((?P<who>[^)]*)\).*? is unauthorized to (?P<what>[A-Za-z/ ]+?)"
+    r" \(ingress\) on (?P<key>\S+)"
+)
+_DENIED_ANYONE = re.compile(
+    r" is unauthorized to (?P<what>[A-Za-z/ ]+?) \(ingress\) on (?P<key>\S+)"
+)
+_HANDSHAKE = re.compile(r"WARN .*zenoh_link_tls::unicast: (?P<why>[^.]*)")
+
+
+_CACHING = re.compile(r"ThreadId\((?P<thread>\d+)\).*caching permissions for `(?P<key>[^`]*)`")
+_THREAD = re.compile(r"ThreadId\((?P<thread>\d+)\)")
+
+
+def classify(line: str, prefix: str = "") -> str | None:
+    """What a Zenoh log line says was refused: ``handshake: <why>``, ``denied <who>
+    <what> <key>`` (the key relative to ``prefix``), or None for any other line."""
+    text = _ANSI.sub("", line)
+    m = _DENIED.search(text)
+    if m is not None:
+        return f"denied {m['who']} {m['what'].lower()} {_relative(m['key'], prefix)}"
+    m = _DENIED_ANYONE.search(text)
+    if m is not None:
+        return f"denied ? {m['what'].lower()} {_relative(m['key'], prefix)}"
+    m = _HANDSHAKE.search(text)
+    if m is not None:
+        return f"handshake: {m['why'].strip()}"
+    return None
+
+
+class Refusals:
+    """Counts what a stream of Zenoh log lines says was refused. When the access control
+    first meets a key it fills its cache: it logs "caching permissions for `KEY`" and then
+    its verdict on every kind of message for that key and each subject, denials among
+    them, though no such message came. Those verdicts (on the key just cached, on the same
+    thread) are not counted; every later denial is a message that came and was dropped."""
+
+    def __init__(self, prefix: str = "") -> None:
+        self.prefix = prefix
+        self.counts: Counter[str] = Counter()
+        self._caching: dict[str, str] = {}
+
+    def feed(self, line: str) -> str | None:
+        text = _ANSI.sub("", line)
+        m = _CACHING.search(text)
+        if m is not None:
+            self._caching[m["thread"]] = m["key"]
+            return None
+        what = classify(text, self.prefix)
+        if what is None:
+            return None
+        if what.startswith("denied "):
+            t = _THREAD.search(text)
+            cached = self._caching.get(t["thread"]) if t is not None else None
+            if cached is not None and text.rstrip().endswith(f" on {cached}"):
+                return None  # the cache being filled, not a message
+            if t is not None:
+                self._caching.pop(t["thread"], None)
+        self.counts[what] += 1
+        return what
+
+
+def _relative(key: str, prefix: str) -> str:
+    head = prefix.rstrip("/") + "/"
+    return key[len(head) :] if prefix and key.startswith(head) else key
+
+
+def is_trace(line: str) -> bool:
+    return " TRACE " in _ANSI.sub("", line)
+
+
+class LogTap:
+    """Zenoh's log (this process's stdout) through a pipe: each line is counted by
+    :func:`classify`, and every line but the access control's traces is written on to
+    the stdout of before. Start it before Zenoh logs anything."""
+
+    def __init__(self, prefix: str = "") -> None:
+        self.refusals = Refusals(prefix)
+        self._lock = threading.Lock()
+        self._out: IO[bytes] | None = None
+
+    def start(self) -> None:
+        read_fd, write_fd = os.pipe()
+        saved = os.dup(1)
+        os.dup2(write_fd, 1)
+        os.close(write_fd)
+        self._out = os.fdopen(saved, "wb", buffering=0)
+        threading.Thread(target=self._read, args=(read_fd,), name="zenoh-log", daemon=True).start()
+
+    def _read(self, fd: int) -> None:
+        with os.fdopen(fd, "rb") as pipe:
+            for raw in pipe:
+                line = raw.decode("utf-8", "replace")
+                with self._lock:
+                    self.refusals.feed(line)
+                if not is_trace(line) and self._out is not None:
+                    self._out.write(raw)
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self.refusals.counts)

@@ -1,0 +1,71 @@
+"""Counting what a secured fleet's router refused, from Zenoh's own log lines (as Zenoh
+1.x writes them: with colour codes, a thread id, the certificate name of the link)."""
+
+from __future__ import annotations
+
+from alliance_net.bus.rejections import Refusals, classify
+
+ZID = "b23506a794e33d16c046dd49928f18b7"
+ACL = "\x1b[2mzenoh::net::routing::interceptor::access_control\x1b[0m\x1b[2m:\x1b[0m"
+
+
+def _trace(thread: int, text: str) -> str:
+    return f"\x1b[2m2026-12-15T08:37:36.3Z\x1b[0m \x1b[35mTRACE\x1b[0m rx-1 ThreadId({thread:02d}) {ACL} {text}\n"
+
+
+def _denied(thread: int, who: str, what: str, key: str) -> str:
+    return _trace(
+        thread,
+        f"{ZID} on Interface(lo)+CertCommonName({who})+Transport(Tls)+{ZID} is unauthorized"
+        f" to {what} (ingress) on {key}",
+    )
+
+
+def _caching(thread: int, key: str) -> str:
+    return _trace(thread, f"ACL (ingress): caching permissions for `{key}` ...")
+
+
+HANDSHAKE = (
+    "\x1b[2m2026-12-15T08:37:12.0Z\x1b[0m \x1b[33m WARN\x1b[0m acc-0 ThreadId(05) "
+    "\x1b[2mzenoh_link_tls::unicast\x1b[0m\x1b[2m:\x1b[0m peer sent no certificates. Hint: "
+    "increase the system open file limit.\n"
+)
+
+
+def test_a_denied_put_names_who_sent_what_on_which_key() -> None:
+    line = _denied(9, "agent-r2-left", "Put", "alliance/lab/robot/r2-right/activity")
+    assert classify(line, "alliance/lab") == "denied agent-r2-left put robot/r2-right/activity"
+    assert classify(HANDSHAKE) == "handshake: peer sent no certificates"
+    assert classify(_trace(9, "something else entirely")) is None
+
+
+def test_the_access_controls_own_cache_filling_is_not_a_denied_message() -> None:
+    r = Refusals("alliance/lab")
+    lines = [
+        # a member subscribes to the fleet: the cache fills for the key, with verdicts
+        _caching(9, "alliance/lab"),
+        _denied(9, "agent-r1", "Put", "alliance/lab"),
+        _denied(9, "agent-r1", "Declare/Undeclare Liveliness Token", "alliance/lab"),
+        # a rogue sends three forged messages: three denials
+        *[_denied(8, "agent-r2-left", "Put", "alliance/lab/world/control")] * 3,
+        HANDSHAKE,
+        HANDSHAKE,
+    ]
+    for line in lines:
+        r.feed(line)
+    assert dict(r.counts) == {
+        "denied agent-r2-left put world/control": 3,
+        "handshake: peer sent no certificates": 2,
+    }
+
+
+def test_after_its_cache_is_filled_a_key_counts_every_denial_again() -> None:
+    r = Refusals("alliance/lab")
+    r.feed(_caching(4, "alliance/lab/chaos/world"))
+    r.feed(_denied(4, "agent-r1", "Put", "alliance/lab/chaos/world"))  # (the cache)
+    r.feed(_denied(4, "agent-r1", "Put", "alliance/lab/clock"))  # another key: a message
+    r.feed(_denied(4, "agent-r1", "Put", "alliance/lab/chaos/world"))  # a message now
+    assert dict(r.counts) == {
+        "denied agent-r1 put clock": 1,
+        "denied agent-r1 put chaos/world": 1,
+    }
