@@ -120,6 +120,30 @@ class Keys:
         return parts[1], parts[2]
 
 
+def key_owner(relative_key: str) -> str | None:
+    """The member id of the one member a secured fleet's access control lets publish on a
+    key (relative to the fleet prefix), or None where several may (``chaos/``,
+    ``world/control``, the launcher's and the chaos role's):
+
+    - ``robot/X/...`` and ``stats/agent/X``: X (an agent's member id is its robot's);
+    - ``world/...`` (but ``world/control``) and ``clock``: ``world``;
+    - ``stats/ROLE/ID``: ID; ``host/H/status``: H.
+    """
+    parts = relative_key.split("/")
+    head = parts[0]
+    if head == "robot" and len(parts) >= 3:
+        return parts[1]
+    if head == "clock" and len(parts) == 1:
+        return "world"
+    if head == "world" and len(parts) >= 2 and relative_key != "world/control":
+        return "world"
+    if head == "stats" and len(parts) == 3:
+        return parts[2]
+    if head == "host" and len(parts) == 3 and parts[2] == "status":
+        return parts[1]
+    return None
+
+
 def key_matches(pattern: str, key: str) -> bool:
     """Zenoh-style matching of a relative key: ``*`` is one chunk, ``**`` any number."""
     return _match(pattern.split("/"), key.split("/"))

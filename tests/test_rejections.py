@@ -69,3 +69,33 @@ def test_after_its_cache_is_filled_a_key_counts_every_denial_again() -> None:
         "denied agent-r1 put clock": 1,
         "denied agent-r1 put chaos/world": 1,
     }
+
+
+def test_under_access_control_the_sender_is_the_keys_one_publisher() -> None:
+    """A member holding r2-left's certificate may publish only under robot/r2-left/ (the
+    access control sees to it), but its attachment may name anyone: a secured bus takes
+    the key's owner as the sender, and counts the mismatch."""
+    from alliance_net.bus.base import Member
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.keys import Keys, key_owner
+    from alliance_net.messages import Activity
+
+    assert key_owner("robot/r2-left/activity") == "r2-left"
+    assert key_owner("world/r1/sense") == key_owner("clock") == "world"
+    assert key_owner("host/hostB/status") == "hostB"
+    assert key_owner("stats/agent/r1") == "r1"
+    assert key_owner("world/control") is None and key_owner("chaos/world") is None
+
+    hub, keys = MemoryHub(), Keys("auth")
+    rx = MemoryBus(hub, keys, Member("agent", "r1"))
+    liar = MemoryBus(hub, keys, Member("agent", "r2-right"))  # its attachment says r2-right
+    heard: list[str] = []
+    rx.subscribe(keys.key("robot/*/activity"), Activity, lambda _k, _m, s: heard.append(s))
+    msg = Activity(robot="r2-left", task="t", behavior_set="t")
+    liar.publish(keys.activity("r2-left"), msg)
+    rx.dispatch(1.0)
+    rx.authenticated = True
+    liar.publish(keys.activity("r2-left"), msg)
+    rx.dispatch(1.0)
+    assert heard == ["r2-right", "r2-left"]
+    assert rx.counters["sender_replaced"] == 1

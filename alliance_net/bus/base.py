@@ -28,7 +28,7 @@ from typing import Any, TypeVar
 from alliance_net.clock import WALL, Clock
 from alliance_net.codec import Decoder, encode
 from alliance_net.faults import FaultInjector, Origin
-from alliance_net.keys import Keys, check_chunk, key_matches
+from alliance_net.keys import Keys, check_chunk, key_matches, key_owner
 from alliance_net.messages import BusStats, FaultDirective, HealDirective, Message
 from alliance_net.schema import LOCKSTEP_KEYS, PEER_KEYS, TransportDirective, carried_on, type_name
 
@@ -138,6 +138,9 @@ class Bus(ABC):
         self._on_leave: list[MemberHandler] = []
         self._watching = False
         self._closed = False
+        self.authenticated = False
+        """Under a secured fleet's access control: the sender of a message on a key only
+        one member may publish on is that member, not what its attachment says."""
         self._lock = threading.Lock()
         self._sender = member.id.encode()
         self._last_stats = self.clock.now()
@@ -359,6 +362,8 @@ class Bus(ABC):
             return self._member_event(item[2], item[1])
         _, sub_id, key, payload, raw = item
         origin = parse_stamp(raw)
+        if self.authenticated:
+            origin = self._authenticate(key, origin)
         sender = origin.sender
         item = ("msg", sub_id, key, payload, origin)
         sub = self._subs.get(sub_id)
@@ -396,6 +401,19 @@ class Bus(ABC):
             else:
                 heapq.heappush(self._delayed, (now + c.delay, next(self._seq), item))
         return handled
+
+    def _authenticate(self, key: str, origin: Origin) -> Origin:
+        """The sender of a message on a key only one member may publish on (under the
+        fleet's access control, by its certificate) is that member, whatever the
+        attachment says; a mismatch is counted (``sender_replaced``)."""
+        try:
+            owner = key_owner(self.keys.relative(key))
+        except ValueError:
+            return origin
+        if owner is None or owner == origin.sender:
+            return origin
+        self.counters["sender_replaced"] += 1
+        return origin._replace(sender=owner)
 
     def _deliver(self, item: _Item) -> int:
         _, sub_id, key, payload, origin = item

@@ -57,6 +57,7 @@ class ZenohBus(Bus):
         self._publishers: dict[str, Any] = {}
         self._handles: list[Any] = []
         super().__init__(keys, member, faults=self.config.faults, clock=clock)
+        self.authenticated = bool(self.config.acl)
 
     def connected(self) -> bool:
         """Whether this session has a link to at least one other peer or router."""
