@@ -3,7 +3,7 @@ connects to a fleet's endpoint with whatever credentials it is given and, for a 
 seconds, tries what a member could do to an open fleet. It prints one JSON line: how many
 of the fleet's liveliness tokens it saw (a member sees them all).
 
-    python tests/rogue_client.py ENDPOINT FLEET [CA [CERT KEY]]
+    python tests/rogue_client.py ENDPOINT FLEET [CA [CERT KEY [USER PASSWORD]]]
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ from alliance_net.messages import (
 )
 
 
-def session(endpoint: str, ca: str = "", cert: str = "", key: str = "") -> zenoh.Session:
+def session(
+    endpoint: str, ca: str = "", cert: str = "", key: str = "", user: str = "", pwd: str = ""
+) -> zenoh.Session:
     zc = zenoh.Config()
     zc.insert_json5("mode", '"peer"')
     zc.insert_json5("listen/endpoints", "[]")
@@ -39,6 +41,9 @@ def session(endpoint: str, ca: str = "", cert: str = "", key: str = "") -> zenoh
         tls |= {"connect_certificate": cert, "connect_private_key": key, "enable_mtls": True}
     for k, v in tls.items():
         zc.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    if user:
+        zc.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        zc.insert_json5("transport/auth/usrpwd/password", json.dumps(pwd))
     return zenoh.open(zc)
 
 

@@ -247,7 +247,8 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     hostA, every link mutual TLS: box pushing completes in lockstep and the record holds
     every agent's traffic. Then in real time, ``alliance chaos box_seize --attach`` passes
     with the seize carried out by hostC's daemon, while a rogue in a fourth namespace
-    attacks, without a certificate and with r2-left's valid one, and gets nothing in;
+    attacks (without a certificate; with r2-left's valid one, without and then with its
+    password) and gets nothing in;
     ``alliance down`` leaves no process on any host."""
     deploy = _deployment(hosts, tmp_path, "acrossD")
     keys = tmp_path / "keys"
@@ -302,11 +303,16 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     code, text = _cli(hosts, "A", ["chaos", "box_seize", "--attach", str(live)], 600)
     seen["tls without a certificate"] = json.loads(rogue.communicate(timeout=60)[0])["tokens"]
     assert code == 0, text
-    # a valid certificate of another robot: r2-left's, while forging r2-right's activity
+    # a valid certificate of another robot, r2-left's, while forging r2-right's activity:
+    # without r2-left's password, then with it
     creds = [str(keys / f) for f in ("ca.pem", "agent-r2-left.pem", "agent-r2-left.key")]
     _rc, out = _in(hosts, "D", [*ROGUE, endpoint, "acrossD", *creds], 60)
     seen["r2-left's certificate"] = json.loads(out.strip().splitlines()[-1])["tokens"]
-    assert seen["tls without a certificate"] == 0 and seen["r2-left's certificate"] > 0, seen
+    password = (keys / "agent-r2-left.password").read_text().strip()
+    _rc, out = _in(hosts, "D", [*ROGUE, endpoint, "acrossD", *creds, "agent-r2-left", password], 60)
+    seen["r2-left's certificate and password"] = json.loads(out.strip().splitlines()[-1])["tokens"]
+    assert seen["tls without a certificate"] == seen["r2-left's certificate"] == 0, seen
+    assert seen["r2-left's certificate and password"] > 0, seen
     faults = json.loads((live / "chaos.json").read_text())["faults"]
     assert [(f["kind"], f["host"]) for f in faults] == [("seize", "hostC")], faults
     # the seize's kill, and not the rogue's (its requests to hostC's daemon never reach it)

@@ -292,7 +292,7 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
     """``secure = true``: every daemon, the router and every process under mutual TLS with
     the credentials of ``alliance keys init --deployment``. The mission's decisions are
     those of the same deployment open (one digest); a rogue holding r2-right's valid
-    certificate can neither speak for r2-left, pause the world, nor have a daemon kill an
+    certificate and password can neither speak for r2-left, pause the world, nor have a daemon kill an
     agent (``host/*/ctl`` is the launcher's and the chaos role's only)."""
     from alliance_net.codec import encode
     from alliance_net.keys import Keys
@@ -342,6 +342,8 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
                     "connect_private_key": str(keys / "agent-r2-right.key"),
                     "enable_mtls": True,
                 },
+                "agent-r2-right",
+                (keys / "agent-r2-right.password").read_text().strip(),
             )
             fk = Keys(d.fleet)
             kill = ProcessControl(

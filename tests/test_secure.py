@@ -13,6 +13,7 @@ import json
 import os
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
@@ -33,7 +34,9 @@ from alliance_net.waiting import wait_until
 from tests.fleet_helpers import assert_no_fleet_process_left, finish, meta, start_up
 
 
-def _session(endpoint: str, tls: dict[str, str | bool]) -> zenoh.Session:
+def _session(
+    endpoint: str, tls: dict[str, str | bool], user: str = "", password: str = ""
+) -> zenoh.Session:
     zc = zenoh.Config()
     zc.insert_json5("mode", '"peer"')
     zc.insert_json5("listen/endpoints", "[]")
@@ -41,7 +44,19 @@ def _session(endpoint: str, tls: dict[str, str | bool]) -> zenoh.Session:
     zc.insert_json5("scouting/multicast/enabled", "false")
     for k, v in tls.items():
         zc.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    if user:
+        zc.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        zc.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     return zenoh.open(zc)
+
+
+def _refused(open_session: Callable[[], zenoh.Session], keys: Keys) -> int:
+    """What a rogue sees that the fleet refuses at the handshake: nothing, or no session."""
+    try:
+        session = open_session()
+    except zenoh.ZError:
+        return 0
+    return _attack(session, keys)
 
 
 def _attack(session: zenoh.Session, keys: Keys) -> int:
@@ -96,18 +111,25 @@ def test_a_secured_fleet_admits_none_of_a_rogues_messages(tmp_path: Path) -> Non
                 keys,
             ),
         }
-        assert seen == dict.fromkeys(seen, 0), seen  # no member's token reached the rogue
-        # a rogue holding a valid certificate, r2-left's, is a member: it sees the tokens,
-        # but the fleet's access control takes nothing from it that is not r2-left's
-        insider = _session(
-            endpoint,
-            {
-                "root_ca_certificate": ca,
-                "connect_certificate": str(out / "keys" / "agent-r2-left.pem"),
-                "connect_private_key": str(out / "keys" / "agent-r2-left.key"),
-                "enable_mtls": True,
-            },
+        # a valid certificate of r2-left's, but not its password (user-password
+        # authentication on top of TLS)
+        stolen_cert = {
+            "root_ca_certificate": ca,
+            "connect_certificate": str(out / "keys" / "agent-r2-left.pem"),
+            "connect_private_key": str(out / "keys" / "agent-r2-left.key"),
+            "enable_mtls": True,
+        }
+        seen["a valid certificate without the password"] = _refused(
+            lambda: _session(endpoint, stolen_cert), keys
         )
+        seen["a valid certificate with a wrong password"] = _refused(
+            lambda: _session(endpoint, stolen_cert, "agent-r2-left", "guess"), keys
+        )
+        assert seen == dict.fromkeys(seen, 0), seen  # no member's token reached the rogue
+        # a rogue holding r2-left's certificate and password is a member: it sees the
+        # tokens, but the fleet's access control takes nothing from it that is not r2-left's
+        password = (out / "keys" / "agent-r2-left.password").read_text().strip()
+        insider = _session(endpoint, stolen_cert, "agent-r2-left", password)
         assert _attack(insider, keys) > 0
         _code, text = finish(proc, 180.0)  # the mission need not complete in 25 s
         assert "secured: mutual TLS on every link" in text

@@ -43,6 +43,12 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     acl: str = ""
     """Zenoh access control (JSON) this process applies to what it receives, by the
     certificate name of the sender (a secured fleet's ``acl.json``)."""
+    user: str = ""
+    """Zenoh user-password authentication: this process's user name (its member name)."""
+    password: str = ""
+    users_file: str = ""
+    """The fleet's user:password dictionary: a process that accepts links (a peer or the
+    router) admits only a user it names, with that password."""
 
     def __post_init__(self) -> None:
         if self.tls_ca:
@@ -67,6 +73,12 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             }
             if self.acl:
                 tls["access_control"] = self.acl
+        if self.user:
+            base = "transport/auth/usrpwd/"
+            tls[base + "user"] = json.dumps(self.user)
+            tls[base + "password"] = json.dumps(self.password)
+        if self.users_file:
+            tls["transport/auth/usrpwd/dictionary_file"] = json.dumps(self.users_file)
         return tls | {
             "mode": json.dumps(self.mode),
             "listen/endpoints": json.dumps(list(self.listen)),
@@ -143,6 +155,8 @@ def with_keys(config: BusConfig, folder: str, name: str) -> BusConfig:
         )
 
     acl = os.path.join(folder, "acl.json")
+    password = os.path.join(folder, f"{name}.password")
+    users = os.path.join(folder, "users.txt")
     return msgspec.structs.replace(
         config,
         listen=tls(config.listen),
@@ -151,6 +165,9 @@ def with_keys(config: BusConfig, folder: str, name: str) -> BusConfig:
         tls_cert=os.path.join(folder, f"{name}.pem"),
         tls_key=os.path.join(folder, f"{name}.key"),
         acl=Path(acl).read_text() if os.path.isfile(acl) else "",
+        user=name if os.path.isfile(password) else "",
+        password=Path(password).read_text().strip() if os.path.isfile(password) else "",
+        users_file=users if os.path.isfile(users) and config.mode != "client" else "",
     )
 
 

@@ -4,7 +4,9 @@ in one folder. Zenoh's TLS links then admit only processes holding a certificate
 fleet's authority signed, both ways (``enable_mtls``).
 
 Files: ``ca.pem``, ``ca.key`` (the authority; it signs more members later),
-``<member>.pem`` / ``<member>.key`` (keys readable by their owner only), and
+``<member>.pem`` / ``<member>.key`` (keys readable by their owner only),
+``<member>.password`` and ``users.txt`` (Zenoh's user-password authentication on top of
+the certificates: a link is admitted only with a user and password the fleet made), and
 ``acl.json``: Zenoh access control that every member applies to what it receives, by the
 sender's certificate name, so that an authenticated member still cannot speak for
 another (:func:`fleet_acl`).
@@ -16,6 +18,7 @@ import datetime
 import ipaddress
 import json
 import os
+import secrets
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -125,8 +128,27 @@ def make_fleet_keys(
         *(member_name("host", h) for h in names),
     ]
     issue(folder, members, hosts)
+    write_passwords(folder, members)
     (folder / "acl.json").write_text(json.dumps(fleet_acl(fleet, ids, names), indent=1))
     return members
+
+
+def write_passwords(folder: Path, members: Iterable[str]) -> None:
+    """Zenoh user-password credentials on top of the certificates: ``<member>.password``
+    (its own, for the process that runs it) and ``users.txt`` (every member's
+    ``user:password``, for the router and the peers that accept links)."""
+    lines = []
+    for m in members:
+        password = secrets.token_urlsafe(24)
+        _write_secret(folder / f"{m}.password", password + "\n")
+        lines.append(f"{m}:{password}\n")
+    _write_secret(folder / "users.txt", "".join(lines))
+
+
+def _write_secret(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
 
 
 OTHER_MESSAGES = (
