@@ -59,6 +59,11 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
 )
 """(key pattern, the type every message on it has)."""
 
+DROP_WHEN_CONGESTED = ("world/*/sense", "world/state", "robot/*/trace", "stats/*/*")
+"""What a publisher drops rather than waits on when a peer's queue is full (a frozen or
+unreachable subscriber must not hold the publisher): each message is replaced by the next
+(the world resends a frame to a robot it waits for)."""
+
 PEER_KEYS = ("robot/*/activity", "robot/*/event")
 """What robots send each other: the lockstep barrier waits until every message on these
 keys sent before a step has reached every live teammate (or been lost to a fault)."""

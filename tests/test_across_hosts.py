@@ -157,21 +157,6 @@ def _commands(rec: Record, robot: str) -> list[float]:
     )
 
 
-def test_a_fleet_across_three_hosts_completes_and_records_every_agent(
-    hosts: Hosts, tmp_path: Path
-) -> None:
-    _start_fleet(hosts, tmp_path, "acrossA", time_scale=0.0, duration=200.0)
-    _world(hosts).wait(timeout=600)  # the world ends at its duration
-    _end_recorder(hosts)
-    rec = Record(tmp_path, "acrossA")
-    truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
-    assert truths and any(t.complete for t in truths), (tmp_path / "world.log").read_text()[-2000:]
-    for robot in ("r2-left", "r2-right"):
-        acts = [m for _e, m in rec.messages(Activity) if getattr(m, "robot", "") == robot]
-        traces = [m for _e, m in rec.messages(MotivationTrace) if getattr(m, "robot", "") == robot]
-        assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
-
-
 @pytest.mark.exclusive
 def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
     """Real time (time scale 1): hostC's link goes down for 10 s once both agents command.
@@ -278,7 +263,7 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
         assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
 
     live = tmp_path / "runs" / "live"
-    up = hosts.run("A", ["up", str(deploy), "--time-scale", "2", "--run", "live"], tmp_path / "up")
+    up = hosts.run("A", ["up", str(deploy), "--time-scale", "3", "--run", "live"], tmp_path / "up")
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and '"state": "running"' not in (
         (live / "fleet.json").read_text() if (live / "fleet.json").is_file() else ""
@@ -339,3 +324,52 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     assert any(k.startswith("handshake: ") for k in refused), refused
     assert refused.get("denied agent-r2-left put robot/r2-right/activity", 0) > 0, refused
     assert refused.get("denied agent-r2-left put host/hostC/ctl", 0) > 0, refused
+
+
+@pytest.mark.exclusive
+def test_peer_to_peer_a_link_down_stalls_no_one_on_the_worlds_host(
+    hosts: Hosts, tmp_path: Path
+) -> None:
+    """The stall first seen across machines, peer to peer (no router): world, recorder and
+    r2-left on hostA, r2-right on hostB, every process a peer listening on all its
+    interfaces. With hostB's link down for 10 s, r2-left (on the world's host) goes on
+    commanding: the frames to r2-right are dropped when its link's queue is full instead of
+    holding the world (the congestion control of each key, see BusConfig.congestion). The
+    stall this guards against was 8.2 s long."""
+    fleet = "acrossP"
+    any_if = ["--listen", "tcp/0.0.0.0:0"]
+    on_a = ["--fleet", fleet, "--connect", f"tcp/127.0.0.1:{PORT}", *any_if]
+    hosts.run(
+        "A",
+        ["record", "--out", str(tmp_path), "--fleet", fleet, "--listen", f"tcp/0.0.0.0:{PORT}"],
+        tmp_path / "recorder.log",
+    )
+    hosts.run("A", ["agent", "box_pushing", "--robot", "r2-left", *on_a], tmp_path / "r2-left.log")
+    via = ["--fleet", fleet, "--connect", f"tcp/10.{hosts.net}.1.1:{PORT}", *any_if]
+    hosts.run("B", ["agent", "box_pushing", "--robot", "r2-right", *via], tmp_path / "r2-right.log")
+    world = hosts.run(
+        "A",
+        ["world", "box_pushing", *on_a, "--time-scale", "1", "--duration", "22"],
+        tmp_path / "world.log",
+    )
+    log = tmp_path / "r2-right.log"
+    deadline = time.monotonic() + 90
+    while (
+        "sensor frames arriving" not in log.read_text(errors="replace")
+        and time.monotonic() < deadline
+    ):
+        time.sleep(0.2)  # polling the agent's log for its first frame
+    time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
+    hosts.link(1, up=False)
+    time.sleep(10.0)  # the outage's length: what the test is about
+    hosts.link(1, up=True)
+    world.wait(timeout=120)
+    recorder = hosts.procs[0]
+    os.killpg(recorder.pid, signal.SIGTERM)
+    recorder.wait(timeout=30)
+    rec = Record(tmp_path, fleet)
+    left = _commands(rec, "r2-left")
+    assert len(left) > 100, (tmp_path / "world.log").read_text()[-2000:]
+    worst = max(b - a for a, b in itertools.pairwise(left))
+    print(f"peer to peer: r2-left's longest gap between two commands: {worst:.2f} sim s")
+    assert worst < 1.0, f"r2-left stopped commanding for {worst:.2f} sim s"

@@ -121,3 +121,45 @@ def test_a_token_declared_again_is_seen_to_leave_and_join_over_zenoh() -> None:
     finally:
         b.close()
         a.close()
+
+
+def test_what_a_congested_link_drops_and_what_it_waits_on() -> None:
+    """Per key (BusConfig.congestion): what the next message replaces is dropped towards a
+    peer whose queue is full; the ALLIANCE broadcasts, commands and control wait. What it
+    costs a publisher is measured by ``alliance bench bus`` (a frozen subscriber)."""
+    keys = Keys(f"congestion-{os.getpid()}")
+    bus = ZenohBus(keys, Member("world", "world"), BusConfig(listen=(free_tcp_endpoint(),)))
+    try:
+        drops = {
+            k: bus._drops(keys.key(k))
+            for k in (
+                "world/r1/sense",
+                "world/state",
+                "robot/r1/trace",
+                "stats/agent/r1",
+                "robot/r1/activity",
+                "robot/r1/event",
+                "robot/r1/cmd",
+                "robot/r1/heard",
+                "clock",
+                "world/truth",
+                "world/control",
+                "chaos/transport",
+                "host/h/ctl",
+            )
+        }
+        assert [k for k, d in drops.items() if d] == [
+            "world/r1/sense",
+            "world/state",
+            "robot/r1/trace",
+            "stats/agent/r1",
+        ]
+    finally:
+        bus.close()
+    every = ZenohBus(
+        keys, Member("agent", "r1"), BusConfig(listen=(free_tcp_endpoint(),), congestion="block")
+    )
+    try:
+        assert not every._drops(keys.sense("r1"))
+    finally:
+        every.close()

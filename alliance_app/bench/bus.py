@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -271,8 +272,70 @@ def run(echo: Callable[[str], None] = print, repeats: int = 3) -> float:
         f" latency x{t['median_us'] / on['median_us']:.2f},"
         f" throughput x{t['rate'] / on['rate']:.2f}"
     )
+    for label, key in (("a broadcast key (waits)", "activity"), ("a frame key (drops)", "sense")):
+        held = frozen_hold(key)
+        echo(
+            f"  a frozen subscriber (SIGSTOP, still a member) and 2000 x 64 KB on {label}:"
+            f" the publisher held {held:.2f} s"
+        )
     echo(f"bus latency median: {on['median_us']:.1f} us")
     return float(on["median_us"])
+
+
+FROZEN_SUBSCRIBER = """
+import sys, time
+from alliance_net.bus.base import Member
+from alliance_net.bus.config import BusConfig
+from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.keys import Keys
+bus = ZenohBus(Keys(sys.argv[1]), Member("agent", "slow"),
+               BusConfig(connect=(sys.argv[2],), lease_ms=120000))
+got = []
+bus.subscribe_raw(Keys(sys.argv[1]).key("**"), lambda k, p, s: got.append(k))
+while not got:
+    bus.dispatch(0.1)
+print("receiving", flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
+def frozen_hold(kind: str, messages: int = 2000, size: int = 65536) -> float:
+    """Wall seconds a publisher takes to send ``messages`` of ``size`` bytes on a key of
+    ``kind`` (``activity``: one that waits when congested; ``sense``: one that drops) to a
+    subscriber frozen by SIGSTOP whose lease (120 s) keeps it a member."""
+    import select
+    import signal
+
+    keys = Keys(f"bench-frozen-{os.getpid()}")
+    endpoint = free_tcp_endpoint()
+    pub = ZenohBus(keys, Member("world", "world"), BusConfig(listen=(endpoint,), lease_ms=120000))
+    sub = subprocess.Popen(
+        [sys.executable, "-c", FROZEN_SUBSCRIBER, keys.fleet, endpoint],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert sub.stdout is not None
+        deadline = time.monotonic() + 30
+        while not select.select([sub.stdout], [], [], 0.1)[0]:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the frozen subscriber never received")
+            pub.publish_raw(keys.sense("slow"), b"hello")
+        sub.stdout.readline()
+        os.kill(sub.pid, signal.SIGSTOP)
+        key = keys.activity("slow") if kind == "activity" else keys.sense("slow")
+        payload = b"x" * size
+        start = time.monotonic()
+        for _ in range(messages):
+            pub.publish_raw(key, payload)
+        return time.monotonic() - start
+    finally:
+        os.kill(sub.pid, signal.SIGKILL)
+        sub.wait(10)
+        if sub.stdout is not None:
+            sub.stdout.close()
+        pub.close()
 
 
 def main() -> None:

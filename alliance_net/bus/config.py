@@ -28,8 +28,12 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     lease_ms: Annotated[int, msgspec.Meta(ge=100, le=600_000)] = 1000
     keep_alive: Annotated[int, msgspec.Meta(ge=1, le=100)] = 4
     """Keep-alive messages per lease."""
-    congestion: Literal["block", "drop"] = "block"
-    """When the transmit queue is full, wait (nothing is lost) or drop the message."""
+    congestion: Literal["per-key", "block", "drop"] = "per-key"
+    """When the transmit queue towards a peer is full (a frozen or unreachable one):
+    ``per-key`` drops what a later message replaces (sensor frames, traces, world state,
+    statistics: :data:`alliance_net.schema.DROP_WHEN_CONGESTED`) and waits on the rest
+    (nothing of the ALLIANCE broadcasts, commands or control is lost); ``block`` waits on
+    everything, ``drop`` drops anything."""
     faults: bool = True
     """Apply the fleet's transport fault directives (off only to measure the layer's cost)."""
     tls_ca: str = ""

@@ -20,7 +20,8 @@ import zenoh
 from alliance_net.bus.base import Bus, BusClosed, Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.clock import WALL, Clock
-from alliance_net.keys import Keys
+from alliance_net.keys import Keys, key_matches
+from alliance_net.schema import DROP_WHEN_CONGESTED
 
 log = logging.getLogger(__name__)
 
@@ -108,14 +109,22 @@ class ZenohBus(Bus):
                 " a fork; open a new bus in the child)"
             )
 
+    def _drops(self, key: str) -> bool:
+        """Whether a congested link drops this key's messages (see BusConfig.congestion)."""
+        if self.config.congestion != "per-key":
+            return self.config.congestion == "drop"
+        try:
+            rel = self.keys.relative(key)
+        except ValueError:
+            return False
+        return any(key_matches(p, rel) for p in DROP_WHEN_CONGESTED)
+
     def _put(self, key: str, payload: bytes, sender: bytes) -> None:
         self._check_process()
         pub = self._publishers.get(key)
         if pub is None:
             congestion = (
-                zenoh.CongestionControl.BLOCK
-                if self.config.congestion == "block"
-                else zenoh.CongestionControl.DROP
+                zenoh.CongestionControl.DROP if self._drops(key) else zenoh.CongestionControl.BLOCK
             )
             pub = self._session.declare_publisher(key, congestion_control=congestion)
             self._publishers[key] = pub
