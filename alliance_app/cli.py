@@ -10,6 +10,8 @@ import typer
 if TYPE_CHECKING:
     from alliance_net.bus.config import BusConfig
     from alliance_net.bus.zenoh_bus import ZenohBus
+    from alliance_net.deployment import Deployment
+    from alliance_net.mission import Mission
 
 app = typer.Typer(
     help="ALLIANCE / L-ALLIANCE fault-tolerant multi-robot teams over Eclipse Zenoh.",
@@ -337,7 +339,8 @@ def _is_deployment(arg: str) -> bool:
         return False
 
 
-def _load_deployment(path: Path):  # type: ignore[no-untyped-def]
+def _load_deployment(path: Path) -> tuple[Deployment, Mission]:
+    """A deployment file checked against its mission's robots, and the mission."""
     from alliance_net.deployment import load_deployment
     from robot_agent.mission import load_mission
 

@@ -149,6 +149,16 @@ def _end_recorder(hosts: Hosts) -> None:
     recorder.wait(timeout=30)
 
 
+def _wait_for_frames(log: Path, timeout: float = 90.0) -> None:
+    """Until the agent writing ``log`` says its sensor frames arrive."""
+    deadline = time.monotonic() + timeout
+    while (
+        "sensor frames arriving" not in log.read_text(errors="replace")
+        and time.monotonic() < deadline
+    ):
+        time.sleep(0.2)  # polling the agent's log for its first frame
+
+
 def _commands(rec: Record, robot: str) -> list[float]:
     return sorted(
         m.sim_time
@@ -166,12 +176,7 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     _start_fleet(hosts, tmp_path, "acrossB", time_scale=1.0, duration=28.0)
     world = _world(hosts)
     log = tmp_path / "r2-right.log"
-    deadline = time.monotonic() + 90
-    while (
-        "sensor frames arriving" not in log.read_text(errors="replace")
-        and time.monotonic() < deadline
-    ):
-        time.sleep(0.2)  # polling the agent's log for its first frame
+    _wait_for_frames(log)
     time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
     hosts.link(2, up=False)
     time.sleep(10.0)  # the outage's length: what the test is about
@@ -224,7 +229,7 @@ def _in(hosts: Hosts, host: str, argv: list[str], timeout: float) -> tuple[int, 
 ROGUE = [sys.executable, str(Path(__file__).parent / "rogue_client.py")]
 
 
-@pytest.mark.exclusive
+@pytest.mark.slow
 def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     hosts: Hosts, tmp_path: Path
 ) -> None:
@@ -263,7 +268,7 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
         assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
 
     live = tmp_path / "runs" / "live"
-    up = hosts.run("A", ["up", str(deploy), "--time-scale", "3", "--run", "live"], tmp_path / "up")
+    up = hosts.run("A", ["up", str(deploy), "--time-scale", "2", "--run", "live"], tmp_path / "up")
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and '"state": "running"' not in (
         (live / "fleet.json").read_text() if (live / "fleet.json").is_file() else ""
@@ -353,12 +358,7 @@ def test_peer_to_peer_a_link_down_stalls_no_one_on_the_worlds_host(
         tmp_path / "world.log",
     )
     log = tmp_path / "r2-right.log"
-    deadline = time.monotonic() + 90
-    while (
-        "sensor frames arriving" not in log.read_text(errors="replace")
-        and time.monotonic() < deadline
-    ):
-        time.sleep(0.2)  # polling the agent's log for its first frame
+    _wait_for_frames(log)
     time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
     hosts.link(1, up=False)
     time.sleep(10.0)  # the outage's length: what the test is about

@@ -297,7 +297,7 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
     from alliance_net.codec import encode
     from alliance_net.keys import Keys
     from alliance_net.messages import Clock, ProcessControl, WorldControl
-    from tests.test_secure import _session
+    from tests.rogue_client import session
 
     digests = {}
     for secure in (False, True):
@@ -334,14 +334,11 @@ def test_a_secured_deployment_runs_as_an_open_one_and_takes_nothing_from_a_rogue
             assert wait_until(functools.partial(fleet_running, run), 120.0, interval=0.2)
             info = json.loads((run / "fleet.json").read_text())
             endpoint = "tls/" + info["connect"][0].split("/", 1)[1]
-            rogue = _session(
+            rogue = session(
                 endpoint,
-                {
-                    "root_ca_certificate": str(keys / "ca.pem"),
-                    "connect_certificate": str(keys / "agent-r2-right.pem"),
-                    "connect_private_key": str(keys / "agent-r2-right.key"),
-                    "enable_mtls": True,
-                },
+                str(keys / "ca.pem"),
+                str(keys / "agent-r2-right.pem"),
+                str(keys / "agent-r2-right.key"),
                 "agent-r2-right",
                 (keys / "agent-r2-right.password").read_text().strip(),
             )
