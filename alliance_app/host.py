@@ -197,6 +197,7 @@ class HostDaemon:
 
     def _start(self, req: ProcessControl) -> int:
         self._check_placed(req.role, req.id)
+        _check_command(req.role, req.id, list(req.args))
         running = self.processes.child(req.role, req.id)
         if running is not None and running.alive():
             raise ValueError(f"{req.role} {req.id} runs already (pid {running.pid})")
@@ -229,6 +230,8 @@ class HostDaemon:
         out = []
         for a in args:
             if a == "@out" or a.startswith("@out/"):
+                if ".." in Path(a[len("@out/") :]).parts:
+                    raise ValueError(f"{a!r}: a run directory inside this host's run directory")
                 a = str(self.out) + a[len("@out") :]
             out.append(local.get(a, a))
         return out
@@ -259,6 +262,33 @@ class HostDaemon:
                 c.log.close()
         self.processes.state = "stopped"
         self.processes.write_meta()
+
+
+COMMANDS = {"agent": "agent", "world": "world", "recorder": "record"}
+HOST_OPTIONS = ("--out", "--knowledge", "--keys", "--connect")
+"""Options whose values only the daemon gives (its run directory, knowledge, credentials,
+router endpoint): a request names them by their @ words."""
+"""The one command line a request may start for each role (the router the daemon starts
+itself)."""
+
+
+def _check_command(role: str, member: str, args: list[str]) -> None:
+    """A request starts the process of its role and member, nothing else: ``agent``
+    requests run ``agent MISSION --robot <member> ...``, and so on."""
+    command = COMMANDS.get(role)
+    if command is None:
+        raise ValueError(f"a request cannot start a {role}")
+    if not args or args[0] != command:
+        raise ValueError(f"a {role} request must run {command!r}, not {args[:1]}")
+    if role == "agent":
+        robots = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--robot"]
+        if robots != [member]:
+            raise ValueError(f"an agent request for {member} must give --robot {member} once")
+    for i, a in enumerate(args):
+        if a in HOST_OPTIONS and (i + 1 >= len(args) or not args[i + 1].startswith("@")):
+            raise ValueError(f"{a} is this host's to say: a request gives it as an @ word")
+        if a.startswith(("--out=", "--knowledge=", "--keys=", "--connect=")):
+            raise ValueError(f"{a.split('=')[0]} is this host's to say")
 
 
 def _signal_named(name: str) -> signal.Signals:

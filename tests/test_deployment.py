@@ -143,6 +143,19 @@ def test_a_daemon_starts_only_what_the_deployment_puts_on_its_host(tmp_path: Pat
         daemon.handle(ProcessControl(request="start", role="agent", id="r2-right"))
     with pytest.raises(ValueError, match="world world runs on hostA"):
         daemon.handle(ProcessControl(request="start", role="world", id="world"))
+    # and only the command line of the role it names: never anything else of the CLI
+    for args, why in (
+        (("keys", "init", "/tmp/x", "--robots", "r2-left"), "must run 'agent'"),
+        (("agent", "box_pushing", "--robot", "r2-right"), "must give --robot r2-left once"),
+        (("agent", "box_pushing"), "must give --robot r2-left once"),
+        (("agent", "x", "--robot", "r2-left", "--knowledge", "/etc"), "--knowledge is this"),
+        (("agent", "x", "--robot", "r2-left", "--connect=tcp/1.2.3.4:1"), "--connect is this"),
+        (("agent", "x", "--robot", "r2-left", "--knowledge", "@out/../../x"), "inside this"),
+    ):
+        req = ProcessControl(request="start", role="agent", id="r2-left", args=args)
+        with pytest.raises(ValueError, match=why):
+            daemon.handle(req)
+    assert daemon.processes.children == []
 
 
 # -- a fleet of three daemons on this machine ------------------------------------------
