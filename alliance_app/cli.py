@@ -659,6 +659,14 @@ def chaos(
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
     ),
+    deployment: Path | None = typer.Option(
+        None,
+        help="start the fleet across machines, through the host daemons of this deployment"
+        " file (its run directory: <out>/<--run>)",
+    ),
+    run: str | None = typer.Option(
+        None, help="with --deployment: the run's name under its out (default: date and time)"
+    ),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it.
 
@@ -694,8 +702,23 @@ def chaos(
                 router=router,
                 secure=secure,
             )
+            if deployment is not None:
+                if out is not None or router or secure:
+                    raise ValueError(
+                        "--out, --router and --secure: with --deployment the deployment file"
+                        " says these (out, its router, secure)"
+                    )
+                plan.deployment, deployed_mission = _load_deployment(deployment)
+                if deployed_mission.name != m.name:
+                    raise ValueError(
+                        f"{deployment}: the deployment runs mission {deployed_mission.name!r},"
+                        f" the scenario is for {m.name!r}"
+                    )
+                plan.run = run
             fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"
+        if deployment is not None:
+            rerun += f" --deployment {deployment}"
         verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun, view=view)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)

@@ -253,6 +253,17 @@ def test_up_through_three_host_daemons_then_attach_then_down(
     }
     assert (run / "logs" / "agent-r2-left.log").is_file()  # the run's logs, on its host
 
+    # a shipped scenario in lockstep through the daemons decides as on one machine
+    code, text = run_cli("chaos", "box_seize", "--deployment", str(daemons.path), "--run", "s")
+    assert code == 0, text
+    code, local = run_cli("chaos", "box_seize", "--out", str(tmp_path / "local"))
+    assert code == 0, local
+    digests = [
+        json.loads((d / "verdict.json").read_text())["digest"]["sha256"]
+        for d in (tmp_path / "runs" / "s", tmp_path / "local")
+    ]
+    assert digests[0] == digests[1]
+
     # real time, a seize and a restart by an attached controller, through hostC's daemon
     up = subprocess.Popen(
         [*APP, "up", str(daemons.path), "--time-scale", "2", "--run", "live"],
@@ -279,7 +290,8 @@ def test_up_through_three_host_daemons_then_attach_then_down(
             ("restart", "r2-right", "hostC"),
         ]
         assert "SIGKILL to agent r2-right" in daemons.log("hostC")
-        assert daemons.log("hostC").count("started agent r2-right") == 3  # lockstep, live, back
+        # lockstep up, box_seize, live up, the restart
+        assert daemons.log("hostC").count("started agent r2-right") == 4
         code, text = run_cli("down", str(live))
         assert code == 0, text
         assert "none left" in text
