@@ -155,6 +155,9 @@ def world(
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),
     seed: int | None = typer.Option(None, help="noise seed (default: the world file's)"),
     duration: float | None = typer.Option(None, help="stop after this many sim seconds"),
+    stop_when_complete: bool = typer.Option(
+        False, help="stop once the mission is complete (else at --duration, or when stopped)"
+    ),
     start_timeout: float = typer.Option(
         10.0, help="wall seconds to wait for every robot's agent to answer before time starts"
     ),
@@ -191,7 +194,7 @@ def world(
             hold_at=0.0 if hold else None,
         )
         server.install_signal_handlers()
-        server.run(duration)
+        server.run(duration, stop_when_complete)
     finally:
         bus.close()
 

@@ -112,7 +112,14 @@ def hosts() -> Iterator[Hosts]:
         h.stop_all()
 
 
-def _start_fleet(hosts: Hosts, tmp: Path, fleet: str, time_scale: float, duration: float) -> None:
+def _start_fleet(
+    hosts: Hosts,
+    tmp: Path,
+    fleet: str,
+    time_scale: float,
+    duration: float,
+    until_complete: bool = False,
+) -> None:
     net = hosts.net
     router = f"tcp/0.0.0.0:{PORT}"
     hosts.run("A", ["router", "--listen", router], tmp / "router.log")
@@ -133,6 +140,7 @@ def _start_fleet(hosts: Hosts, tmp: Path, fleet: str, time_scale: float, duratio
             str(duration),
             "--start-timeout",
             "60",
+            *(["--stop-when-complete"] if until_complete else []),
         ],
         tmp / "world.log",
     )
@@ -169,19 +177,19 @@ def _commands(rec: Record, robot: str) -> list[float]:
 
 @pytest.mark.exclusive
 def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
-    """Real time (time scale 1): hostC's link goes down for 10 s once both agents command.
+    """Real time (time scale 2): hostC's link goes down for 10 s once both agents command.
     The agent on hostB goes on commanding (its worst gap is printed; the stall this guards
-    against was 8 s long), the recorder sees hostC's robot leave and come back, and that
-    robot commands again once the link is up."""
-    _start_fleet(hosts, tmp_path, "acrossB", time_scale=1.0, duration=28.0)
+    against was 8 s long), the recorder sees hostC's robot leave and come back, that robot
+    commands again once the link is up, and the mission completes."""
+    _start_fleet(hosts, tmp_path, "acrossB", time_scale=2.0, duration=300.0, until_complete=True)
     world = _world(hosts)
     log = tmp_path / "r2-right.log"
     _wait_for_frames(log)
-    time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
+    time.sleep(3.0)  # the outage starts 3 s into the mission: part of the scenario
     hosts.link(2, up=False)
     time.sleep(10.0)  # the outage's length: what the test is about
     hosts.link(2, up=True)
-    world.wait(timeout=120)
+    world.wait(timeout=180)
     _end_recorder(hosts)
     rec = Record(tmp_path, "acrossB")
     left = _commands(rec, "r2-left")
@@ -194,7 +202,11 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     after = seen[seen.index(("leave", "r2-right")) :]
     assert ("join", "r2-right") in after, seen
     right = _commands(rec, "r2-right")
-    assert right and right[-1] > 22.0, "r2-right did not command again after the link came back"
+    outage = max(itertools.pairwise(right), key=lambda ab: ab[1] - ab[0])
+    print(f"r2-right: no command from sim {outage[0]:.1f} s to {outage[1]:.1f} s")
+    assert right[-1] > outage[1], "r2-right did not command again after the link came back"
+    truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
+    assert truths and any(t.complete for t in truths), "the mission did not complete"
 
 
 def _deployment(hosts: Hosts, tmp: Path, fleet: str) -> Path:
