@@ -237,9 +237,6 @@ class AttachedDeployment(ProcessFaults, AttachedFleet):
                 detail["host"] = self.fleet.deployment.host_of(role, robot)
         AttachedFleet.record_fault(self, kind, **detail)
 
-    def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
-        return ProcessFaults.signal(self, role, member, sig)
-
 
 def attach(directory: Path, mission: Mission, echo: Callable[[str], None] = print) -> AttachedFleet:
     """The fleet of ``directory``: across machines (fleet.json names its hosts) or on this

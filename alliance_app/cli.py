@@ -105,42 +105,38 @@ def _open_client(fleet: str, role: str, member: str, config: BusConfig) -> Zenoh
     process is told to stop."""
     import logging
     import signal
-    import time
 
     from alliance_net.bus.base import Member
-    from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
+    from alliance_net.bus.zenoh_bus import BusOpenError, open_when_reachable
     from alliance_net.keys import Keys
 
     log = logging.getLogger("alliance.bus")
     stop: list[int] = []
     previous = {s: signal.signal(s, lambda n, _f: stop.append(n)) for s in (2, 15)}
-    start = time.monotonic()
-    next_warning = start + 3.0
+    next_warning = [3.0]
+
+    def go_on(waited: float) -> bool:
+        if waited >= next_warning[0]:
+            log.warning(
+                "cannot reach the router at %s after %.0f s; still trying",
+                ", ".join(config.connect),
+                waited,
+            )
+            next_warning[0] = waited + 10.0
+        return not stop
+
     try:
-        while True:
-            try:
-                return ZenohBus(Keys(fleet), Member(role, member), config)
-            except ValueError as exc:
-                _fail(exc)
-            except BusOpenError as exc:
-                if "Unable to connect" not in str(exc):
-                    _fail(exc)
-            if stop:
-                raise typer.Exit(1)
-            now = time.monotonic()
-            if now >= next_warning:
-                log.warning(
-                    "cannot reach the router at %s after %.0f s; still trying",
-                    ", ".join(config.connect),
-                    now - start,
-                )
-                next_warning = now + 10.0
-            time.sleep(1.0)
-            if stop:
-                raise typer.Exit(1)
+        return open_when_reachable(Keys(fleet), Member(role, member), config, go_on)
+    except ValueError as exc:
+        _fail(exc)
+    except BusOpenError as exc:
+        if stop:
+            raise typer.Exit(1) from None
+        _fail(exc)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+    raise AssertionError("unreachable")  # (_fail exits)
 
 
 @app.command()
@@ -347,9 +343,9 @@ def _load_deployment(path: Path) -> tuple[Deployment, Mission]:
     from alliance_net.deployment import load_deployment
     from robot_agent.mission import load_mission
 
-    first = load_deployment(path)
-    mission = load_mission(first.spec.mission, first.spec.world or None)
-    return load_deployment(path, mission.robots, mission.starting_robots), mission
+    d = load_deployment(path)
+    mission = load_mission(d.spec.mission, d.spec.world or None)
+    return d.check_robots(mission.robots, mission.starting_robots), mission
 
 
 @app.command()

@@ -23,6 +23,7 @@ import msgspec
 
 from alliance_net.bus.base import Bus
 from alliance_net.deployment import Deployment
+from alliance_net.launcher import latest
 from alliance_net.messages import HostProcess, HostReport, ProcessControl
 from alliance_net.waiting import wait_until
 
@@ -103,6 +104,21 @@ class HostClient:
         if not answer.ok:
             raise HostError(f"host {host}: {answer.error}")
         return answer
+
+    def running(self, host: str) -> list[HostProcess]:
+        """The processes of ``host`` that run (its router aside), as its daemon last said."""
+        report = self.reports.get(host)
+        if report is None:
+            return []
+        return [p for p in report.processes if p.exit is None and p.role != "router"]
+
+    def runs_router(self, host: str) -> bool:
+        report = self.reports.get(host)
+        return report is not None and any(p.role == "router" for p in report.processes)
+
+    def wait_gone(self, host: str, timeout: float) -> bool:
+        """Until the daemon of ``host`` has left the bus; whether it did."""
+        return wait_until(lambda: not self.up(host), timeout, self.bus.dispatch)
 
     def process(self, host: str, role: str, member: str, pid: int) -> HostProcess | None:
         report = self.reports.get(host)
@@ -224,10 +240,7 @@ class DeployedProcesses:
         return child
 
     def child(self, role: str, member: str) -> RemoteChild | None:
-        for c in reversed(self.children):
-            if c.role == role and c.id == member:
-                return c
-        return None
+        return latest(self.children, role, member)
 
     def signal(self, role: str, member: str, sig: int) -> bool:
         c = self.child(role, member)

@@ -39,6 +39,24 @@ def _signal(pid: int, sig: int) -> None:
         os.kill(pid, sig)
 
 
+def _stop_launcher(
+    pid: int,
+    fleet: str,
+    grace: float,
+    echo: Callable[[str], None],
+    poll: Callable[[float], object] | None = None,
+) -> None:
+    """SIGTERM to a fleet's launcher, if it still runs (it stops what it started); SIGKILL
+    after ``grace`` s."""
+    if not pid or not ours(pid):
+        return
+    echo(f"stopping the launcher of fleet {fleet} (pid {pid})")
+    _signal(pid, signal.SIGTERM)
+    if not wait_until(lambda: not ours(pid), grace, poll, interval=0.1):
+        echo(f"the launcher did not stop within {grace:.0f} s: killing it")
+        _signal(pid, signal.SIGKILL)
+
+
 def stop_fleet(
     directory: Path, grace: float, echo: Callable[[str], None] = print, keep_hosts: bool = False
 ) -> int:
@@ -56,14 +74,10 @@ def stop_fleet(
     children = [int(p["pid"]) for p in meta.get("processes", []) if "pid" in p]
     alive = [p for p in (launcher, *children) if p and ours(p)]
     if launcher and ours(launcher):
-        echo(f"stopping the launcher of fleet {meta.get('fleet', '?')} (pid {launcher})")
         for pid in children:
             if ours(pid):
                 _signal(pid, signal.SIGCONT)  # a frozen child could not stop
-        _signal(launcher, signal.SIGTERM)
-        if not wait_until(lambda: not ours(launcher), grace, interval=0.1):
-            echo(f"the launcher did not stop within {grace:.0f} s: killing it")
-            _signal(launcher, signal.SIGKILL)
+    _stop_launcher(launcher, str(meta.get("fleet", "?")), grace, echo)
     left = [pid for pid in children if ours(pid)]
     for pid in left:
         _signal(pid, signal.SIGCONT)
@@ -103,23 +117,17 @@ def stop_deployed(
         missing = client.wait_hosts(10.0)
         if missing:
             echo(f"not on the bus (stopped already, or unreachable): {', '.join(missing)}")
-        ran = sum(len(_running(client, h)) for h in hosts)
-        launcher = int(meta.get("launcher_pid", 0))
-        if launcher and ours(launcher):
-            echo(f"stopping the launcher of fleet {fleet} (pid {launcher})")
-            _signal(launcher, signal.SIGTERM)
-            if not wait_until(lambda: not ours(launcher), grace, bus.dispatch, interval=0.1):
-                echo(f"the launcher did not stop within {grace:.0f} s: killing it")
-                _signal(launcher, signal.SIGKILL)
+        ran = sum(len(client.running(h)) for h in hosts)
+        _stop_launcher(int(meta.get("launcher_pid", 0)), fleet, grace, echo, bus.dispatch)
         for h in hosts:
             if client.up(h):
                 client.ask(h, request="status", id="daemon")  # what runs there now
-            live = _running(client, h)
+            live = client.running(h)
             if live:
                 echo(f"{h}: stopping {', '.join(f'{p.role} {p.id}' for p in live)}")
                 client.ask(h, request="stop", role="*", id="*", grace=grace)
         if not keep_hosts:
-            router_host = next((h for h in hosts if _runs_router(client, h)), None)
+            router_host = next((h for h in hosts if client.runs_router(h)), None)
             last = [router_host] if router_host else []
             for h in [h for h in hosts if h != router_host] + last:
                 if not client.up(h):
@@ -129,26 +137,9 @@ def stop_deployed(
                 except HostError as exc:
                     if client.up(h):  # (the router's host may go before its answer does)
                         echo(f"{h}: {exc}")
-                if h != router_host and not _wait_gone(client, h, grace):
+                if h != router_host and not client.wait_gone(h, grace):
                     raise OSError(f"the host daemon of {h} did not exit")
                 echo(f"{h}: the host daemon exited")
         return ran
     finally:
         bus.close()
-
-
-def _running(client: Any, host: str) -> list[Any]:
-    """The processes of ``host`` that run (the router aside), as its daemon last said."""
-    report = client.reports.get(host)
-    if report is None:
-        return []
-    return [p for p in report.processes if p.exit is None and p.role != "router"]
-
-
-def _runs_router(client: Any, host: str) -> bool:
-    report = client.reports.get(host)
-    return report is not None and any(p.role == "router" for p in report.processes)
-
-
-def _wait_gone(client: Any, host: str, timeout: float) -> bool:
-    return wait_until(lambda: not client.up(host), timeout, client.bus.dispatch)

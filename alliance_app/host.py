@@ -36,6 +36,8 @@ from alliance_net.waiting import wait_listening
 
 log = logging.getLogger("alliance.host")
 
+ANSWERS_KEPT = 1000
+"""Answers kept to give again to a request sent twice (the latest so many)."""
 REPORT_EVERY = 1.0
 """Wall seconds between two unprompted reports."""
 STOP_ORDER = ("agent", "world", "recorder", "router")
@@ -167,6 +169,8 @@ class HostDaemon:
             log.warning("request %s %s %s refused: %s", req.request, req.role, req.id, exc)
             reply = self.report(tag, ok=False, error=str(exc))
         self._answered[tag] = reply
+        while len(self._answered) > ANSWERS_KEPT:  # the oldest first (dicts keep order)
+            del self._answered[next(iter(self._answered))]
 
     def handle(self, req: ProcessControl) -> int:
         """Carry out one request; its result (a pid, or whether a signal reached one)."""

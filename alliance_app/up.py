@@ -32,7 +32,7 @@ from alliance_app.scene import WORLD_FILE
 from alliance_net.bus.base import Bus, Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint, with_keys
 from alliance_net.bus.credentials import make_fleet_keys
-from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus
+from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus, open_when_reachable
 from alliance_net.deployment import Deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import Processes
@@ -111,19 +111,16 @@ def _wait_listening(endpoint: str, timeout: float) -> None:
 
 
 def _open_client(keys: Keys, config: BusConfig, timeout: float) -> ZenohBus:
-    """The launcher's client session to a deployment's router: Zenoh refuses to open one
-    while the router cannot be reached, so try again every second until ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            return ZenohBus(keys, Member("launcher", "launcher"), config)
-        except BusOpenError as exc:
-            if "Unable to connect" not in str(exc) or time.monotonic() >= deadline:
-                raise RuntimeError(
-                    f"cannot reach the deployment's router at {config.connect[0]}: is "
-                    "alliance host running on the router's host?"
-                ) from None
-        time.sleep(1.0)
+    """The launcher's client session to a deployment's router, tried for ``timeout`` s."""
+    try:
+        return open_when_reachable(
+            keys, Member("launcher", "launcher"), config, lambda waited: waited < timeout
+        )
+    except BusOpenError:
+        raise RuntimeError(
+            f"cannot reach the deployment's router at {config.connect[0]}: is "
+            "alliance host running on the router's host?"
+        ) from None
 
 
 def parse_at(values: list[str], option: str) -> list[tuple[str, float]]:
@@ -190,6 +187,8 @@ class FleetRun(ProcessFaults):
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
         secured: list[str] = []
+        self.credentials: Path | None = None
+        """The credentials folder of a secured fleet."""
         self.keys = keys = Keys(self.name)
         self.fleet: Processes | DeployedProcesses
         if deployment is not None:
@@ -237,7 +236,7 @@ class FleetRun(ProcessFaults):
                 config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
             else:
                 config = BusConfig(listen=(self.endpoint,), faults=False)
-        if secured:
+        if self.credentials is not None:
             config = with_keys(config, str(self.credentials), "launcher")
         # an observer: no transport fault touches what it hears
         self.bus = bus = (
@@ -258,7 +257,7 @@ class FleetRun(ProcessFaults):
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
-        if secured:
+        if self.credentials is not None:
             # where an attached controller finds the chaos role's credentials
             self.extra_meta["keys"] = str(self.credentials.resolve())
         common = ["--fleet", self.name, "--connect", self.endpoint, *secured]
@@ -318,7 +317,7 @@ class FleetRun(ProcessFaults):
         fleet, mission, plan = self.fleet, self.mission, self.plan
         self.echo(f"fleet {self.name}: mission {mission.spec.name}, record in {self.out}")
         deployed = isinstance(fleet, DeployedProcesses)
-        if hasattr(self, "credentials"):
+        if self.credentials is not None:
             self.echo(f"secured: mutual TLS on every link, credentials in {self.credentials}")
         elif deployed:
             self.echo(

@@ -135,6 +135,11 @@ class Deployment:
         """The credentials folder on this host (None for an open fleet)."""
         return Path(self.spec.keys) if self.spec.secure else None
 
+    def check_robots(self, robots: list[str], starting: list[str]) -> Deployment:
+        """This deployment, checked against a mission's robots (see load_deployment)."""
+        _check_robots(self.spec, self.source, robots, starting)
+        return self
+
     def addresses(self) -> list[str]:
         """Every address the deployment names for its hosts and its router (what the
         certificates must be valid for)."""
@@ -207,11 +212,26 @@ def _check(
             if r in placed:
                 fail(f"hosts[{i}].robots[{j}]", f"{r!r} on one host only (also on {placed[r]})")
             placed[r] = h.name
-            if robots is not None and r not in robots:
-                fail(f"hosts[{i}].robots[{j}]", f"a robot of the mission ({', '.join(robots)})")
-    if starting is not None:
-        missing = [r for r in starting if r not in placed]
-        if missing:
-            fail("hosts[].robots", f"every robot of the mission on a host; not placed: {missing}")
     if spec.secure and not spec.keys:
         fail("keys", "the credentials folder (secure = true needs it)")
+    _check_robots(spec, source, robots, starting)
+
+
+def _check_robots(
+    spec: DeploymentSpec, source: str, robots: list[str] | None, starting: list[str] | None
+) -> None:
+    """Every robot placed is one of ``robots``; every one of ``starting`` is placed."""
+    placed = {r for h in spec.hosts for r in h.robots}
+    for i, h in enumerate(spec.hosts):
+        for j, r in enumerate(h.robots):
+            if robots is not None and r not in robots:
+                raise ConfigError(
+                    source,
+                    f"hosts[{i}].robots[{j}]",
+                    f"a robot of the mission ({', '.join(robots)})",
+                )
+    missing = [r for r in starting or () if r not in placed]
+    if missing:
+        raise ConfigError(
+            source, "hosts[].robots", f"every robot of the mission on a host; not placed: {missing}"
+        )

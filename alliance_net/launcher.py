@@ -19,7 +19,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol, TypeVar
 
 import msgspec
 
@@ -55,6 +55,22 @@ class Child:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+
+C = TypeVar("C", bound="Started")
+
+
+class Started(Protocol):
+    role: str
+    id: str
+
+
+def latest(children: Sequence[C], role: str, member: str) -> C | None:
+    """The last process started for ``role``/``member`` (a restart starts another)."""
+    for c in reversed(children):
+        if c.role == role and c.id == member:
+            return c
+    return None
 
 
 class Processes:
@@ -114,10 +130,7 @@ class Processes:
         return child
 
     def child(self, role: str, member: str) -> Child | None:
-        for c in reversed(self.children):
-            if c.role == role and c.id == member:
-                return c
-        return None
+        return latest(self.children, role, member)
 
     def signal(self, role: str, member: str, sig: int) -> bool:
         c = self.child(role, member)

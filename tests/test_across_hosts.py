@@ -66,6 +66,14 @@ class Hosts:
     def link(self, k: int, up: bool) -> None:
         _ip("-n", self.names["A"], "link", "set", f"{self.tag}a{k}", "up" if up else "down")
 
+    def outage(self, k: int, after: float, length: float) -> None:
+        """Link ``k`` down ``after`` s from now, for ``length`` s: the scenario's own times
+        (the mission runs on meanwhile), not waits for a condition."""
+        time.sleep(after)
+        self.link(k, up=False)
+        time.sleep(length)
+        self.link(k, up=True)
+
     def run(self, host: str, args: list[str], log: Path) -> subprocess.Popen[bytes]:
         out = open(log, "ab")  # noqa: SIM115 - the process writes it until it ends
         p = subprocess.Popen(
@@ -185,10 +193,7 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     world = _world(hosts)
     log = tmp_path / "r2-right.log"
     _wait_for_frames(log)
-    time.sleep(3.0)  # the outage starts 3 s into the mission: part of the scenario
-    hosts.link(2, up=False)
-    time.sleep(10.0)  # the outage's length: what the test is about
-    hosts.link(2, up=True)
+    hosts.outage(2, after=3.0, length=10.0)
     world.wait(timeout=180)
     _end_recorder(hosts)
     rec = Record(tmp_path, "acrossB")
@@ -371,10 +376,7 @@ def test_peer_to_peer_a_link_down_stalls_no_one_on_the_worlds_host(
     )
     log = tmp_path / "r2-right.log"
     _wait_for_frames(log)
-    time.sleep(5.0)  # the outage starts 5 s into the mission: part of the scenario
-    hosts.link(1, up=False)
-    time.sleep(10.0)  # the outage's length: what the test is about
-    hosts.link(1, up=True)
+    hosts.outage(1, after=5.0, length=10.0)
     world.wait(timeout=120)
     recorder = hosts.procs[0]
     os.killpg(recorder.pid, signal.SIGTERM)

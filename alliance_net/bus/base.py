@@ -141,6 +141,8 @@ class Bus(ABC):
         self.authenticated = False
         """Under a secured fleet's access control: the sender of a message on a key only
         one member may publish on is that member, not what its attachment says."""
+        self._owners: dict[str, str | None] = {}
+        """Each key's one publisher (None: several may), worked out once per key."""
         self._lock = threading.Lock()
         self._sender = member.id.encode()
         self._last_stats = self.clock.now()
@@ -406,10 +408,12 @@ class Bus(ABC):
         """The sender of a message on a key only one member may publish on (under the
         fleet's access control, by its certificate) is that member, whatever the
         attachment says; a mismatch is counted (``sender_replaced``)."""
-        try:
-            owner = key_owner(self.keys.relative(key))
-        except ValueError:
-            return origin
+        owner = self._owners.get(key, "")
+        if owner == "":
+            try:
+                owner = self._owners[key] = key_owner(self.keys.relative(key))
+            except ValueError:
+                owner = self._owners[key] = None
         if owner is None or owner == origin.sender:
             return origin
         self.counters["sender_replaced"] += 1

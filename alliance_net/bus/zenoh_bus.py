@@ -13,6 +13,7 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -42,6 +43,23 @@ def open_session(config: BusConfig) -> zenoh.Session:
             f"cannot open the Zenoh session (listen {', '.join(config.listen)}; "
             f"connect {', '.join(config.connect) or 'none'}): {first}"
         ) from None
+
+
+def open_when_reachable(
+    keys: Keys, member: Member, config: BusConfig, go_on: Callable[[float], bool]
+) -> ZenohBus:
+    """A bus whose session Zenoh refuses to open while none of its ``connect`` endpoints
+    can be reached (a client and its router): try again every second, asking ``go_on``
+    (with the seconds since the first try) after each failure; the last
+    :class:`BusOpenError` when it says no, or when the failure is of another kind."""
+    start = time.monotonic()
+    while True:
+        try:
+            return ZenohBus(keys, member, config)
+        except BusOpenError as exc:
+            if "Unable to connect" not in str(exc) or not go_on(time.monotonic() - start):
+                raise
+        time.sleep(1.0)
 
 
 class ZenohBus(Bus):
