@@ -202,11 +202,17 @@ class Record:
         for _e, m in self.messages(MotivationTrace):
             assert isinstance(m, MotivationTrace)
             t = m.trace
+            before = last.get(m.robot)
             last[m.robot] = t.now
             if t.deactivated is not None and m.robot in open_:
                 name, task, t0 = open_.pop(m.robot)
                 reason = t.end_reason.value if t.end_reason is not None else "unknown"
                 out.append(ActiveSpan(m.robot, name, task, t0, t.now, reason))
+            elif m.robot in open_ and t.active != open_[m.robot][0]:
+                # another set (or none) active with no end heard: the agent stopped (was
+                # killed) and a new one runs; the span ends at the last tick heard of it
+                name, task, t0 = open_.pop(m.robot)
+                out.append(ActiveSpan(m.robot, name, task, t0, before or t0, "stopped"))
             if t.activated is not None and t.active_task is not None:
                 open_[m.robot] = (t.activated, t.active_task, t.now)
         for robot, (name, task, t0) in open_.items():
@@ -235,7 +241,8 @@ class ActiveSpan:
     end: float
     reason: str
     """Why it ended: done, failed, feedback, acquiesce_psi, tie_break, ... (running: it was
-    active when the record ends)."""
+    active when the record ends; stopped: its agent stopped, killed, and the next one
+    activated a set with no end of this one heard)."""
 
     @property
     def length(self) -> float:

@@ -13,7 +13,8 @@ from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.codec import encode
 from alliance_net.keys import Keys
-from alliance_net.messages import Activity, Clock, MissionEvent
+from alliance_net.core.trace import EndReason, TickTrace
+from alliance_net.messages import Activity, Clock, MissionEvent, MotivationTrace
 from alliance_net.record import Record, RecordWriter, read_entries
 from alliance_net.waiting import wait_until
 
@@ -135,3 +136,46 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
     window = log("--key", "robot/*/activity", "--since", "4", "--until", "7")
     assert [line.split()[0] for line in window] == ["4.00", "5.00", "6.00", "7.00"]
     assert len(log("--limit", "3")) == 3
+
+
+def _tick(robot: str, now: float, active: str | None, **change: str | None) -> MotivationTrace:
+    trace = TickTrace(
+        robot=robot,
+        now=now,
+        dt=0.1,
+        theta=10.0,
+        active=active,
+        active_task=active,
+        activated=change.get("activated"),
+        deactivated=change.get("deactivated"),
+        end_reason=EndReason(change["reason"]) if change.get("reason") else None,
+        sets=(),
+    )
+    return MotivationTrace(robot=robot, seq=int(now * 10), trace=trace)
+
+
+def test_a_span_cut_short_by_a_kill_ends_where_its_agent_was_last_heard(tmp_path: Path) -> None:
+    """An agent killed mid-activation sends no end of it; the next agent of that robot
+    starts idle. The span ends at the dead agent's last tick, as ``stopped``, and is not
+    lost, nor stretched over the outage."""
+    keys = Keys("spans")
+    w = RecordWriter(tmp_path)
+    ticks = [
+        _tick("r1", 1.0, "push-left", activated="push-left"),
+        _tick("r1", 2.0, "push-left"),
+        _tick("r1", 3.0, None, deactivated="push-left", reason="done"),
+        _tick("r1", 4.0, "push-right", activated="push-right"),
+        _tick("r1", 5.0, "push-right"),  # killed after this tick
+        _tick("r1", 13.0, None),  # the new agent, idle
+        _tick("r1", 14.0, "push-left", activated="push-left"),
+        _tick("r1", 15.0, "push-left"),
+    ]
+    for m in ticks:
+        w.append("msg", keys.trace("r1"), "r1", encode(m))
+    w.close()
+    spans = [(s.behavior_set, s.start, s.end, s.reason) for s in Record(tmp_path, "spans").spans()]
+    assert spans == [
+        ("push-left", 1.0, 3.0, "done"),
+        ("push-right", 4.0, 5.0, "stopped"),
+        ("push-left", 14.0, 15.0, "running"),
+    ]
