@@ -153,9 +153,13 @@ def _check_semantics(p: RobotParams, source: str) -> None:
             if not math.isfinite(getattr(bs, fname)):
                 fail(f"{at}.{fname.rstrip('_')}", "a finite positive number")
         if bs.delta_fast <= bs.delta_slow:
+            # (a mission file gives these as waits, θ/δ: name them too)
             fail(
                 f"{at}.delta_fast",
-                f"greater than delta_slow ({bs.delta_slow}); got {bs.delta_fast}",
+                f"{bs.name!r}: greater than its delta_slow {bs.delta_slow:.4g} per s (a wait "
+                f"of {p.theta / bs.delta_slow:.4g} s), so a wait_fast shorter than its "
+                f"wait_slow; got {bs.delta_fast:.4g} per s (a wait of "
+                f"{p.theta / bs.delta_fast:.4g} s)",
             )
         for mate, tp in bs.teammates.items():
             where = f"{at}.teammates.{mate}"
