@@ -12,8 +12,8 @@ from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.codec import encode
-from alliance_net.keys import Keys
 from alliance_net.core.trace import EndReason, TickTrace
+from alliance_net.keys import Keys
 from alliance_net.messages import Activity, Clock, MissionEvent, MotivationTrace
 from alliance_net.record import Record, RecordWriter, read_entries
 from alliance_net.waiting import wait_until
