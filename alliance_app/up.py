@@ -14,9 +14,11 @@ completed.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -187,6 +189,9 @@ class FleetRun(ProcessFaults):
         for robot, _ in plan.kill + plan.seize + plan.restart:
             self.check_robot(robot)
         secured: list[str] = []
+        self.mesh: dict[str, str] = {}
+        """Where each member of a fleet of peers listens (recorder, world, robots), that
+        every other connects to: see :func:`mesh_endpoints`."""
         self.credentials: Path | None = None
         """The credentials folder of a secured fleet."""
         self.keys = keys = Keys(self.name)
@@ -221,7 +226,11 @@ class FleetRun(ProcessFaults):
                 make_fleet_keys(self.credentials, self.name, mission.robots)
                 self.endpoint = "tls/" + self.endpoint.removeprefix("tcp/")
                 secured = ["--keys", str(self.credentials)]
-            self.fleet = Processes(self.name, self.out, [self.endpoint], APP_COMMAND)
+            if not plan.router:
+                self.mesh = mesh_endpoints(["recorder", "world", *mission.robots], tls=plan.secure)
+            self.fleet = Processes(
+                self.name, self.out, [self.endpoint, *self.mesh.values()], APP_COMMAND
+            )
             if plan.router:
                 # every process a client of one router, as across machines: the launcher
                 # starts it first, and it is the fleet's one endpoint
@@ -270,7 +279,7 @@ class FleetRun(ProcessFaults):
                 plan.mission,
                 "--robot",
                 r,
-                *common,
+                *self.session_args(r),
                 "--knowledge",
                 str(plan.knowledge),
                 "--seed",
@@ -280,11 +289,23 @@ class FleetRun(ProcessFaults):
             )
             for r in mission.robots
         }
-        self._recorder_argv = self.fleet.argv("record", *common, "--out", str(self.out))
+        self._recorder_argv = self.fleet.argv(
+            "record", *self.session_args("recorder"), "--out", str(self.out)
+        )
         self._seized: set[str] = set()
         self.world_expected: list[tuple[str, str]] = []
         """(world fault id, event) of every world directive this fleet sent itself."""
         self._restore: Callable[[], None] = lambda: None
+
+    def session_args(self, member: str) -> list[str]:
+        """The bus options of a member's command line: the fleet, its credentials, and
+        where it connects (the launcher; in a fleet of peers, every other member too) and
+        listens."""
+        own = self.mesh.get(member)
+        if own is None:
+            return list(self.common)
+        others = [e for m, e in self.mesh.items() if m != member]
+        return [*self.common, *(a for e in others for a in ("--connect", e)), "--listen", own]
 
     @property
     def robots(self) -> list[str]:
@@ -337,7 +358,7 @@ class FleetRun(ProcessFaults):
             world_argv = [
                 "world",
                 mission.spec.world,
-                *self.common,
+                *self.session_args("world"),
                 "--time-scale",
                 str(plan.time_scale),
             ]
@@ -412,6 +433,26 @@ class FleetRun(ProcessFaults):
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
         self.echo(f"{self.at()} the recorder exited with code {code}; started it again")
         self.record_fault("recorder_restart", robot="", code=code)
+
+
+def mesh_endpoints(members: list[str], tls: bool = False) -> dict[str, str]:
+    """A loopback endpoint for each member of a fleet of peers, on a port free a moment
+    ago, for every other member to connect to.
+
+    Zenoh peers find each other by gossip, but a peer tries a gossiped peer only once:
+    if that one attempt fails (on a loaded machine a handshake can), the two never link,
+    and as peers do not forward for each other, each goes on without ever hearing the
+    other. An endpoint in a session's own ``connect`` list Zenoh tries until it links,
+    and again whenever the link is lost (a restarted member listens on its port again).
+    """
+    proto = "tls" if tls else "tcp"
+    with contextlib.ExitStack() as held:  # all bound at once: no port given twice
+        ports = []
+        for _ in members:
+            s = held.enter_context(socket.socket(socket.AF_INET, socket.SOCK_STREAM))
+            s.bind(("127.0.0.1", 0))
+            ports.append(s.getsockname()[1])
+    return {m: f"{proto}/127.0.0.1:{port}" for m, port in zip(members, ports, strict=True)}
 
 
 def up_scenario(plan: Plan, mission: Mission) -> Scenario:

@@ -163,3 +163,51 @@ def test_what_a_congested_link_drops_and_what_it_waits_on() -> None:
         assert not every._drops(keys.sense("r1"))
     finally:
         every.close()
+
+
+def test_a_session_whose_given_port_is_taken_listens_on_a_free_one() -> None:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        config = BusConfig(listen=(f"tcp/127.0.0.1:{port}",))
+        bus = ZenohBus(Keys("t-taken"), Member("agent", "r1"), config)
+        try:
+            assert bus.config.listen == ("tcp/127.0.0.1:0",)
+            assert bus.config.listen != config.listen
+        finally:
+            bus.close()
+    # a port taken for another reason than being in use is still an error
+    with pytest.raises(Exception, match="cannot open the Zenoh session"):
+        ZenohBus(Keys("t-taken"), Member("agent", "r1"), BusConfig(listen=("tcp/1.2.3.4:9",)))
+
+
+def test_peers_that_name_each_other_link_again_after_one_restarts() -> None:
+    """A fleet of peers where each names every other's endpoint (as ``alliance up`` does):
+    every pair links, and a member that comes back on its port is linked again by all."""
+    from alliance_app.up import mesh_endpoints
+
+    mesh = mesh_endpoints(["a", "b", "c"])
+    assert len(set(mesh.values())) == 3
+
+    def open_member(name: str) -> ZenohBus:
+        others = tuple(e for m, e in mesh.items() if m != name)
+        config = BusConfig(listen=(mesh[name],), connect=others, gossip=False)
+        return ZenohBus(Keys("t-mesh"), Member("agent", name), config)
+
+    buses = {m: open_member(m) for m in mesh}
+    try:
+
+        def linked(bus: ZenohBus, n: int) -> bool:
+            return len(list(bus.session.info.peers_zid())) == n
+
+        assert wait_until(lambda: all(linked(b, 2) for b in buses.values()), 20.0)
+        buses["a"].close()
+        assert wait_until(lambda: linked(buses["b"], 1) and linked(buses["c"], 1), 20.0)
+        buses["a"] = open_member("a")  # gossip is off: only the named endpoints link it
+        assert wait_until(lambda: all(linked(b, 2) for b in buses.values()), 20.0)
+    finally:
+        for b in buses.values():
+            b.close()

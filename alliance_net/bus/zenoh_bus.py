@@ -11,11 +11,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
+import msgspec
 import zenoh
 
 from alliance_net.bus.base import Bus, BusClosed, Member
@@ -45,6 +47,15 @@ def open_session(config: BusConfig) -> zenoh.Session:
         ) from None
 
 
+def _any_port(config: BusConfig) -> BusConfig | None:
+    """``config`` listening on port 0 (any free one) where it names a port; None if it
+    names none."""
+    listen = tuple(re.sub(r":[1-9][0-9]*$", ":0", e) for e in config.listen)
+    if listen == config.listen:
+        return None
+    return msgspec.structs.replace(config, listen=listen)
+
+
 def open_when_reachable(
     keys: Keys, member: Member, config: BusConfig, go_on: Callable[[float], bool]
 ) -> ZenohBus:
@@ -72,7 +83,19 @@ class ZenohBus(Bus):
     ) -> None:
         self.config = config or BusConfig()
         self._pid = os.getpid()
-        self._session = open_session(self.config)
+        try:
+            self._session = open_session(self.config)
+        except BusOpenError as exc:
+            fallback = _any_port(self.config)
+            if "Address already in use" not in str(exc) or fallback is None:
+                raise
+            # the port a launcher gave this process was taken meanwhile (by another
+            # process of this machine): listen on a free one; the members that were to
+            # connect to this one still find it by gossip, through the endpoints it
+            # connects to
+            log.warning("%s; listening on a free port instead", exc)
+            self.config = fallback
+            self._session = open_session(fallback)
         self._publishers: dict[str, Any] = {}
         self._handles: list[Any] = []
         super().__init__(keys, member, faults=self.config.faults, clock=clock)
