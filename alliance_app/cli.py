@@ -29,6 +29,7 @@ MODE_HELP = (
 
 
 KEYS_HELP = "the fleet's credentials folder (alliance keys init): every link mutual TLS"
+OR_FREE_HELP = "listen on a free port instead when the --listen one is taken (else: an error)"
 
 
 def _bus_config(
@@ -39,8 +40,13 @@ def _bus_config(
     mode: str = "peer",
     keys: Path | None = None,
     name: str = "",
+    or_free_port: bool = False,
 ) -> BusConfig:
     config = _plain_config(listen, connect, lease_ms, faults, mode)
+    if or_free_port:
+        import msgspec
+
+        config = msgspec.structs.replace(config, listen_or_free=True)
     if keys is None:
         return config
     from alliance_net.bus.config import with_keys
@@ -145,6 +151,7 @@ def world(
     fleet: str = typer.Option("default", help="fleet name (the key prefix is alliance/<fleet>)"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    or_free_port: bool = typer.Option(False, "--or-free-port", help=OR_FREE_HELP),
     lease_ms: int = typer.Option(1000, help="Zenoh lease: how soon a frozen peer is noticed"),
     mode: str = typer.Option("peer", help=MODE_HELP),
     keys: Path | None = typer.Option(None, help=KEYS_HELP),
@@ -177,7 +184,9 @@ def world(
     except ConfigError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
-    config = _bus_config(listen, connect, lease_ms, mode=mode, keys=keys, name="world")
+    config = _bus_config(
+        listen, connect, lease_ms, mode=mode, keys=keys, name="world", or_free_port=or_free_port
+    )
     bus = _open_bus(fleet, "world", "world", config)
     try:
         server = WorldServer(
@@ -207,6 +216,7 @@ def agent(
     fleet: str = typer.Option("default", help="fleet name"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    or_free_port: bool = typer.Option(False, "--or-free-port", help=OR_FREE_HELP),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     mode: str = typer.Option("peer", help=MODE_HELP),
     keys: Path | None = typer.Option(None, help=KEYS_HELP),
@@ -236,7 +246,15 @@ def agent(
         m.robot_params(robot)
     except (ConfigError, ValueError) as exc:
         _fail(exc)
-    config = _bus_config(listen, connect, lease_ms, mode=mode, keys=keys, name=f"agent-{robot}")
+    config = _bus_config(
+        listen,
+        connect,
+        lease_ms,
+        mode=mode,
+        keys=keys,
+        name=f"agent-{robot}",
+        or_free_port=or_free_port,
+    )
     bus = _open_bus(fleet, "agent", robot, config)
     try:
         a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
@@ -466,6 +484,7 @@ def record(
     fleet: str = typer.Option("default", help="fleet name"),
     listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
     connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    or_free_port: bool = typer.Option(False, "--or-free-port", help=OR_FREE_HELP),
     lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
     mode: str = typer.Option("peer", help=MODE_HELP),
     keys: Path | None = typer.Option(None, help=KEYS_HELP),
@@ -481,7 +500,14 @@ def record(
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s recorder %(message)s")
     config = _bus_config(
-        listen, connect, lease_ms, faults=False, mode=mode, keys=keys, name="recorder"
+        listen,
+        connect,
+        lease_ms,
+        faults=False,
+        mode=mode,
+        keys=keys,
+        name="recorder",
+        or_free_port=or_free_port,
     )
     bus = _open_bus(fleet, "recorder", "recorder", config)
     try:

@@ -305,7 +305,8 @@ class FleetRun(ProcessFaults):
         if own is None:
             return list(self.common)
         others = [e for m, e in self.mesh.items() if m != member]
-        return [*self.common, *(a for e in others for a in ("--connect", e)), "--listen", own]
+        connects = [a for e in others for a in ("--connect", e)]
+        return [*self.common, *connects, "--listen", own, "--or-free-port"]
 
     @property
     def robots(self) -> list[str]:

@@ -173,6 +173,9 @@ def test_a_session_whose_given_port_is_taken_listens_on_a_free_one() -> None:
         held.listen()
         port = held.getsockname()[1]
         config = BusConfig(listen=(f"tcp/127.0.0.1:{port}",))
+        with pytest.raises(Exception, match="Address already in use"):
+            ZenohBus(Keys("t-taken"), Member("agent", "r1"), config)  # a port asked for
+        config = BusConfig(listen=(f"tcp/127.0.0.1:{port}",), listen_or_free=True)
         bus = ZenohBus(Keys("t-taken"), Member("agent", "r1"), config)
         try:
             assert bus.config.listen == ("tcp/127.0.0.1:0",)
@@ -181,7 +184,11 @@ def test_a_session_whose_given_port_is_taken_listens_on_a_free_one() -> None:
             bus.close()
     # a port taken for another reason than being in use is still an error
     with pytest.raises(Exception, match="cannot open the Zenoh session"):
-        ZenohBus(Keys("t-taken"), Member("agent", "r1"), BusConfig(listen=("tcp/1.2.3.4:9",)))
+        ZenohBus(
+            Keys("t-taken"),
+            Member("agent", "r1"),
+            BusConfig(listen=("tcp/1.2.3.4:9",), listen_or_free=True),
+        )
 
 
 def test_peers_that_name_each_other_link_again_after_one_restarts() -> None:

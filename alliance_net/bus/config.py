@@ -23,6 +23,10 @@ class BusConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     mode: Literal["peer", "client", "router"] = "peer"
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     connect: tuple[str, ...] = ()
+    listen_or_free: bool = False
+    """When a ``listen`` port is taken, listen on a free one instead of failing (the
+    ports a launcher gives the members of a fleet of peers: see
+    :func:`alliance_app.up.mesh_endpoints`)."""
     multicast_scouting: bool = False
     gossip: bool = True
     lease_ms: Annotated[int, msgspec.Meta(ge=100, le=600_000)] = 1000

@@ -87,7 +87,8 @@ class ZenohBus(Bus):
             self._session = open_session(self.config)
         except BusOpenError as exc:
             fallback = _any_port(self.config)
-            if "Address already in use" not in str(exc) or fallback is None:
+            taken = "Address already in use" in str(exc)
+            if not (taken and self.config.listen_or_free) or fallback is None:
                 raise
             # the port a launcher gave this process was taken meanwhile (by another
             # process of this machine): listen on a free one; the members that were to
