@@ -144,8 +144,50 @@ def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot(
     assert (here.applicable(c), far.applicable(c)) == (False, True)
     c = _at(board, 5.1, 2.3, 3.0 - 0.24, 51)
     assert (here.applicable(c), far.applicable(c)) == (False, True)
-    c = _at(board, 5.2, 2.3, 3.0 - 0.1, 52)
+    # clearly in: here, once it has been in for a second (settle) running
+    seen = []
+    for n in range(52, 70):
+        c = _at(board, n * 0.1, 2.3, 3.0 - 0.1, n)
+        seen.append((round(n * 0.1, 1), here.applicable(c), far.applicable(c)))
+    assert {(h, f) for t, h, f in seen if t < 6.2} == {(False, True)}, seen
+    assert {(h, f) for t, h, f in seen if t >= 6.2} == {(True, False)}, seen
+
+
+def test_a_robot_idle_at_the_edge_of_its_spot_stays_there_through_its_positioning_noise() -> None:
+    """An R-2 that stopped 0.93 m behind its end's spot, where the spot ends at 0.9 m, its
+    positioning system noisy as the world's (0.03 m a coordinate): the here set stays
+    applicable tick after tick. (Without the settling time it flipped to the far set 736
+    ticks of these 3000; in box_readd at seed 201 each such flip zeroed the motivation
+    that was to bring it to push there, and it pushed that end 18 s late, again and again.)"""
+    import random
+
+    board = Beliefs()
+    args = {"end": "left", "where": "here"}
+    here = R2Push("push-left", "push-left", args)
+    far = R2Push("push-left-far", "push-left", {**args, "where": "far"})
+    c = _at(board, 0.0, 2.3, 3.0, 1)  # the start: at the spot
     assert (here.applicable(c), far.applicable(c)) == (True, False)
+    rng = random.Random(7)
+    answers = []
+    for n in range(2, 3000):  # 300 s
+        x, y = 2.3 - 0.93 + rng.gauss(0, 0.03), 3.0 + rng.gauss(0, 0.03)
+        c = _at(board, n * 0.1, x, y, n)
+        answers.append((here.applicable(c), far.applicable(c)))
+    assert set(answers) == {(True, False)}, answers.count((False, True))
+    # and one whose mean lies 0.3 m to the side of the spot (0.22 m wide each way), come
+    # from elsewhere: far, however often the noise puts it inside for a tick
+    board = Beliefs()
+    here = R2Push("push-left", "push-left", args)
+    far = R2Push("push-left-far", "push-left", {**args, "where": "far"})
+    c = _at(board, 0.0, 2.3, 3.0, 1)  # the start fixes the spot
+    c = _at(board, 0.1, 2.3, 3.0 - 1.0, 2)  # then it is elsewhere
+    assert (here.applicable(c), far.applicable(c)) == (False, True)
+    answers = []
+    for n in range(3, 3000):
+        x, y = 2.3 + rng.gauss(0, 0.03), 3.0 - 0.3 + rng.gauss(0, 0.03)
+        c = _at(board, n * 0.1, x, y, n)
+        answers.append((here.applicable(c), far.applicable(c)))
+    assert set(answers) == {(False, True)}, answers.count((True, False))
 
 
 FINGERS = {"finger:left": 0.01, "finger:right": 0.01}

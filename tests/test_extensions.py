@@ -39,11 +39,25 @@ def test_without_tie_break_simultaneous_claims_last_until_psi() -> None:
     assert held[10] == (10.0, None, None)  # both acquiesce after ψ: the paper's resolution
 
 
-def test_tie_break_makes_the_later_or_larger_id_yield_at_once() -> None:
+def test_tie_break_makes_one_of_two_simultaneous_claimants_yield_at_once() -> None:
     held = run_simultaneous_claim(Extensions(tie_break=True))
     assert held[5] == (5.0, "a", "a")
-    assert held[6] == (6.0, "a", None)  # equal activation times: r2 (larger id) yields
-    assert all(h[1] == "a" and h[2] is None for h in held[6:])
+    keeper = held[6][1] or held[6][2]
+    assert keeper == "a" and (held[6][1] is None) != (held[6][2] is None)  # one yields
+    assert all(h[1:] == held[6][1:] for h in held[6:])  # and the other keeps it
+
+
+def test_exact_ties_do_not_always_go_to_the_same_robot() -> None:
+    """Over many instants, each of two robots keeps some of the tasks both activated at
+    once, and at every instant exactly one of them does."""
+    from alliance_net.core.motivation import _draw
+
+    wins = {"r1": 0, "r2": 0}
+    for k in range(200):
+        at = 0.1 * k
+        order = sorted(["r1", "r2"], key=lambda r: _draw(r, "push-left", at))
+        wins[order[0]] += 1
+    assert min(wins.values()) > 60, wins
 
 
 def test_tie_break_prefers_the_earlier_activation_over_the_id() -> None:

@@ -20,6 +20,7 @@ per teammate, task and need cycle) and R3 (the reset never touches the active se
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Mapping
 
 import msgspec
@@ -55,6 +56,16 @@ class _Claim:
         self.start = at  # first broadcast of this claim, across need cycles
         self.since = since  # the teammate's own activation time, when it says
         self.via = via  # the teammate's behavior set, when it says
+
+
+def _draw(robot: str, task: str, at: float) -> tuple[int, str]:
+    """Who keeps a task that several robots activated at the same instant (extension R4):
+    the smallest of these, which every one of them works out alike. A draw on the task
+    and the instant, not the ids alone: always the same robot would win every such tie,
+    and a robot that loses each one never works at all (box_readd at seed 210: the
+    restarted R-2 lost eight races for an end in a row, and the other crossed the room
+    each time, leaving its own end)."""
+    return zlib.crc32(f"{task}|{at:.6f}|{robot}".encode()), robot
 
 
 class _SetState:
@@ -415,7 +426,9 @@ class MotivationCore:
                 theirs = claim.since if claim.since is not None else claim.start
                 if abs(theirs - mine) > together:
                     continue  # not a simultaneous claim: the paper's ψ settles it
-                if theirs < mine or (theirs == mine and mate < me):
+                task = s.params.task
+                drawn = theirs == mine and _draw(mate, task, mine) < _draw(me, task, mine)
+                if theirs < mine or drawn:
                     return EndReason.TIE_BREAK
         return None
 

@@ -312,6 +312,8 @@ class R2Push(_Push):
         self.first_reach = float(args.get("first_reach", 3.0))
         self.slack = float(args.get("slack", 0.22))
         self.margin = float(args.get("margin", 0.08))
+        self.settle = float(args.get("settle", 1.0))
+        """Seconds a new answer of :meth:`_near` must hold before it is taken."""
         self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
         self.usual_lag = float(args.get("usual_lag", 0.13))
         self.blind_after = float(args.get("blind_after", 20.0))
@@ -327,6 +329,8 @@ class R2Push(_Push):
         self.lost_since: float | None = None
         self._near_seen: tuple[int, bool] | None = None
         """(tick, answer) of the last :meth:`_near`."""
+        self._near_other_since: float | None = None
+        """Since when the position has said the other answer than :meth:`_near`'s."""
 
     def applicable(self, ctx: Context) -> bool:
         near = self._near(ctx)  # every tick, so that its hysteresis sees every frame
@@ -422,14 +426,20 @@ class R2Push(_Push):
         an end ask the same question, and a robot standing on the edge of the spot would
         otherwise see the answer flip with the noise of its positioning system, each flip
         zeroing both sets' motivation through their sensory feedback, so that neither ever
-        reached the threshold. Each set keeps its own last answer (the here and far sets of
-        an end see the same frames, so they answer alike); computed once a tick.
+        reached the threshold. And a new answer is taken only once the position has said it
+        for ``settle`` seconds running: an R-2 idle where its mean position lay just outside
+        the spot (0.3 m to the side, the spot 0.22 m wide each way) was now and then put
+        inside by the noise (0.03 m a coordinate), then kept there by the margin for a
+        second or so, again and again, and pushed that end 18 s late each time (box_readd
+        at seed 201). Each set keeps its own last answer (the here and far sets of an end
+        see the same frames, so they answer alike); computed once a tick.
         """
         b: Beliefs = ctx.board
         seen = self._near_seen
         if seen is not None and seen[0] == ctx.tick:
             return seen[1]
-        was = seen is not None and seen[1] and seen[0] == ctx.tick - 1  # near a tick ago
+        following = seen is not None and seen[0] == ctx.tick - 1  # it answered a tick ago
+        was = following and seen is not None and seen[1]  # near a tick ago
         pose, spot = ctx.frame.pose, self._end_position(ctx)
         if pose is None or spot is None:
             near = b.at == self.end
@@ -439,6 +449,15 @@ class R2Push(_Push):
             behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
             m = self.margin if was else 0.0
             near = abs(sideways) < self.slack + m and -0.4 - m < behind < 0.9 + m
+        if following and seen is not None and near != seen[1]:
+            if self._near_other_since is None:
+                self._near_other_since = ctx.now
+            if ctx.now - self._near_other_since < self.settle - 1e-9:
+                near = seen[1]  # not for long enough yet
+            else:
+                self._near_other_since = None
+        else:
+            self._near_other_since = None
         self._near_seen = (ctx.tick, near)
         return near
 
