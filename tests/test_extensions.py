@@ -39,8 +39,15 @@ def test_without_tie_break_simultaneous_claims_last_until_psi() -> None:
     assert held[10] == (10.0, None, None)  # both acquiesce after ψ: the paper's resolution
 
 
-def test_tie_break_makes_one_of_two_simultaneous_claimants_yield_at_once() -> None:
+def test_tie_break_makes_the_later_or_larger_id_yield_at_once() -> None:
     held = run_simultaneous_claim(Extensions(tie_break=True))
+    assert held[5] == (5.0, "a", "a")
+    assert held[6] == (6.0, "a", None)  # equal activation times: r2 (larger id) yields
+    assert all(h[1] == "a" and h[2] is None for h in held[6:])
+
+
+def test_tie_draw_makes_one_of_two_simultaneous_claimants_yield_at_once() -> None:
+    held = run_simultaneous_claim(Extensions(tie_break=True, tie_draw=True))
     assert held[5] == (5.0, "a", "a")
     keeper = held[6][1] or held[6][2]
     assert keeper == "a" and (held[6][1] is None) != (held[6][2] is None)  # one yields

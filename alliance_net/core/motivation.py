@@ -427,7 +427,10 @@ class MotivationCore:
                 if abs(theirs - mine) > together:
                     continue  # not a simultaneous claim: the paper's ψ settles it
                 task = s.params.task
-                drawn = theirs == mine and _draw(mate, task, mine) < _draw(me, task, mine)
+                if self._params.extensions.tie_draw:
+                    drawn = theirs == mine and _draw(mate, task, mine) < _draw(me, task, mine)
+                else:
+                    drawn = theirs == mine and mate < me
                 if theirs < mine or drawn:
                     return EndReason.TIE_BREAK
         return None

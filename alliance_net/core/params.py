@@ -72,10 +72,17 @@ class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     tie_break: bool = False
     """R4: when two robots activate the same task at about the same time (within two
     broadcast periods, 2/ρ_i, of each other), the one that activated later yields at once
-    (equal activation times: the larger robot id yields) instead of waiting for ψ. Only a
-    claim heard within the last 3/ρ_i counts as held (not one remembered from a teammate
-    that has gone silent). A claim made well before or after one's own is left to ψ, as in
-    the paper: a robot that takes up a task a teammate started long ago does not yield at once."""
+    (equal activation times: the larger robot id yields, or see ``tie_draw``) instead of
+    waiting for ψ. Only a claim heard within the last 3/ρ_i counts as held (not one
+    remembered from a teammate that has gone silent). A claim made well before or after
+    one's own is left to ψ, as in the paper: a robot that takes up a task a teammate
+    started long ago does not yield at once."""
+    tie_draw: bool = False
+    """R4 on an exact tie (equal activation times): all but the winner of a draw on the task
+    and the instant yield, instead of all but the smallest robot id, so that no robot loses
+    every such race (box pushing: a restarted R-2 lost eight races for an end in a row and
+    never pushed). Off, the smallest id always wins, which missions whose knowledge was
+    learned under that rule (hazardous waste) keep."""
     fast_death_notice: bool = False
     """R5: a teammate that the transport reports gone stops counting as working on a task
     at once, instead of after τ of silence."""
