@@ -62,9 +62,8 @@ def _draw(robot: str, task: str, at: float) -> tuple[int, str]:
     """Who keeps a task that several robots activated at the same instant (extension R4):
     the smallest of these, which every one of them works out alike. A draw on the task
     and the instant, not the ids alone: always the same robot would win every such tie,
-    and a robot that loses each one never works at all (box_readd at seed 210: the
-    restarted R-2 lost eight races for an end in a row, and the other crossed the room
-    each time, leaving its own end)."""
+    and a robot that loses each one never works at all (a restarted robot lost eight such
+    races in a row in one mission's scenario, and never worked again)."""
     return zlib.crc32(f"{task}|{at:.6f}|{robot}".encode()), robot
 
 

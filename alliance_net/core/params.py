@@ -80,9 +80,9 @@ class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     tie_draw: bool = False
     """R4 on an exact tie (equal activation times): all but the winner of a draw on the task
     and the instant yield, instead of all but the smallest robot id, so that no robot loses
-    every such race (box pushing: a restarted R-2 lost eight races for an end in a row and
-    never pushed). Off, the smallest id always wins, which missions whose knowledge was
-    learned under that rule (hazardous waste) keep."""
+    every such race (a restarted robot lost eight in a row and never worked again). Off,
+    the smallest id always wins, which a mission whose knowledge was learned under that
+    rule keeps."""
     fast_death_notice: bool = False
     """R5: a teammate that the transport reports gone stops counting as working on a task
     at once, instead of after τ of silence."""
