@@ -226,6 +226,29 @@ def test_a_report_of_an_end_where_the_box_cannot_be_is_ignored() -> None:
     assert board.ends["right"] == (1.7, 2.05)
 
 
+def test_an_end_far_ahead_of_an_old_report_of_the_other_end_is_believed() -> None:
+    """A robot held for 90 s knew both ends where they were before; meanwhile its teammate
+    pushed the box 0.9 m on. The teammate's report of the left end is far ahead of the right
+    end the robot knew, which it must not take for a contradiction: the right end can only
+    have gone forward too (box_readd at seed 503: each old end vetoed news of the other, and
+    the robot pushed air 1 m behind the box to the end). An end far behind the other stays
+    implausible, however old the other is."""
+    board = Beliefs()
+    args = {"end": "right", "push_heading": 0.0}
+    pose = Pose(2.40, 2.02, 0.0)
+    tick(board, 0.0, 1, args=args, pose=pose)
+    assert board.ends == {"right": (2.40, 2.02)}
+    soon = (2.0, "r2-left", "pushed", {"end": "left", "x": 3.4, "y": 2.96})
+    tick(board, 2.0, 2, args=args, pose=pose, events=[soon])
+    assert "left" not in board.ends  # 1 m ahead of a right end known 2 s ago: not the box
+    behind = (130.0, "r2-left", "pushed", {"end": "left", "x": 1.3, "y": 2.96})
+    tick(board, 130.0, 3, args=args, pose=pose, events=[behind])
+    assert "left" not in board.ends  # 1.1 m behind it: not the box, however old
+    late = (130.6, "r2-left", "pushed", {"end": "left", "x": 3.29, "y": 2.96})
+    tick(board, 130.6, 4, args=args, pose=pose, events=[late])
+    assert board.ends["left"] == (3.29, 2.96)  # ahead of one 130 s old: the box has gone on
+
+
 def test_a_push_against_something_that_does_not_give_tells_no_position() -> None:
     """Pushing a wall: the robot's fingers touch, it does not move; the pushed event says
     which end it pushed but not where, and the robot forgets that place."""

@@ -131,8 +131,13 @@ class Beliefs(Blackboard):
         mate = self.ends.get(other(end))
         if mate is not None:
             d1, s1 = self.split(mate)
+            # the other end may have gone forward since it was learnt, never back: an end
+            # far ahead of an old report of the other one is no contradiction
+            gone = min(3.0, 0.05 * max(0.0, now - self.ends_at.get(other(end), now)))
             width = (side - s1) if end == LEFT else (s1 - side)
-            if abs(depth - d1) > 0.8 or not (0.5 * self.span < width < 1.4 * self.span):
+            if not (-0.8 <= depth - d1 <= 0.8 + gone):
+                return False
+            if not (0.5 * self.span < width < 1.4 * self.span):
                 return False
         return True
 
