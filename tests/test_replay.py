@@ -14,11 +14,13 @@ from tests.fleet_helpers import assert_no_fleet_process_left
 HOGGED = (1, 2, 4)  # which of the five runs have the hog
 
 
-def digests(scenario: str, tmp_path: Path, *extra: str, runs: int = 5) -> list[str]:
+def digests(
+    scenario: str, tmp_path: Path, *extra: str, runs: int = 5, hogged: tuple[int, ...] = HOGGED
+) -> list[str]:
     out = []
     for i in range(runs):
         run_dir = tmp_path / f"{scenario}-{i}"
-        with cpu_hog(i in HOGGED):
+        with cpu_hog(i in hogged):
             code, _wall, verdict = one_run(scenario, run_dir, *extra)
         try:
             assert code == 0, (i, verdict.get("expectations"))
@@ -43,8 +45,10 @@ def test_five_runs_of_one_seed_decide_the_same_even_under_load(
 @pytest.mark.parametrize("scenario", ["box_readd", "box_jitter", "box_loss_events"])
 def test_restarts_delays_and_lost_events_replay_too(scenario: str, tmp_path: Path) -> None:
     """A body added back and its agent started again; delayed, reordered and duplicated
-    messages; events lost at random: three runs, two of them loaded, one digest."""
-    got = digests(scenario, tmp_path, runs=3)
+    messages; events lost at random: three runs, one digest. These run beside the other
+    worker's tests, which load the machine; no hog of their own, which would slow every
+    test of the other worker too (the hogged replays are the exclusive test above)."""
+    got = digests(scenario, tmp_path, runs=3, hogged=())
     assert len(set(got)) == 1, got
 
 
