@@ -231,6 +231,12 @@ def run(
     page = write_page(result, out / "trials.html", figure)
     echo(f"figure: {figure}")
     echo(f"page: {page}")
+    kept = (result.optimum or {}).get("reporter_only")
+    if kept:
+        echo(
+            f"optimal with {kept['reporter']} only reporting, as in the last trial: "
+            f"{kept['time']:.1f} s"
+        )
     echo(summary_line(result))
     return result
 
@@ -269,6 +275,20 @@ def summary_line(r: Trials) -> str:
     first, last = r.trials[0].time, r.trials[-1].time
     best = r.optimum["time"] if r.optimum else math.nan
     return f"trial completion: first {first:.1f} s, last {last:.1f} s, optimal {best:.1f} s"
+
+
+def _kept_split(kept: dict[str, Any] | None) -> str:
+    """The optimal plan in which the last trial's reporter only reports, as a paragraph."""
+    if not kept:
+        return ""
+    return (
+        "<p>"
+        + escape(
+            f"With {kept['reporter']} only reporting, as in the last trial: "
+            f"{kept['time']:.1f} s, objects {kept.get('assignment')}"
+        )
+        + "</p>"
+    )
 
 
 def draw_learning(r: Trials, path: Path) -> Path:
@@ -339,7 +359,9 @@ def write_page(r: Trials, path: Path, figure: Path) -> Path:
             "<h2>The optimal plan</h2><p>"
             + escape(f"{r.optimum['time']:.1f} s: finder {r.optimum.get('finder')}, ")
             + escape(f"reporter {r.optimum.get('reporter')}, objects {r.optimum.get('assignment')}")
-            + "</p><pre>"
+            + "</p>"
+            + _kept_split(r.optimum.get("reporter_only"))
+            + "<pre>"
             + escape(json.dumps(r.optimum.get("task_times", {}), indent=1))
             + "</pre>"
         )

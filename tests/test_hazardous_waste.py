@@ -22,7 +22,7 @@ from alliance_net.core.params import BehaviorSetParams, RobotParams
 from alliance_net.messages import MissionEvent
 from alliance_net.record import ActiveSpan
 from missions.hazardous_waste.behaviors import Bounds, Site
-from missions.hazardous_waste.checks import best_plan, one_robot_per_spill
+from missions.hazardous_waste.checks import best_plan, one_robot_per_spill, only_reporting
 from tests.fleet_helpers import assert_no_fleet_process_left
 from tests.inproc_team import InProcessTeam
 
@@ -167,6 +167,28 @@ def test_the_best_plan_is_the_smallest_largest_load() -> None:
     assert plan1 is not None and plan1["time"] == pytest.approx(80.0 + 4.0)
 
 
+def test_the_plan_that_keeps_the_specialist_reporting_gives_it_no_spill() -> None:
+    times = {
+        ("a", "find-locations-methodical"): 80.0,
+        ("a", "move-spill-left"): 20.0,
+        ("a", "move-spill-right"): 20.0,
+        ("b", "move-spill-left"): 30.0,
+        ("b", "move-spill-right"): 40.0,
+        ("c", "move-spill-right"): 20.0,
+        ("c", "move-spill-left"): 25.0,
+        ("c", "report-progress"): 4.0,
+        ("b", "report-progress"): 10.0,
+    }
+    objects = {"move-spill-left": 2, "move-spill-right": 2}
+    free = best_plan(times, objects, 1000.0)
+    assert free is not None and "c" in free["assignment"]
+    kept = best_plan(only_reporting(times, "c"), objects, 1000.0)
+    assert kept is not None and kept["reporter"] == "c"
+    assert "c" not in kept["assignment"]  # it only reports
+    # a and b share the spills: b's best is 2 x 30 on the left, a the right (2 x 20)
+    assert kept["time"] == pytest.approx(80.0 + 60.0) and kept["time"] > free["time"]
+
+
 def test_blue_alone_cannot_follow_the_walls_and_gives_up() -> None:
     """With its side IRs dead BLUE never closes the loop round the room: its wall following
     fails at its max_time; GREEN alone finds the locations that way."""
@@ -241,6 +263,19 @@ def test_trials_learn_and_end_with_the_comparison(tmp_path: Path) -> None:
         # and gives it up; once that is learned the team is much faster
         assert times[-1] < 0.8 * times[0], times
         assert r["optimum"] and r["optimum"]["time"] <= times[-1] * 1.05, r["optimum"]
+        # every object of the world counts, the last one too (its delivery ends the run
+        # before its event goes out)
+        world = json.loads((out / "trial-01" / "world.json").read_text())
+        spills = [o["name"] for o in world["objects"] if o["kind"] == "spill"]
+        assert r["optimum"]["objects"] == {
+            f"move-spill-{side}": sum(1 for n in spills if f"-{side}-" in n)
+            for side in ("left", "right")
+        }, r["optimum"]["objects"]
+        kept = r["optimum"].get("reporter_only")
+        if kept:  # the plan with the last trial's lone reporter only reporting
+            assert kept["time"] >= r["optimum"]["time"] - 1e-6
+            assert kept["reporter"] not in kept["assignment"], kept
+        assert ("only reporting, as in the last trial" in text) == bool(kept)
         assert f"first {times[0]:.1f} s, last {times[-1]:.1f} s" in last
         assert (out / "learning.png").stat().st_size > 10_000
         assert "learning.png" in (out / "trials.html").read_text()

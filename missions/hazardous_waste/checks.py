@@ -13,6 +13,7 @@ import itertools
 import math
 from typing import Any
 
+from alliance_net.messages import WorldState
 from alliance_net.record import ActiveSpan as Span
 from alliance_net.record import Record
 from chaos.expectations import RunData
@@ -356,13 +357,73 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
             if s.reason == "done":
                 key = (s.robot, s.behavior_set if s.task == FIND else s.task)
                 times.setdefault(key, []).append(s.length)
-        per_site: dict[str, int] = {}
+        per_site = objects_at_start(rec)
+        delivered: dict[str, int] = {}
         for m in rec.events("delivered"):
             site = f"move-spill-{m.data.get('site', '')}"
-            per_site[site] = per_site.get(site, 0) + 1
-        for site, n in per_site.items():
+            delivered[site] = delivered.get(site, 0) + 1
+        for site in set(per_site) | set(delivered):
+            # (the last object's delivery may end the run before its event is sent, and a
+            # scenario may add objects: whichever count is larger)
+            n = max(per_site.get(site, 0), delivered.get(site, 0))
             objects[site] = max(objects.get(site, 0), n)
-    return best_plan({k: sum(v) / len(v) for k, v in times.items()}, objects, interval)
+    means = {k: sum(v) / len(v) for k, v in times.items()}
+    plan = best_plan(means, objects, interval)
+    reporter = sole_reporter(records[-1]) if records else None
+    if plan is not None and reporter is not None:
+        # the same, with the roles of the last trial's specialist kept: it only reports,
+        # and nobody else does (what the team's learned split leaves to allocate)
+        split = best_plan(only_reporting(means, reporter), objects, interval)
+        if split is not None:
+            plan["reporter_only"] = {
+                "reporter": reporter,
+                "time": split["time"],
+                "assignment": split["assignment"],
+            }
+    return plan
+
+
+def objects_at_start(rec: Record) -> dict[str, int]:
+    """How many spill objects lay nearer each spill site than the other at the start, the
+    sites as the finder's ``locations`` event gave them ({} when nobody found them)."""
+    found = rec.events("locations")
+    first = next((m for _e, m in rec.messages(WorldState) if isinstance(m, WorldState)), None)
+    if not found or first is None:
+        return {}
+    data = found[0].data
+    try:
+        sites = {
+            f"move-spill-{side}": (float(data[f"{side}_x"]), float(data[f"{side}_y"]))
+            for side in ("left", "right")
+        }
+    except (KeyError, TypeError, ValueError):
+        return {}
+    out = dict.fromkeys(sites, 0)
+    for b in first.bodies:
+        if b.kind == "spill":
+            out[min(sites, key=lambda s: math.dist(sites[s], (b.x, b.y)))] += 1
+    return out
+
+
+def only_reporting(
+    times: dict[tuple[str, str], float], reporter: str
+) -> dict[tuple[str, str], float]:
+    """``times`` as :func:`best_plan` takes them, but ``reporter`` moves no spill and no
+    other robot reports (any robot may still be the finder)."""
+    return {
+        (r, t): v
+        for (r, t), v in times.items()
+        if t.startswith(FIND) or (t == REPORT) == (r == reporter)
+    }
+
+
+def sole_reporter(rec: Record) -> str | None:
+    """The robot that did nothing but report in a run (the paper's specialist), if one did."""
+    work: dict[str, set[str]] = {}
+    for s in rec.spans():
+        work.setdefault(s.robot, set()).add(s.task)
+    only = [r for r, tasks in work.items() if tasks == {REPORT}]
+    return only[0] if len(only) == 1 else None
 
 
 def best_plan(
