@@ -349,7 +349,9 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
     """The best plan of a central allocator that knows every robot's task times as the
     trials measured them (the mean of its activations that ended done, as L-ALLIANCE's
     own task time starts from the mean), over the trials' records: see
-    :func:`best_plan`."""
+    :func:`best_plan`. When one robot did nothing but report in the last trial, the
+    result's ``reporter_only`` is the best plan that keeps it to that (see
+    :func:`only_reporting`)."""
     times: dict[tuple[str, str], list[float]] = {}
     objects: dict[str, int] = {}
     for rec in records:
