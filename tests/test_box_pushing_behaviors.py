@@ -212,17 +212,28 @@ def test_a_robot_restarted_at_the_other_end_learns_which_end_it_is_at_from_a_tea
     assert board.ends["right"] == (2.0, 2.05)
 
 
-def test_a_report_of_an_end_where_the_box_cannot_be_is_ignored() -> None:
+def standing_at(end: str, pose: Pose) -> tuple[Beliefs, Any]:
+    """A robot's beliefs after its first tick at the start, facing into ``end``; and a
+    function that makes it hear a teammate's push of an end at a time."""
     board = Beliefs()
-    args = {"end": "left", "push_heading": 0.0}
-    pose = Pose(1.6, 2.95, 0.0)
+    args = {"end": end, "push_heading": 0.0}
     tick(board, 0.0, 1, args=args, pose=pose)
+    n = [1]
+
+    def hear(t: float, pushed: str, x: float, y: float) -> None:
+        n[0] += 1
+        event = (t, "mate", "pushed", {"end": pushed, "x": x, "y": y})
+        tick(board, t, n[0], args=args, pose=pose, events=[event])
+
+    return board, hear
+
+
+def test_a_report_of_an_end_where_the_box_cannot_be_is_ignored() -> None:
+    board, hear = standing_at("left", Pose(1.6, 2.95, 0.0))
     assert board.ends == {"left": (1.6, 2.95)}
-    wall = (3.0, "r2-right", "pushed", {"end": "right", "x": 7.7, "y": 2.05})
-    tick(board, 3.0, 2, args=args, pose=pose, events=[wall])
+    hear(3.0, "right", 7.7, 2.05)
     assert "right" not in board.ends  # 6 m ahead of the left end: a wall, not the box
-    good = (4.0, "r2-right", "pushed", {"end": "right", "x": 1.7, "y": 2.05})
-    tick(board, 4.0, 3, args=args, pose=pose, events=[good])
+    hear(4.0, "right", 1.7, 2.05)
     assert board.ends["right"] == (1.7, 2.05)
 
 
@@ -233,19 +244,13 @@ def test_an_end_far_ahead_of_an_old_report_of_the_other_end_is_believed() -> Non
     have gone forward too (box_readd at seed 503: each old end vetoed news of the other, and
     the robot pushed air 1 m behind the box to the end). An end far behind the other stays
     implausible, however old the other is."""
-    board = Beliefs()
-    args = {"end": "right", "push_heading": 0.0}
-    pose = Pose(2.40, 2.02, 0.0)
-    tick(board, 0.0, 1, args=args, pose=pose)
+    board, hear = standing_at("right", Pose(2.40, 2.02, 0.0))
     assert board.ends == {"right": (2.40, 2.02)}
-    soon = (2.0, "r2-left", "pushed", {"end": "left", "x": 3.4, "y": 2.96})
-    tick(board, 2.0, 2, args=args, pose=pose, events=[soon])
+    hear(2.0, "left", 3.4, 2.96)
     assert "left" not in board.ends  # 1 m ahead of a right end known 2 s ago: not the box
-    behind = (130.0, "r2-left", "pushed", {"end": "left", "x": 1.3, "y": 2.96})
-    tick(board, 130.0, 3, args=args, pose=pose, events=[behind])
+    hear(130.0, "left", 1.3, 2.96)
     assert "left" not in board.ends  # 1.1 m behind it: not the box, however old
-    late = (130.6, "r2-left", "pushed", {"end": "left", "x": 3.29, "y": 2.96})
-    tick(board, 130.6, 4, args=args, pose=pose, events=[late])
+    hear(130.6, "left", 3.29, 2.96)
     assert board.ends["left"] == (3.29, 2.96)  # ahead of one 130 s old: the box has gone on
 
 
