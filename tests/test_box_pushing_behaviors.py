@@ -6,6 +6,8 @@ starts on the first tick and updates once a tick, before any feedback is asked.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from typing import Any
 
 from alliance_net.messages import Pose, SensorFrame
@@ -212,18 +214,17 @@ def test_a_robot_restarted_at_the_other_end_learns_which_end_it_is_at_from_a_tea
     assert board.ends["right"] == (2.0, 2.05)
 
 
-def standing_at(end: str, pose: Pose) -> tuple[Beliefs, Any]:
+def standing_at(end: str, pose: Pose) -> tuple[Beliefs, Callable[[float, str, float, float], None]]:
     """A robot's beliefs after its first tick at the start, facing into ``end``; and a
     function that makes it hear a teammate's push of an end at a time."""
     board = Beliefs()
     args = {"end": end, "push_heading": 0.0}
     tick(board, 0.0, 1, args=args, pose=pose)
-    n = [1]
+    ticks = itertools.count(2)
 
     def hear(t: float, pushed: str, x: float, y: float) -> None:
-        n[0] += 1
         event = (t, "mate", "pushed", {"end": pushed, "x": x, "y": y})
-        tick(board, t, n[0], args=args, pose=pose, events=[event])
+        tick(board, t, next(ticks), args=args, pose=pose, events=[event])
 
     return board, hear
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import Counter
 from typing import Any
 
 from alliance_net.messages import WorldState
@@ -360,10 +361,7 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
                 key = (s.robot, s.behavior_set if s.task == FIND else s.task)
                 times.setdefault(key, []).append(s.length)
         per_site = objects_at_start(rec)
-        delivered: dict[str, int] = {}
-        for m in rec.events("delivered"):
-            site = f"move-spill-{m.data.get('site', '')}"
-            delivered[site] = delivered.get(site, 0) + 1
+        delivered = Counter(f"move-spill-{m.data.get('site', '')}" for m in rec.events("delivered"))
         for site in set(per_site) | set(delivered):
             # (the last object's delivery may end the run before its event is sent, and a
             # scenario may add objects: whichever count is larger)
