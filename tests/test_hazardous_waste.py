@@ -19,10 +19,12 @@ import pytest
 
 from alliance_net.core.learning import Learner, LearningParams
 from alliance_net.core.params import BehaviorSetParams, RobotParams
-from alliance_net.messages import MissionEvent
+from alliance_net.messages import MissionEvent, Pose, SensorFrame
 from alliance_net.record import ActiveSpan
-from missions.hazardous_waste.behaviors import Bounds, Site
+from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
+from missions.hazardous_waste.behaviors import PRESSED, TRACK, Bounds, MoveSpill, Site
 from missions.hazardous_waste.checks import best_plan, one_robot_per_spill, only_reporting
+from robot_agent.behavior import Context
 from tests.fleet_helpers import assert_no_fleet_process_left
 from tests.inproc_team import InProcessTeam
 
@@ -80,6 +82,75 @@ def test_a_sweep_that_found_nothing_is_believed_for_a_while() -> None:
     assert s.empty("left", 100.0 + s.recheck - 1)
     assert not s.empty("left", 100.0 + s.recheck + 1)  # then a robot looks again
     assert not s.empty("right", 100.0)
+
+
+def _sees(board: Site, now: float, n: int, ir: dict[str, float], bump: bool = False) -> Context:
+    """Tick ``n`` of an R-2 standing at (3.2, 1.0), facing +x toward the right spill."""
+    frame = SensorFrame(
+        robot="blue",
+        seq=n,
+        sim_time=now,
+        pose=Pose(3.2, 1.0, 0.0),
+        bump=(bump, False, False, False),
+    )
+    c = Context(
+        robot="blue",
+        now=now,
+        frame=frame,
+        ir=ir,
+        body=BUILTIN_BODY_TYPES["R-2"],
+        board=board,
+        args={},
+        emit=lambda _k, _d: None,
+        heard=lambda _t, _w: [],
+        tick=n,
+    )
+    if n == 1:
+        board.start(c)
+        _known(board)
+    board.update(c)
+    return c
+
+
+def _approaching(ir: dict[str, float]) -> tuple[Site, MoveSpill]:
+    board = Site()
+    move = MoveSpill("move-spill-right", "move-spill-right", {"site": "right"})
+    c = _sees(board, 0.1, 1, ir)
+    move.activate(c)
+    move.step(c)
+    assert move.phase == "approach" and move.target is not None
+    return board, move
+
+
+def test_what_holds_the_front_without_breaking_the_beam_is_given_up() -> None:
+    """A spill object breaks the beam as it meets the robot's front; a teammate or a crate
+    does not. Pushing one for PRESSED s ends the approach, and it is not approached again
+    in this activation."""
+    ahead = {"front:left": 0.2}
+    for pressed in (False, True):
+        board, move = _approaching(ahead)
+        target = move.target
+        for n in range(2, 2 + int((PRESSED + 0.5) / 0.1)):
+            move.step(_sees(board, n * 0.1, n, ahead, bump=pressed))
+        if pressed:
+            assert move.phase == "sweep" and target in move.rejected
+            assert move.step(_sees(board, 5.0, 60, ahead)) is not None
+            assert move.phase != "approach"  # the same sighting is not taken again
+        else:
+            assert move.phase == "approach" and not move.rejected  # time alone is not enough
+
+
+def test_an_approach_keeps_to_the_object_it_chose() -> None:
+    """Sightings that jump between two points further apart than an object (the corners
+    of a teammate, two objects side by side) do not drag the target to and fro."""
+    left_only = {"front:left": 0.2}
+    right_only = {"front:right": 0.2}
+    board, move = _approaching(left_only)
+    first = move.target
+    assert first is not None
+    for n in range(2, 12):
+        move.step(_sees(board, n * 0.1, n, right_only if n % 2 else left_only))
+        assert move.target is not None and math.dist(move.target, first) < TRACK
 
 
 def _params(**fields: object) -> RobotParams:

@@ -66,6 +66,16 @@ TURN_TIMEOUT = 6.0
 """Sim seconds a turn in place may take before the robot sets off as it is (wedged)."""
 LARGE = 0.2
 """Two IR hits further apart than this (m) are on something larger than a spill object."""
+TRACK = 0.15
+"""How far (m) a sighting may lie from the object being approached and still be taken
+for it: an object's width and the IRs' noise. Further, it is another object or another
+part of something large (the two front corners of a teammate), and following it would
+turn the robot to and fro between the two."""
+PRESSED = 1.5
+"""Sim seconds an approach may push something with the robot's front, the break-beam
+unbroken, before the robot gives it up: a spill object breaks the beam as it meets the
+front, so what holds the front that long is larger (a teammate, a crate) or lies where
+the gripper cannot take it."""
 DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
@@ -452,6 +462,8 @@ class MoveSpill(BehaviorSet):
         self.target: tuple[float, float] | None = None
         self.rejected: list[tuple[float, float]] = []
         self.since = 0.0
+        self.pressed_at: float | None = None
+        """When the front bumper first met something in this phase (None: not yet)."""
         self.nav = Navigator(close=0.8)
         self.looking: list[tuple[float, float]] = []
         self.scan_until: float | None = None
@@ -474,6 +486,7 @@ class MoveSpill(BehaviorSet):
     def _enter(self, ctx: Context, phase: str) -> None:
         self.phase = phase
         self.since = ctx.now
+        self.pressed_at = None
         self.suppresses = ("avoid-obstacles-ahead",) if phase in ("approach", "grasp") else ()
 
     def activate(self, ctx: Context) -> None:
@@ -608,12 +621,19 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "grasp")
                 return Step.running(Command(gripper="close"))
             spot = self._spot(ctx)
-            if spot is not None and self.target is not None and math.dist(spot, self.target) < 0.3:
+            if (
+                spot is not None
+                and self.target is not None
+                and math.dist(spot, self.target) < TRACK
+            ):
                 self.target = spot
+            if any(ctx.frame.bump[:1]) and self.pressed_at is None:
+                self.pressed_at = ctx.now
             beside = math.dist((x, y), self.target) < 0.2 if self.target else False
-            if self.target is None or beside or ctx.now - self.since > 15.0:
-                # lost, beside the robot where the gripper cannot reach, or not got in
-                # time: given up on for this activation
+            pushed = self.pressed_at is not None and ctx.now - self.pressed_at > PRESSED
+            if self.target is None or beside or pushed or ctx.now - self.since > 15.0:
+                # lost, beside the robot where the gripper cannot reach, pushed without
+                # breaking the beam, or not got in time: given up on for this activation
                 if self.target is not None:
                     self.rejected.append(self.target)
                 self._enter(ctx, "sweep")

@@ -350,8 +350,8 @@ def optimum(records: list[Record], interval: float = REPORT_INTERVAL) -> dict[st
     """The best plan of a central allocator that knows every robot's task times as the
     trials measured them (the mean of its activations that ended done, as L-ALLIANCE's
     own task time starts from the mean), over the trials' records: see
-    :func:`best_plan`. When one robot did nothing but report in the last trial, the
-    result's ``reporter_only`` is the best plan that keeps it to that (see
+    :func:`best_plan`. When one robot did nothing but report in the last trial once the
+    locations were found, the result's ``reporter_only`` is the best plan that keeps it to that (see
     :func:`only_reporting`)."""
     times: dict[tuple[str, str], list[float]] = {}
     objects: dict[str, int] = {}
@@ -418,10 +418,14 @@ def only_reporting(
 
 
 def sole_reporter(rec: Record) -> str | None:
-    """The robot that did nothing but report in a run (the paper's specialist), if one did."""
+    """The robot that, once the locations were found, did nothing but report (the paper's
+    specialist), if exactly one did: the finder may be it."""
+    found = rec.events("locations")
+    since = found[0].sim_time if found else 0.0
     work: dict[str, set[str]] = {}
     for s in rec.spans():
-        work.setdefault(s.robot, set()).add(s.task)
+        if s.start >= since:
+            work.setdefault(s.robot, set()).add(s.task)
     only = [r for r, tasks in work.items() if tasks == {REPORT}]
     return only[0] if len(only) == 1 else None
 
