@@ -22,7 +22,14 @@ from alliance_net.core.params import BehaviorSetParams, RobotParams
 from alliance_net.messages import MissionEvent, Pose, SensorFrame
 from alliance_net.record import ActiveSpan
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
-from missions.hazardous_waste.behaviors import PRESSED, TRACK, Bounds, MoveSpill, Site
+from missions.hazardous_waste.behaviors import (
+    LANE_TIME,
+    PRESSED,
+    TRACK,
+    Bounds,
+    MoveSpill,
+    Site,
+)
 from missions.hazardous_waste.checks import best_plan, one_robot_per_spill, only_reporting
 from robot_agent.behavior import Context
 from tests.fleet_helpers import assert_no_fleet_process_left
@@ -151,6 +158,25 @@ def test_an_approach_keeps_to_the_object_it_chose() -> None:
     for n in range(2, 12):
         move.step(_sees(board, n * 0.1, n, right_only if n % 2 else left_only))
         assert move.target is not None and math.dist(move.target, first) < TRACK
+
+
+def test_a_sweep_goes_on_past_a_point_it_cannot_reach() -> None:
+    """A lane point that a teammate stands on is given up after LANE_TIME s, and the
+    sweep goes on with the next, instead of trying for it until the robot acquiesces."""
+    board = Site()
+    move = MoveSpill("move-spill-right", "move-spill-right", {"site": "right"})
+    c = _sees(board, 0.1, 1, {})
+    move.activate(c)
+    move.step(c)
+    assert move.phase == "sweep"
+    first, n = move.lanes[0], 2
+    while n * 0.1 < LANE_TIME - 0.5:  # held where it is (wedged against the teammate)
+        move.step(_sees(board, n * 0.1, n, {}))
+        n += 1
+    assert move.lanes[0] == first
+    for k in range(n, n + 15):
+        move.step(_sees(board, k * 0.1, k, {}))
+    assert move.phase == "sweep" and move.lanes and move.lanes[0] != first
 
 
 def _params(**fields: object) -> RobotParams:

@@ -71,6 +71,10 @@ TRACK = 0.15
 for it: an object's width and the IRs' noise. Further, it is another object or another
 part of something large (the two front corners of a teammate), and following it would
 turn the robot to and fro between the two."""
+LANE_TIME = 20.0
+"""Sim seconds a sweep may spend on its way to one point of its lanes before it goes on to
+the next: a point that a teammate stands on (the reporter waiting at the entrance, beside
+a spill) or that a pile blocks cannot be reached."""
 PRESSED = 1.5
 """Sim seconds an approach may push something with the robot's front, the break-beam
 unbroken, before the robot gives it up: a spill object breaks the beam as it meets the
@@ -464,7 +468,13 @@ class MoveSpill(BehaviorSet):
         self.since = 0.0
         self.pressed_at: float | None = None
         """When the front bumper first met something in this phase (None: not yet)."""
+        self.lane_since = 0.0
+        """Since when the sweep has been on its way to its current lane point."""
         self.nav = Navigator(close=0.8)
+        self.sweeping = Navigator()
+        """A sweep's own way between its lane points: round whatever stands in the way,
+        however near the point (a lane point is a place, not an object; the objects are
+        taken from the IRs before the robot moves on)."""
         self.looking: list[tuple[float, float]] = []
         self.scan_until: float | None = None
         self.last_carrying = -math.inf
@@ -487,6 +497,7 @@ class MoveSpill(BehaviorSet):
         self.phase = phase
         self.since = ctx.now
         self.pressed_at = None
+        self.lane_since = ctx.now
         self.suppresses = ("avoid-obstacles-ahead",) if phase in ("approach", "grasp") else ()
 
     def activate(self, ctx: Context) -> None:
@@ -609,13 +620,16 @@ class MoveSpill(BehaviorSet):
                 self.target = spot
                 self._enter(ctx, "approach")
             else:
-                while self.lanes and math.dist((x, y), self.lanes[0]) < 0.15:
-                    self.lanes.pop(0)
+                while self.lanes and (
+                    math.dist((x, y), self.lanes[0]) < 0.15 or ctx.now - self.lane_since > LANE_TIME
+                ):
+                    self.lanes.pop(0)  # reached, or out of reach
+                    self.lane_since = ctx.now
                 if not self.lanes:
                     board.empty_at[self.site] = ctx.now
                     ctx.emit("site-empty", {"site": self.site})
                     return Step.done()
-                return Step.running(self.nav.go(ctx, self.lanes[0], 0.12))
+                return Step.running(self.sweeping.go(ctx, self.lanes[0], 0.12))
         if self.phase == "approach":
             if ctx.frame.beam:
                 self._enter(ctx, "grasp")
