@@ -143,6 +143,10 @@ class Site(Blackboard):
         """How many times the robot forgot locations found wrong."""
         self.carried: dict[str, tuple[str, float, float, float]] = {}
         """Teammate → (site, x, y, sim time) of the object it was last heard carrying."""
+        self.seen: dict[str, list[tuple[float, float]]] = {s: [] for s in SITES}
+        """Where the robot itself saw objects of each site while it homed on another: gone
+        to first by its next activation on that site (the last objects of a spill are
+        often ones shoved off the rows a sweep follows)."""
         self.dropped: dict[str, list[tuple[float, float]]] = {s: [] for s in SITES}
         """Where teammates that fell silent while carrying an object of each site were
         last heard: the object lies there (a seized robot lets go of what it holds)."""
@@ -476,6 +480,9 @@ class MoveSpill(BehaviorSet):
         however near the point (a lane point is a place, not an object; the objects are
         taken from the IRs before the robot moves on)."""
         self.looking: list[tuple[float, float]] = []
+        self.recalled: list[tuple[float, float]] = []
+        """Where this robot saw objects of this site before (``Site.seen``): gone to after
+        the places of dropped objects and before the sweep."""
         self.scan_until: float | None = None
         self.last_carrying = -math.inf
         self.carrying = False
@@ -511,6 +518,7 @@ class MoveSpill(BehaviorSet):
         self.looking = list(board.dropped[self.site])
         self.scan_until = None
         """Where a teammate dropped an object of this site: looked at first."""
+        self.recalled = list(board.seen[self.site])
         for i, ry in enumerate(rows):
             xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
             self.lanes += [(xs[0], ry), (xs[1], ry)]
@@ -609,6 +617,14 @@ class MoveSpill(BehaviorSet):
                 if not self.looking and board.empty(self.site, ctx.now):
                     return Step.done()
                 return Step.running(Command.stop())
+            elif self.recalled:
+                d = min(self.recalled, key=lambda p: math.dist(p, (x, y)))
+                if math.dist((x, y), d) >= 0.3:
+                    return Step.running(self.nav.go(ctx, d, self.speed))
+                self.recalled.remove(d)  # not seen on the way there: gone
+                if d in board.seen[self.site]:
+                    board.seen[self.site].remove(d)
+                return Step.running(Command.stop())
             elif math.dist((x, y), (cx, cy)) < self.half[0] + 0.1:
                 self._enter(ctx, "sweep")
             else:
@@ -626,6 +642,7 @@ class MoveSpill(BehaviorSet):
                     self.lanes.pop(0)  # reached, or out of reach
                     self.lane_since = ctx.now
                 if not self.lanes:
+                    board.seen[self.site].clear()
                     board.empty_at[self.site] = ctx.now
                     ctx.emit("site-empty", {"site": self.site})
                     return Step.done()
@@ -635,12 +652,11 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "grasp")
                 return Step.running(Command(gripper="close"))
             spot = self._spot(ctx)
-            if (
-                spot is not None
-                and self.target is not None
-                and math.dist(spot, self.target) < TRACK
-            ):
-                self.target = spot
+            if spot is not None and self.target is not None:
+                if math.dist(spot, self.target) < TRACK:
+                    self.target = spot
+                elif all(math.dist(spot, p) > TRACK for p in board.seen[self.site]):
+                    board.seen[self.site].append(spot)  # another object: remembered
             if any(ctx.frame.bump[:1]) and self.pressed_at is None:
                 self.pressed_at = ctx.now
             beside = math.dist((x, y), self.target) < 0.2 if self.target else False
@@ -650,6 +666,9 @@ class MoveSpill(BehaviorSet):
                 # breaking the beam, or not got in time: given up on for this activation
                 if self.target is not None:
                     self.rejected.append(self.target)
+                    board.seen[self.site] = [
+                        p for p in board.seen[self.site] if math.dist(p, self.target) > 0.4
+                    ]  # (what was seen beside it may have been part of it)
                 self._enter(ctx, "sweep")
                 return Step.running(ctx.drive(-0.1, 0.0))
             return Step.running(self._home(ctx, self.target))
@@ -659,6 +678,11 @@ class MoveSpill(BehaviorSet):
                 for d in [d for d in board.dropped[self.site] if math.dist(d, (x, y)) < 0.6]:
                     board.dropped[self.site].remove(d)
                 self.looking = [d for d in self.looking if math.dist(d, (x, y)) >= 0.6]
+                grip = (x + GRIP_REACH * math.cos(h), y + GRIP_REACH * math.sin(h))
+                board.seen[self.site] = [
+                    p for p in board.seen[self.site] if math.dist(p, grip) > 0.2
+                ]
+                self.recalled = [p for p in self.recalled if math.dist(p, grip) > 0.2]
                 self._enter(ctx, "carry")
             elif ctx.now - self.since > 1.0:
                 self._enter(ctx, "sweep")
