@@ -129,22 +129,26 @@ def _approaching(ir: dict[str, float]) -> tuple[Site, MoveSpill]:
     return board, move
 
 
-def test_what_holds_the_front_without_breaking_the_beam_is_given_up() -> None:
-    """A spill object breaks the beam as it meets the robot's front; a teammate or a crate
-    does not. Pushing one for PRESSED s ends the approach, and it is not approached again
-    in this activation."""
+def test_what_spans_the_front_without_breaking_the_beam_is_given_up() -> None:
+    """A spill object centred on the gripper breaks the beam as it meets the robot's front;
+    a teammate or a crate, seen by both sides' forward IRs, does not. Pushing one for
+    PRESSED s ends the approach, and it is not approached again in this activation. An
+    object met off-centre (one side sees it) or nothing at the bumper does not end it."""
     ahead = {"front:left": 0.2}
-    for pressed in (False, True):
+    wide = {"front:left": 0.02, "front:right": 0.02}
+    one_side = {"front:left": 0.02}
+    for case in ("wide", "one side", "not pressed"):
         board, move = _approaching(ahead)
         target = move.target
         for n in range(2, 2 + int((PRESSED + 0.5) / 0.1)):
-            move.step(_sees(board, n * 0.1, n, ahead, bump=pressed))
-        if pressed:
-            assert move.phase == "sweep" and target in move.rejected
+            ir = {"wide": wide, "one side": one_side}.get(case, ahead)
+            move.step(_sees(board, n * 0.1, n, ir, bump=case != "not pressed"))
+        if case == "wide":
+            assert move.phase == "sweep" and target in move.rejected, case
             assert move.step(_sees(board, 5.0, 60, ahead)) is not None
             assert move.phase != "approach"  # the same sighting is not taken again
         else:
-            assert move.phase == "approach" and not move.rejected  # time alone is not enough
+            assert move.phase == "approach" and not move.rejected, case
 
 
 def test_an_approach_keeps_to_the_object_it_chose() -> None:
@@ -158,6 +162,39 @@ def test_an_approach_keeps_to_the_object_it_chose() -> None:
     for n in range(2, 12):
         move.step(_sees(board, n * 0.1, n, right_only if n % 2 else left_only))
         assert move.target is not None and math.dist(move.target, first) < TRACK
+
+
+def test_an_object_seen_while_homing_on_another_is_gone_to_first_next_time() -> None:
+    """A sighting far from the object being approached is another object: remembered, and
+    the next activation on that site heads there before it sweeps; once there and nothing
+    is seen, it is forgotten."""
+    board, move = _approaching({"front:left": 0.2})
+    other = {"front:right": 0.2}  # 0.25 m from the target: not it
+    move.step(_sees(board, 0.2, 2, other))
+    assert len(board.seen["right"]) == 1
+    seen = board.seen["right"][0]
+    again = MoveSpill("move-spill-right", "move-spill-right", {"site": "right"})
+    c = _sees(board, 10.0, 3, {})
+    again.activate(c)
+    again.step(c)
+    assert again.phase == "go" and again.recalled == [seen]  # not sweeping yet
+    # arrived (within 0.3 m) and nothing in sight: the object has gone
+    frame = SensorFrame(robot="blue", seq=4, sim_time=10.1, pose=Pose(seen[0] - 0.2, seen[1], 0.0))
+    c = Context(
+        robot="blue",
+        now=10.1,
+        frame=frame,
+        ir={},
+        body=BUILTIN_BODY_TYPES["R-2"],
+        board=board,
+        args={},
+        emit=lambda _k, _d: None,
+        heard=lambda _t, _w: [],
+        tick=4,
+    )
+    board.update(c)
+    again.step(c)
+    assert not again.recalled and not board.seen["right"]
 
 
 def test_a_sweep_goes_on_past_a_point_it_cannot_reach() -> None:

@@ -76,10 +76,13 @@ LANE_TIME = 20.0
 the next: a point that a teammate stands on (the reporter waiting at the entrance, beside
 a spill) or that a pile blocks cannot be reached."""
 PRESSED = 1.5
-"""Sim seconds an approach may push something with the robot's front, the break-beam
-unbroken, before the robot gives it up: a spill object breaks the beam as it meets the
-front, so what holds the front that long is larger (a teammate, a crate) or lies where
-the gripper cannot take it."""
+"""Sim seconds an approach may push something that spans the robot's front (both sides'
+forward IRs see it within ``SPANS``), the break-beam unbroken, before the robot gives it
+up: a spill object centred on the gripper breaks the beam as it meets the front, so what
+spans the front that long is larger (a teammate, a crate). An object met off-centre is
+seen on one side only, and the approach goes on (homing turns the robot onto it)."""
+SPANS = 0.1
+"""Both sides' forward IRs nearer than this (m): something spans the robot's front."""
 DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
@@ -619,9 +622,10 @@ class MoveSpill(BehaviorSet):
                 return Step.running(Command.stop())
             elif self.recalled:
                 d = min(self.recalled, key=lambda p: math.dist(p, (x, y)))
-                if math.dist((x, y), d) >= 0.3:
+                if math.dist((x, y), d) >= 0.3 and ctx.now - self.lane_since <= LANE_TIME:
                     return Step.running(self.nav.go(ctx, d, self.speed))
-                self.recalled.remove(d)  # not seen on the way there: gone
+                self.recalled.remove(d)  # not seen on the way there (gone), or out of reach
+                self.lane_since = ctx.now
                 if d in board.seen[self.site]:
                     board.seen[self.site].remove(d)
                 return Step.running(Command.stop())
@@ -657,13 +661,18 @@ class MoveSpill(BehaviorSet):
                     self.target = spot
                 elif all(math.dist(spot, p) > TRACK for p in board.seen[self.site]):
                     board.seen[self.site].append(spot)  # another object: remembered
-            if any(ctx.frame.bump[:1]) and self.pressed_at is None:
+            spans = max(ctx.ahead("left"), ctx.ahead("right")) < SPANS
+            if not (any(ctx.frame.bump[:1]) and spans):
+                self.pressed_at = None
+            elif self.pressed_at is None:
                 self.pressed_at = ctx.now
             beside = math.dist((x, y), self.target) < 0.2 if self.target else False
             pushed = self.pressed_at is not None and ctx.now - self.pressed_at > PRESSED
             if self.target is None or beside or pushed or ctx.now - self.since > 15.0:
                 # lost, beside the robot where the gripper cannot reach, pushed without
                 # breaking the beam, or not got in time: given up on for this activation
+                if pushed and spot is not None:
+                    self.rejected.append(spot)  # what it is pressed against now
                 if self.target is not None:
                     self.rejected.append(self.target)
                     board.seen[self.site] = [
