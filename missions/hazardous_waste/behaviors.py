@@ -474,7 +474,8 @@ class MoveSpill(BehaviorSet):
         self.rejected: list[tuple[float, float]] = []
         self.since = 0.0
         self.pressed_at: float | None = None
-        """When the front bumper first met something in this phase (None: not yet)."""
+        """Since when the approach has been pressing something that spans the robot's front
+        (None: it is not)."""
         self.lane_since = 0.0
         """Since when the sweep has been on its way to its current lane point."""
         self.nav = Navigator(close=0.8)
