@@ -91,13 +91,21 @@ def test_a_sweep_that_found_nothing_is_believed_for_a_while() -> None:
     assert not s.empty("right", 100.0)
 
 
-def _sees(board: Site, now: float, n: int, ir: dict[str, float], bump: bool = False) -> Context:
-    """Tick ``n`` of an R-2 standing at (3.2, 1.0), facing +x toward the right spill."""
+def _sees(
+    board: Site,
+    now: float,
+    n: int,
+    ir: dict[str, float],
+    bump: bool = False,
+    at: tuple[float, float] = (3.2, 1.0),
+) -> Context:
+    """Tick ``n`` of an R-2 standing at ``at``, facing +x (by default, toward the right
+    spill)."""
     frame = SensorFrame(
         robot="blue",
         seq=n,
         sim_time=now,
-        pose=Pose(3.2, 1.0, 0.0),
+        pose=Pose(at[0], at[1], 0.0),
         bump=(bump, False, False, False),
     )
     c = Context(
@@ -179,20 +187,7 @@ def test_an_object_seen_while_homing_on_another_is_gone_to_first_next_time() -> 
     again.step(c)
     assert again.phase == "go" and again.recalled == [seen]  # not sweeping yet
     # arrived (within 0.3 m) and nothing in sight: the object has gone
-    frame = SensorFrame(robot="blue", seq=4, sim_time=10.1, pose=Pose(seen[0] - 0.2, seen[1], 0.0))
-    c = Context(
-        robot="blue",
-        now=10.1,
-        frame=frame,
-        ir={},
-        body=BUILTIN_BODY_TYPES["R-2"],
-        board=board,
-        args={},
-        emit=lambda _k, _d: None,
-        heard=lambda _t, _w: [],
-        tick=4,
-    )
-    board.update(c)
+    c = _sees(board, 10.1, 4, {}, at=(seen[0] - 0.2, seen[1]))
     again.step(c)
     assert not again.recalled and not board.seen["right"]
 
