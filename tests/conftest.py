@@ -23,3 +23,9 @@ def seize_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return out
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The long tests (marked slow) first, each group in its collection order: the two
+    workers then end on short tests, not one of them on a long one while the other idles."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
