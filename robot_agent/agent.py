@@ -311,8 +311,8 @@ class Agent:
             # (what it sent would be lost or not, as the OS has it)
             self.bus.redeclare_alive()
             self._rejoining = True
-            missed = [e for e in self._inbox if e[0] < frame.sim_time]
-            self._inbox = [e for e in self._inbox if e[0] >= frame.sim_time]
+            missed = [e for e in self._inbox if e[0] <= frame.sim_time]
+            self._inbox = [e for e in self._inbox if e[0] > frame.sim_time]
             self.counters["missed_while_stopped"] = self.counters.get(
                 "missed_while_stopped", 0
             ) + len(missed)
@@ -327,7 +327,14 @@ class Agent:
         self._apply_inbox(frame.sim_time, frame.lockstep)
         if frame.alive is not None:
             self._follow_alive(frame.alive)
-        if self._rejoining and not frame.joining:
+        if frame.joining:
+            # Lockstep: the world waits for this robot's answer before time goes on (a
+            # start, a restart, a thaw), and its teammates are not yet counted as able to
+            # hear it. It broadcasts nothing until time goes on, so that no peer message is
+            # stamped with the held step after the hold began: what a teammate thawed at
+            # this step drops, it drops whole (see Bus.count_afresh).
+            self._rejoining = True
+        elif self._rejoining:
             self._rejoining = False  # the world has ended its join: time goes on
         self.now = frame.sim_time
         bus.sim_now = frame.sim_time

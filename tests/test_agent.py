@@ -322,6 +322,71 @@ def test_after_a_gap_in_its_frames_an_agent_drops_what_teammates_said_meanwhile(
         assert agent.counters.get("missed_while_stopped", 0) == (1 if gap else 0)
 
 
+def test_what_teammates_sent_at_the_step_an_agent_is_thawed_at_is_dropped_too(
+    tmp_path: Path,
+) -> None:
+    """The teammates answered the held step before the world thawed this agent there, so
+    what they sent at that step went out while it was stopped: it is dropped whether it
+    came in before the agent's first frame or after (arrival depends on the machine's
+    load). And an agent answering a join frame broadcasts nothing until time goes on."""
+    agent, world, _got = setup(tmp_path)
+    keys = world.keys
+    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+
+    def say(t: float) -> None:
+        mate.sim_now = t
+        mate.publish(
+            keys.activity("r2-right"),
+            Activity(robot="r2-right", task="push-left", behavior_set="push-left", sim_time=t),
+        )
+
+    world.publish(keys.sense("r2-left"), lockstep_frame(1, 0.1))
+    agent.bus.dispatch(0.0)
+    say(3.0)  # stamped with the step the agent is thawed at, in before its frame
+    agent.bus.dispatch(0.0)
+    thaw = msgspec.structs.replace(lockstep_frame(30, 3.0), joining=True)
+    world.publish(keys.sense("r2-left"), thaw)
+    agent.bus.dispatch(0.0)
+    say(3.0)  # the same step, in after its frame
+    agent.bus.dispatch(0.0)
+    assert agent.counters.get("missed_while_stopped", 0) == 1
+    assert agent.bus.counters["missed_while_stopped"] == 1
+    world.publish(keys.sense("r2-left"), lockstep_frame(31, 3.1))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() == 0  # neither reached the team's model
+    say(3.1)  # after the held step: heard as usual
+    agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), lockstep_frame(32, 3.2))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() > 0
+
+
+def test_an_agent_broadcasts_nothing_in_answer_to_a_join_frame(tmp_path: Path) -> None:
+    """Pushing (its activity broadcast every half second), the agent is stopped and thawed:
+    on the join frame it answers but broadcasts nothing; once time goes on, it does."""
+    agent, world, got = setup(tmp_path)
+    keys = world.keys
+    for i in range(1, 21):
+        world.publish(keys.sense("r2-left"), lockstep_frame(i, i * 0.1))
+        agent.bus.dispatch(0.0)
+        world.dispatch(0.0)
+    assert got["activity"], "pushing after 2 s"
+    joining = msgspec.structs.replace(lockstep_frame(22, 2.2), joining=True)  # 2.1 missed
+    for _ in range(3):  # the world sends its join frame again until it has the answer
+        world.publish(keys.sense("r2-left"), joining)
+        agent.bus.dispatch(0.0)
+    world.dispatch(0.0)
+    cmds = [c for c in got["cmd"] if isinstance(c, ActuatorCommand)]
+    assert cmds[-1].seq == 22  # answered
+    stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
+    assert max(stamped) < 2.0, stamped  # (one was due at 2.1)
+    world.publish(keys.sense("r2-left"), lockstep_frame(23, 2.3))
+    agent.bus.dispatch(0.0)
+    world.dispatch(0.0)
+    stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
+    assert stamped[-1] == pytest.approx(2.3), stamped
+
+
 def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path: Path) -> None:
     from alliance_net.recorder import Recorder
     from alliance_net.testing.fake_clock import FakeClock

@@ -123,9 +123,10 @@ class Bus(ABC):
         """Messages this member sent on the peer keys (what robots send each other)."""
         self.peer_heard: Counter[str] = Counter()
         """Peer messages received per sender, whatever a fault then did with them."""
-        self.deaf_before = -math.inf
-        """Peer messages sent (by their stamp) before this sim time are dropped uncounted:
-        what teammates said while this member was stopped (see :meth:`count_afresh`)."""
+        self.deaf_through = -math.inf
+        """Peer messages sent (by their stamp) at or before this sim time are dropped
+        uncounted: what teammates said while this member was stopped, up to the step it
+        runs again at (see :meth:`count_afresh`)."""
         self.origin: Origin | None = None
         """The stamp of the message being delivered (read it in a handler)."""
         self._faults_seen: tuple[str, ...] = ()
@@ -315,9 +316,17 @@ class Bus(ABC):
 
     def count_afresh(self, sim_time: float) -> None:
         """Lockstep, after this member was stopped: count peer messages from zero, as a new
-        start of it would, and drop those sent before ``sim_time`` (held for it by the
-        transport, as many as its timing allowed) unread and uncounted."""
-        self.deaf_before = sim_time
+        start of it would, and drop those sent at or before ``sim_time`` (held for it by the
+        transport, as many as its timing allowed) unread and uncounted.
+
+        ``sim_time`` is the step of the frame it runs again on. The teammates answered that
+        step before the world held there and thawed this member, so what they sent at it
+        went out while this member was stopped too: whether it came through depends on
+        whether the transport's link to the stopped process outlived the stop (a lease of a
+        wall second against a stop of a few sim seconds, so on the machine's load). Nothing
+        stamped with that step is sent after the thaw: an agent answering a join frame
+        broadcasts nothing (see the agent)."""
+        self.deaf_through = sim_time
         self.peer_heard.clear()
         self.peer_sent = 0
 
@@ -372,7 +381,7 @@ class Bus(ABC):
         if sub is not None and not sub.faults:
             return self._deliver(item)
         if sender != self.member.id and self._is_peer(key):
-            if origin.seq >= 0 and origin.sim_time < self.deaf_before:
+            if origin.seq >= 0 and origin.sim_time <= self.deaf_through:
                 self.counters["missed_while_stopped"] += 1
                 return 0
             self.peer_heard[sender] += 1  # accounted for, whatever a fault does with it
