@@ -211,6 +211,30 @@ def test_a_sweep_goes_on_past_a_point_it_cannot_reach() -> None:
     assert move.phase == "sweep" and move.lanes and move.lanes[0] != first
 
 
+def test_a_sweep_begins_on_the_side_the_robot_comes_from() -> None:
+    """From the entrance the sweep begins with the site's front row; back from the goal it
+    begins with the row beyond the site, where objects shoved by robots passing by end up,
+    and it begins each time at the row's end nearer the robot."""
+    board = Site()
+    _known(board)
+    cx, cy = board.places["right"]
+    for at, first_row, first_end in (
+        ((cx - 0.3, cy - 0.6), min, min),  # below: the front row first, from its left
+        ((cx + 0.3, cy + 1.2), max, max),  # above: the row beyond first, from its right
+    ):
+        move = MoveSpill("move-spill-right", "move-spill-right", {"site": "right"})
+        c = _sees(board, 0.1, 1, {}, at=at)
+        move.activate(c)
+        move.phase = "sweep"
+        move.step(c)
+        assert move.lanes
+        rows = sorted({p[1] for p in move.lanes})
+        assert len(rows) == 4 and move.lanes[0][1] == first_row(rows), (at, move.lanes)
+        ends = sorted({p[0] for p in move.lanes})
+        assert move.lanes[0][0] == first_end(ends), (at, move.lanes)
+        assert move.lanes[2][1] != move.lanes[0][1] and move.lanes[2][0] == move.lanes[1][0]
+
+
 def _params(**fields: object) -> RobotParams:
     def bs(name: str, task: str) -> BehaviorSetParams:
         return BehaviorSetParams(

@@ -469,7 +469,8 @@ class MoveSpill(BehaviorSet):
         self.speed = float(args.get("speed", 0.2))
         self.half = (float(args.get("site_width", 1.2)) / 2, float(args.get("site_depth", 1.0)) / 2)
         self.phase = "go"
-        self.lanes: list[tuple[float, float]] = []
+        self.lanes: list[tuple[float, float]] | None = None
+        """The sweep's lane points still to go to (None: not laid out yet)."""
         self.target: tuple[float, float] | None = None
         self.rejected: list[tuple[float, float]] = []
         self.since = 0.0
@@ -513,19 +514,11 @@ class MoveSpill(BehaviorSet):
 
     def activate(self, ctx: Context) -> None:
         board: Site = ctx.board
-        cx, cy = board.places[self.site]
-        hx, hy = self.half
-        # the site's rows, and one beyond it on the room's side, where objects that robots
-        # passing by have shoved end up
-        rows = (cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4)
-        self.lanes = []
+        self.lanes = None  # laid out where the sweep begins
         self.looking = list(board.dropped[self.site])
         self.scan_until = None
         """Where a teammate dropped an object of this site: looked at first."""
         self.recalled = list(board.seen[self.site])
-        for i, ry in enumerate(rows):
-            xs = (cx - hx, cx + hx) if i % 2 == 0 else (cx + hx, cx - hx)
-            self.lanes += [(xs[0], ry), (xs[1], ry)]
         self.rejected = []
         self.target = None
         self._enter(ctx, "carry" if self.carrying else "go")
@@ -533,6 +526,25 @@ class MoveSpill(BehaviorSet):
     def deactivate(self, ctx: Context, reason: str) -> None:
         self.suppresses = ()
         self.phase = "go"
+
+    def _lay_lanes(self, ctx: Context, at: tuple[float, float]) -> list[tuple[float, float]]:
+        """The sweep's lane points: the site's rows, and one beyond it on the room's side,
+        where objects that robots passing by have shoved end up. A robot that comes from the
+        goal (after a delivery) is on that side: it begins with the row beyond and works
+        toward the entrance; from the entrance, the other way. Each row is swept from the
+        end nearer the robot, then to and fro."""
+        board: Site = ctx.board
+        cx, cy = board.places[self.site]
+        hx, hy = self.half
+        rows = [cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4]
+        if abs(at[1] - rows[-1]) < abs(at[1] - rows[0]):
+            rows.reverse()
+        ends = (cx - hx, cx + hx) if at[0] <= cx else (cx + hx, cx - hx)
+        lanes: list[tuple[float, float]] = []
+        for i, ry in enumerate(rows):
+            xs = ends if i % 2 == 0 else ends[::-1]
+            lanes += [(xs[0], ry), (xs[1], ry)]
+        return lanes
 
     def _plausible(self, ctx: Context, p: tuple[float, float]) -> bool:
         """A spill object, not a wall, a crate far off or one already given up on."""
@@ -637,6 +649,8 @@ class MoveSpill(BehaviorSet):
                 return Step.running(self.nav.go(ctx, (cx, cy), self.speed, (other,)))
         if self.phase == "sweep":
             spot = self._spot(ctx)  # (go found none)
+            if self.lanes is None:
+                self.lanes = self._lay_lanes(ctx, (x, y))
             if spot is not None:
                 self.target = spot
                 self._enter(ctx, "approach")
