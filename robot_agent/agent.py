@@ -109,6 +109,10 @@ class Agent:
         self._rejoining = False
         """Lockstep, after a stop: the world's join of it not yet over (no broadcasts)."""
         self._held_events: list[MissionEvent] = []
+        self._held_traces: list[MotivationTrace] = []
+        """Traces of ticks answered while joining: published once time goes on (a thawed
+        process may not yet be connected to the recorder again, which the world does not
+        wait for; the trace of its first tick was then missing from the record)."""
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
@@ -277,6 +281,9 @@ class Agent:
     def _send_copies(self) -> None:
         if self._rejoining:
             return
+        for t in self._held_traces:
+            self.bus.publish(self.bus.keys.trace(self.robot), t)
+        self._held_traces.clear()
         for m in self._held_events:
             self.bus.publish(self.bus.keys.event(self.robot), m)
         self._held_events.clear()
@@ -417,10 +424,11 @@ class Agent:
                     since=self.core.active_since or self.now,
                 ),
             )
-        self.bus.publish(
-            keys.trace(self.robot),
-            MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace),
-        )
+        traced = MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace)
+        if self._rejoining:
+            self._held_traces.append(traced)
+        else:
+            self.bus.publish(keys.trace(self.robot), traced)
         self._remember()  # (before the answer: in lockstep a kill comes after it)
         # the answer to the frame goes last: it says what this tick sent to the teammates
         heard = dict(self.bus.peer_heard)

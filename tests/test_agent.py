@@ -363,7 +363,8 @@ def test_what_teammates_sent_at_the_step_an_agent_is_thawed_at_is_dropped_too(
 
 def test_an_agent_broadcasts_nothing_in_answer_to_a_join_frame(tmp_path: Path) -> None:
     """Pushing (its activity broadcast every half second), the agent is stopped and thawed:
-    on the join frame it answers but broadcasts nothing; once time goes on, it does."""
+    on the join frame it answers but broadcasts nothing, and holds its trace of that tick;
+    once time goes on, it broadcasts again, and the held trace goes out before the next."""
     agent, world, got = setup(tmp_path)
     keys = world.keys
     for i in range(1, 21):
@@ -380,11 +381,15 @@ def test_an_agent_broadcasts_nothing_in_answer_to_a_join_frame(tmp_path: Path) -
     assert cmds[-1].seq == 22  # answered
     stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
     assert max(stamped) < 2.0, stamped  # (one was due at 2.1)
+    traced = [t.seq for t in got["trace"] if isinstance(t, MotivationTrace)]
+    assert traced == list(range(1, 21)), traced  # the join frame's trace held
     world.publish(keys.sense("r2-left"), lockstep_frame(23, 2.3))
     agent.bus.dispatch(0.0)
     world.dispatch(0.0)
     stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
     assert stamped[-1] == pytest.approx(2.3), stamped
+    traced = [t.seq for t in got["trace"] if isinstance(t, MotivationTrace)]
+    assert traced == list(range(1, 23)), traced  # held, then the next tick's
 
 
 def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path: Path) -> None:
