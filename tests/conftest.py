@@ -26,6 +26,8 @@ def seize_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The long tests (marked slow) first, each group in its collection order: the two
-    workers then end on short tests, not one of them on a long one while the other idles."""
+    """The long tests (marked slow) first, each group in its collection order. run-tests
+    deals the tests to its two workers one at a time (``--maxschedchunk 1``), so the
+    workers end on short tests, not one of them on a queue of long ones while the other
+    idles."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

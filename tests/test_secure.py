@@ -14,6 +14,7 @@ import signal
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 import zenoh
 
 from alliance_net.bus.credentials import make_fleet_keys
@@ -44,6 +45,7 @@ def _refused(open_session: Callable[[], zenoh.Session], keys: Keys) -> int:
         s.close()  # type: ignore[no-untyped-call]
 
 
+@pytest.mark.slow
 def test_a_secured_fleet_admits_none_of_a_rogues_messages(tmp_path: Path) -> None:
     out = tmp_path / "secure"
     proc = start_up(out, "--secure", "--time-scale", "1", "--duration", "25")
