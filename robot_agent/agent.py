@@ -107,7 +107,8 @@ class Agent:
         self._joins_reported: dict[str, int] = {}
         self._boot_reported = self.boot
         self._rejoining = False
-        """Lockstep, after a stop: the world's join of it not yet over (no broadcasts)."""
+        """Lockstep: answering join frames (a start, a restart, a thaw), the world's join of
+        it not yet over: no broadcasts, and the traces held (see _send_copies)."""
         self._held_events: list[MissionEvent] = []
         self._held_traces: list[MotivationTrace] = []
         """Traces of ticks answered while joining: published once time goes on (a thawed
