@@ -183,6 +183,23 @@ def _commands(rec: Record, robot: str) -> list[float]:
     )
 
 
+def _longest_silence(rec: Record, robot: str, after: float = 1.0) -> tuple[float, float]:
+    """The longest wall-clock time between two of ``robot``'s commands as the recorder
+    received them (its commands from sim time ``after`` on, past the start), and the sim
+    time of the command before it. A robot that stops receiving for a while and then works
+    through the frames it missed shows no gap in sim time, only this one."""
+    got = sorted(
+        (e.t, m.sim_time)
+        for e, m in rec.messages(ActuatorCommand)
+        if isinstance(m, ActuatorCommand)
+        and m.robot == robot
+        and m.seq >= 0
+        and m.sim_time >= after
+    )
+    a, b = max(itertools.pairwise(got), key=lambda ab: ab[1][0] - ab[0][0])
+    return b[0] - a[0], a[1]
+
+
 @pytest.mark.exclusive
 def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
     """Real time (time scale 2): hostC's link goes down for 10 s once both agents command.
@@ -202,6 +219,9 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     worst = max(b - a for a, b in itertools.pairwise(left))
     print(f"r2-left's longest gap between two commands: {worst:.2f} sim s")
     assert worst < 1.0, f"r2-left stopped commanding for {worst:.2f} sim s"
+    silent, at = _longest_silence(rec, "r2-left")
+    print(f"r2-left's longest silence: {silent:.2f} wall s (after its command of sim {at:.2f} s)")
+    assert silent < 3.0, f"r2-left went silent for {silent:.2f} wall s after sim {at:.2f} s"
     seen = [(kind, member) for _t, kind, role, member in rec.membership() if role == "agent"]
     assert ("leave", "r2-right") in seen
     after = seen[seen.index(("leave", "r2-right")) :]
@@ -357,7 +377,10 @@ def test_peer_to_peer_a_link_down_stalls_no_one_on_the_worlds_host(
     interfaces. With hostB's link down for 10 s, r2-left (on the world's host) goes on
     commanding: the frames to r2-right are dropped when its link's queue is full instead of
     holding the world (the congestion control of each key, see BusConfig.congestion). The
-    stall this guards against was 8.2 s long."""
+    stall this guards against was 8.2 s long. And it goes on receiving: in 3 runs of 20,
+    r2-left heard nothing for 8.3 to 8.4 wall s (the links to r2-right closing on every
+    thread of Zenoh's receiving pool, see zenoh_bus.ZENOH_RUNTIME), then worked through the
+    frames it had missed, so only the wall-clock silence shows it."""
     fleet = "acrossP"
     any_if = ["--listen", "tcp/0.0.0.0:0"]
     on_a = ["--fleet", fleet, "--connect", f"tcp/127.0.0.1:{PORT}", *any_if]
@@ -387,3 +410,6 @@ def test_peer_to_peer_a_link_down_stalls_no_one_on_the_worlds_host(
     worst = max(b - a for a, b in itertools.pairwise(left))
     print(f"peer to peer: r2-left's longest gap between two commands: {worst:.2f} sim s")
     assert worst < 1.0, f"r2-left stopped commanding for {worst:.2f} sim s"
+    silent, at = _longest_silence(rec, "r2-left")
+    print(f"peer to peer: r2-left's longest silence: {silent:.2f} wall s (after sim {at:.2f} s)")
+    assert silent < 3.0, f"r2-left went silent for {silent:.2f} wall s after sim {at:.2f} s"

@@ -29,11 +29,27 @@ from alliance_net.schema import DROP_WHEN_CONGESTED
 log = logging.getLogger(__name__)
 
 
+ZENOH_RUNTIME = "(rx: (worker_threads: 8))"
+"""The size of Zenoh's receiving pool, unless the environment's ``ZENOH_RUNTIME`` says
+otherwise (Zenoh reads it once, when its first session opens).
+
+Zenoh gives every TCP link a 10 s ``SO_LINGER``, fixed when it is built, and closes a link
+on a thread of that pool. Closing a link to a peer that cannot be reached (its host's link
+down) while data is still unacknowledged blocks that thread in ``close()`` until the data
+is delivered or the 10 s pass. Two peers that find each other by gossip at once share a
+transport of two links, so a lost peer can hold two threads, and with Zenoh's two by
+default nothing at all was received for as long: measured across network namespaces, a
+robot on the world's host got no frame for 8.3 to 8.4 s of a 10 s outage of another
+host's link, in 3 of 20 runs. Eight threads let a process lose three such peers at once
+and go on receiving; the threads are idle otherwise."""
+
+
 class BusOpenError(RuntimeError):
     """The Zenoh session could not be opened (a bad endpoint, a port in use, ...)."""
 
 
 def open_session(config: BusConfig) -> zenoh.Session:
+    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
     zc = zenoh.Config()
     for key, value in config.zenoh_settings().items():
         zc.insert_json5(key, value)
