@@ -306,9 +306,18 @@ def test_directives_and_normal_traffic_are_never_counted_malformed(fabric: Fabri
         return not c["active"]
 
     assert wait_until(healed, DEADLINE, interval=0.1)
+
+    def decoded() -> bool:
+        # r1 decodes the directives too: the heal (sent again: it changes nothing) until it
+        # has decoded two, for it may hear a directive later than r2 does
+        chaos.call(op="publish", key=fabric.keys.chaos, type="HealDirective", msg=heal)
+        fabric.pump()
+        counts = [p.call(op="counters") for p in (a, b)]
+        return all(isinstance(c, dict) and c["bus"]["received"] >= 2 for c in counts)
+
+    assert wait_until(decoded, DEADLINE, interval=0.1)
     for peer in (a, b):
         c = peer.call(op="counters")
         assert isinstance(c, dict)
         assert c["bus"].get("dropped_malformed", 0) == 0
         assert sum(c["decode_errors"].values()) == 0
-        assert c["bus"]["received"] >= 2  # it did decode the directives

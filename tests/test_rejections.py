@@ -99,3 +99,26 @@ def test_under_access_control_the_sender_is_the_keys_one_publisher() -> None:
     rx.dispatch(1.0)
     assert heard == ["r2-right", "r2-left"]
     assert rx.counters["sender_replaced"] == 1
+
+
+def test_a_denial_on_a_thread_where_a_cache_was_filled_long_before_counts() -> None:
+    """Zenoh receives on several threads, and a rogue's message may be handled on one
+    where another member's cache was filled for the same key earlier: its denial is a
+    message (one of ten forged WorldControl went uncounted so, with eight threads). A
+    filling is only the verdicts right after its caching line, each kind once."""
+    r = Refusals("alliance/lab")
+    key = "alliance/lab/world/control"
+    r.feed(_caching(14, key))
+    for kind in ("Query", "Put", "Declare/Undeclare Liveliness Token"):
+        r.feed(_denied(14, "launcher", kind, key))  # the launcher's cache, filled
+    r.feed(_trace(9, "something on another thread"))
+    r.feed(_denied(9, "agent-r2-right", "Put", "alliance/lab/host/hostB/ctl"))
+    r.feed(_denied(14, "agent-r2-right", "Put", key))  # the rogue's message, on thread 14
+    r.feed(_caching(15, key))
+    r.feed(_denied(15, "agent-r1", "Put", key))  # (the cache)
+    r.feed(_denied(15, "agent-r1", "Put", key))  # the message that made it fill
+    assert dict(r.counts) == {
+        "denied agent-r2-right put host/hostB/ctl": 1,
+        "denied agent-r2-right put world/control": 1,
+        "denied agent-r1 put world/control": 1,
+    }

@@ -36,8 +36,14 @@ _DENIED_ANYONE = re.compile(
 _HANDSHAKE = re.compile(r"WARN .*zenoh_link_tls::unicast: (?P<why>[^.]*)")
 
 
-_CACHING = re.compile(r"ThreadId\((?P<thread>\d+)\).*caching permissions for `(?P<key>[^`]*)`")
+_CACHING = re.compile(
+    r"ThreadId\((?P<thread>\d+)\).*ACL \((?P<dir>ingress|egress)\): caching permissions for"
+    r" `(?P<key>[^`]*)`"
+)
 _THREAD = re.compile(r"ThreadId\((?P<thread>\d+)\)")
+_VERDICT = re.compile(
+    r" is (?:un)?authorized to (?P<what>[A-Za-z/ ]+?) \((?P<dir>ingress|egress)\) on (?P<key>\S+)"
+)
 
 
 def classify(line: str, prefix: str = "") -> str | None:
@@ -58,32 +64,47 @@ def classify(line: str, prefix: str = "") -> str | None:
 
 class Refusals:
     """Counts what a stream of Zenoh log lines says was refused. When the access control
-    first meets a key it fills its cache: it logs "caching permissions for `KEY`" and then
-    its verdict on every kind of message for that key and each subject, denials among
-    them, though no such message came. Those verdicts (on the key just cached, on the same
-    thread) are not counted; every later denial is a message that came and was dropped."""
+    first meets a key (for a subject, in one direction) it fills its cache: it logs
+    "ACL (ingress): caching permissions for `KEY`" and then, on the same thread and at
+    once, its verdict on each kind of message for that key, denials among them, though no
+    such message came. Those verdicts are not counted: after a caching line, the lines of
+    that thread that are verdicts on that key in that direction, each kind once, are the
+    cache's. Any other line of the thread ends the filling (it is synchronous, so nothing
+    else is logged on the thread meanwhile), and so does a kind met twice; every later
+    denial is a message that came and was dropped.
+
+    (Before, the filling ended only at a denial on another key on the same thread: a
+    denial that Zenoh handled on a thread where some other member's cache had been filled
+    for the same key, long before, was taken for the cache's, and one of ten forged
+    messages went uncounted once Zenoh received on eight threads.)"""
 
     def __init__(self, prefix: str = "") -> None:
         self.prefix = prefix
         self.counts: Counter[str] = Counter()
-        self._caching: dict[str, str] = {}
+        self._filling: dict[str, tuple[str, str, set[str]]] = {}
+        """Per thread: the cache being filled (direction, key, the kinds it has given)."""
 
     def feed(self, line: str) -> str | None:
         text = _ANSI.sub("", line)
         m = _CACHING.search(text)
         if m is not None:
-            self._caching[m["thread"]] = m["key"]
+            self._filling[m["thread"]] = (m["dir"], m["key"], set())
             return None
+        t = _THREAD.search(text)
+        if t is not None and t["thread"] in self._filling:
+            direction, key, kinds = self._filling.pop(t["thread"])
+            v = _VERDICT.search(text)
+            if (
+                v is not None
+                and (v["dir"], v["key"]) == (direction, key)
+                and v["what"] not in kinds
+            ):
+                kinds.add(v["what"])
+                self._filling[t["thread"]] = (direction, key, kinds)
+                return None  # the cache being filled, not a message
         what = classify(text, self.prefix)
         if what is None:
             return None
-        if what.startswith("denied "):
-            t = _THREAD.search(text)
-            cached = self._caching.get(t["thread"]) if t is not None else None
-            if cached is not None and text.rstrip().endswith(f" on {cached}"):
-                return None  # the cache being filled, not a message
-            if t is not None:
-                self._caching.pop(t["thread"], None)
         self.counts[what] += 1
         return what
 
