@@ -19,6 +19,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.collections import LineCollection
 from matplotlib.patches import Polygon, Rectangle
 from PIL import Image, ImageDraw
 
@@ -73,8 +74,16 @@ def _draw_panel(ax: Any, scene: Scene, t: float, title: str) -> None:
         pts = corners(body.x, body.y, body.heading, length, width)
         if scene.is_robot(body):
             trail = _trail(scene, body.id, i)
-            for (xa, ya, _), (xb, yb, c) in itertools.pairwise(trail):
-                ax.plot([xa, xb], [ya, yb], color=c, lw=1.6, solid_capstyle="round")
+            if len(trail) > 1:  # one collection of segments, each the colour of its end
+                steps = list(itertools.pairwise(trail))
+                ax.add_collection(
+                    LineCollection(
+                        [[(xa, ya), (xb, yb)] for (xa, ya, _), (xb, yb, _c) in steps],
+                        colors=[c for _a, (_x, _y, c) in steps],
+                        linewidths=1.6,
+                        capstyle="round",
+                    )
+                )
             task = scene.task_of(body.id, scene.active_at(body.id, t))
             colour = scene.colour_of_task(task) if task else IDLE_COLOUR
             ax.add_patch(Polygon(pts, closed=True, color=colour, ec="k", lw=0.6))
@@ -200,7 +209,7 @@ def animation(scene: Scene, out: Path, width_px: int = 480) -> Path | None:
             f = recent[-1]
             caption += f"   {f.get('kind')} {f.get('robot', '')}"
         draw.text((6, height_px - 18), caption, fill="black")
-        images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
+        images.append(img.quantize(colors=64, method=Image.Quantize.FASTOCTREE))
     images[0].save(
         out, save_all=True, append_images=images[1:], duration=80, loop=0, optimize=False
     )

@@ -130,7 +130,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
 
         clock = 0.0
         membership_topic = f"/{rec.keys.prefix}/membership"
-        for e in rec.entries():
+        for e, m in rec.decoded():
             if e.kind in ("join", "leave"):
                 sid = ch.schema(
                     "alliance.Membership", "jsonschema", msgspec.json.encode(MEMBERSHIP_SCHEMA)
@@ -147,8 +147,6 @@ def export(directory: str | Path, out: str | Path) -> Exported:
             if e.kind != "msg":
                 continue
             topic = "/" + e.key
-            type_ = rec.type_of(e.key)
-            m = rec.decode(e) if type_ is not None else None
             if m is None:
                 cid = ch.channel(topic, "msgpack", 0)
                 put(cid, clock, e.t, e.payload)
@@ -158,6 +156,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
             if isinstance(m, Clock) and m.sim_time >= clock:
                 clock = m.sim_time
             name = f"alliance.{type(m).__name__}"
+            type_ = rec.type_of(e.key)
             sid = ch.schema(name, "jsonschema", msgspec.json.encode(msgspec.json.schema(type_)))
             cid = ch.channel(topic, "json", sid)
             put(cid, _sim_of(m, clock), e.t, msgspec.json.encode(m))
@@ -288,11 +287,10 @@ def expected_payloads(directory: str | Path) -> dict[str, list[Any]]:
     rec = Record(directory)
     out: dict[str, list[Any]] = {}
     membership_topic = f"/{rec.keys.prefix}/membership"
-    for e in rec.entries():
+    for e, m in rec.decoded():
         if e.kind in ("join", "leave"):
             out.setdefault(membership_topic, []).append(("membership", e.kind, e.key))
         elif e.kind == "msg":
-            m = rec.decode(e) if rec.type_of(e.key) is not None else None
             item: Any = e.payload if m is None else m
             out.setdefault("/" + e.key, []).append(item)
     return out

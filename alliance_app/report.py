@@ -312,10 +312,9 @@ def foreign_control(rec: Record) -> list[tuple[float, str, str, str]]:
     sim = 0.0
     control = {rec.keys.key(k) for k in CONTROL_KEYS}
     clock = rec.keys.clock
-    for e in rec.entries():
+    for e, m in rec.decoded():
         if e.kind != "msg" or (e.key not in control and e.key != clock):
             continue
-        m = rec.decode(e)
         if e.key == clock:
             if isinstance(m, Clock):
                 sim = max(sim, m.sim_time)

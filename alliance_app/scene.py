@@ -22,6 +22,7 @@ from alliance_net.keys import Keys
 from alliance_net.messages import (
     BodyState,
     Clock,
+    Message,
     MotivationTrace,
     SensorFrame,
     WorldState,
@@ -194,7 +195,11 @@ class SceneBuilder:
         i = bisect.bisect_right(self._clock_wall, wall) - 1
         return self._clock_sim[i] if i >= 0 else 0.0
 
-    def feed(self, kind: str, key: str, payload: bytes, wall: float) -> None:
+    def feed(
+        self, kind: str, key: str, payload: bytes, wall: float, decoded: Message | None = None
+    ) -> None:
+        """Take one entry (a message as received, or a membership change) into the scene;
+        ``decoded``: the message, already decoded from ``payload``."""
         scene = self.scene
         if kind in ("join", "leave"):
             try:
@@ -216,7 +221,7 @@ class SceneBuilder:
         type_ = self.decoder.type_of(key)
         if type_ not in (WorldState, MotivationTrace, WorldTruth, Clock, SensorFrame):
             return
-        m = self.decoder.decode(key, payload)
+        m = decoded if decoded is not None else self.decoder.decode(key, payload)
         if isinstance(m, Clock):
             if not self._clock_sim or m.sim_time >= self._clock_sim[-1]:
                 self._clock_wall.append(wall)
@@ -323,8 +328,8 @@ def build_scene(directory: str | Path) -> SceneBuilder:
     rec = Record(d)
     builder = SceneBuilder(Scene(d, load_run_world(d)), rec.keys)
     builder.faults(faults_of(d))
-    for e in rec.entries():
-        builder.feed(e.kind, e.key, e.payload, e.t)
+    for e, m in rec.decoded():
+        builder.feed(e.kind, e.key, e.payload, e.t, m)
     return builder
 
 

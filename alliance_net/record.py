@@ -79,22 +79,33 @@ class RecordWriter:
 
 def read_entries(directory: str | os.PathLike[str]) -> Iterator[Entry]:
     """Every complete entry of a record, in order; stops quietly at a cut-off tail."""
-    path = Path(directory) / RECORD_FILE
-    decoder = msgspec.msgpack.Decoder(tuple[float, str, str, str, bytes])
-    with open(path, "rb") as f:
-        while True:
-            head = f.read(_LEN.size)
-            if len(head) < _LEN.size:
-                return
-            (n,) = _LEN.unpack(head)
-            body = f.read(n)
-            if len(body) < n:
-                return
-            try:
-                t, kind, key, sender, payload = decoder.decode(body)
-            except msgspec.DecodeError:
-                return
-            yield Entry(t, kind, key, sender, payload)
+    with open(Path(directory) / RECORD_FILE, "rb") as f:
+        yield from _read_from(f)
+
+
+_ENTRY = msgspec.msgpack.Decoder(tuple[float, str, str, str, bytes])
+
+
+def _read_from(f: IO[bytes]) -> Iterator[Entry]:
+    """The complete entries from ``f``'s position on. Ends at a cut-off tail or a frame
+    that does not decode, with ``f`` at the start of it (read again once it is whole)."""
+    while True:
+        start = f.tell()
+        head = f.read(_LEN.size)
+        if len(head) < _LEN.size:
+            f.seek(start)
+            return
+        (n,) = _LEN.unpack(head)
+        body = f.read(n)
+        if len(body) < n:
+            f.seek(start)
+            return
+        try:
+            t, kind, key, sender, payload = _ENTRY.decode(body)
+        except msgspec.DecodeError:
+            f.seek(start)
+            return
+        yield Entry(t, kind, key, sender, payload)
 
 
 class KeyDecoder:
@@ -103,15 +114,21 @@ class KeyDecoder:
     def __init__(self, keys: Keys) -> None:
         self.keys = keys
         self._decoders: dict[Any, Decoder[Any]] = {}
+        self._types: dict[str, Any | None] = {}
         self.undecodable = 0
 
     def type_of(self, key: str) -> Any | None:
         """What the schema says ``key`` carries (None: a key outside it or the fleet)."""
         try:
-            rel = self.keys.relative(key)
+            return self._types[key]
+        except KeyError:
+            pass
+        try:
+            type_ = carried_on(self.keys.relative(key))
         except ValueError:
-            return None
-        return carried_on(rel)
+            type_ = None
+        self._types[key] = type_
+        return type_
 
     def decode(self, key: str, payload: bytes) -> Message | None:
         type_ = self.type_of(key)
@@ -127,27 +144,50 @@ class KeyDecoder:
 
 
 class Record:
-    """A run directory's record, decoded by key."""
+    """A run directory's record, decoded by key.
+
+    The file is read and each message decoded once: a Record keeps what it has read, and
+    each query reads on from where the last one stopped (a record still being written
+    grows between queries; a cut-off tail is read again once it is whole).
+    """
 
     def __init__(self, directory: str | os.PathLike[str], fleet: str | None = None) -> None:
         self.directory = Path(directory)
         self.fleet = fleet or _fleet_of(self.directory)
         self.keys = Keys(self.fleet)
         self._decoder = KeyDecoder(self.keys)
+        self._read: list[tuple[Entry, Message | None]] = []
+        self._offset = 0
 
     @property
     def undecodable(self) -> int:
+        """How many recorded messages this version cannot decode (each counted once)."""
+        self._read_on()
         return self._decoder.undecodable
 
+    def _read_on(self) -> list[tuple[Entry, Message | None]]:
+        with open(self.directory / RECORD_FILE, "rb") as f:
+            f.seek(self._offset)
+            for e in _read_from(f):
+                m = self._decoder.decode(e.key, e.payload) if e.kind == "msg" else None
+                self._read.append((e, m))
+            self._offset = f.tell()
+        return self._read
+
     def entries(self) -> Iterator[Entry]:
-        return read_entries(self.directory)
+        """Every complete entry, in order (as far as the record is written now)."""
+        read = self._read_on()
+        return (read[i][0] for i in range(len(read)))
+
+    def decoded(self) -> Iterator[tuple[Entry, Message | None]]:
+        """Every complete entry with its message (None: membership, a key outside the
+        schema, or a payload that does not decode), in order."""
+        read = self._read_on()
+        return (read[i] for i in range(len(read)))
 
     def type_of(self, key: str) -> Any | None:
         """What the schema says ``key`` carries (None: a key outside it or the fleet)."""
         return self._decoder.type_of(key)
-
-    def decode(self, entry: Entry) -> Message | None:
-        return self._decoder.decode(entry.key, entry.payload)
 
     def bus_stats(self) -> dict[tuple[str, str], BusStats]:
         """The last counters each member published, by (role, id)."""
@@ -164,10 +204,9 @@ class Record:
         its copies are the same message (robot, seq and sim time).
         """
         seen: set[tuple[str, int, float]] = set()
-        for e in self.entries():
-            if e.kind != "msg":
-                continue
-            m = self.decode(e)
+        read = self._read_on()
+        for i in range(len(read)):
+            e, m = read[i]
             if m is None or (types and not isinstance(m, types)):
                 continue
             if isinstance(m, MissionEvent):

@@ -35,7 +35,34 @@ def test_a_cut_off_tail_ends_the_record_cleanly(tmp_path: Path) -> None:
         path.write_bytes(data[:-cut])
         entries = list(read_entries(tmp_path))
         assert len(entries) == 9
-        assert [Record(tmp_path, "rec").decode(e).seq for e in entries] == list(range(9))  # type: ignore[union-attr]
+        got = [m.seq for _e, m in Record(tmp_path, "rec").decoded() if isinstance(m, Activity)]
+        assert got == list(range(9))
+
+
+def test_a_record_read_while_written_reads_on_and_rereads_a_tail_once_whole(
+    tmp_path: Path,
+) -> None:
+    keys = Keys("rec")
+    w = RecordWriter(tmp_path)
+    for i in range(4):
+        w.append("msg", keys.activity("r1"), "r1", encode(activity(i)))
+    w.append("msg", keys.activity("r1"), "r1", b"\xc1garbage")
+    w.flush()
+    rec = Record(tmp_path, "rec")
+    assert [m.seq for _e, m in rec.messages(Activity)] == [0, 1, 2, 3]  # type: ignore[attr-defined]
+    assert rec.undecodable == 1
+    path = tmp_path / "record.bin"
+    whole = path.read_bytes()
+    w.append("msg", keys.activity("r1"), "r1", encode(activity(4)))
+    w.append("msg", keys.activity("r1"), "r1", encode(activity(5)))
+    w.close()
+    grown = path.read_bytes()
+    path.write_bytes(grown[:-3])  # the last entry cut short, as if mid-write
+    assert [m.seq for _e, m in rec.messages(Activity)] == [0, 1, 2, 3, 4]  # type: ignore[attr-defined]
+    path.write_bytes(grown)
+    assert [m.seq for _e, m in rec.messages(Activity)] == list(range(6))  # type: ignore[attr-defined]
+    assert len(list(rec.entries())) == 7 and len(whole) < len(grown)
+    assert rec.undecodable == 1  # counted once, however often the record is read
 
 
 def test_copies_of_a_mission_event_are_read_back_once(tmp_path: Path) -> None:
