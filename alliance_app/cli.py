@@ -549,6 +549,9 @@ def up(
     on_host: str | None = typer.Option(
         None, "--host", help="with a deployment: the host this is (default: the recorder's)"
     ),
+    report: bool = typer.Option(
+        True, help="draw the report's figures and page (later: alliance report RUN_DIR)"
+    ),
 ) -> None:
     """Start a whole fleet, run the mission, stop everything, report: on this machine, or
     across machines through the host daemons of a deployment file.
@@ -598,7 +601,7 @@ def up(
         sc = up_scenario(plan, m)
         check_against(sc, m, "alliance up")
         fr = FleetRun(plan, m, typer.echo)
-        verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False, view=view)
+        verdict = runs.execute(sc, fr, typer.echo, m, show_verdict=False, view=view, report=report)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     done = "complete" if verdict.completed else "not complete"
@@ -692,6 +695,9 @@ def chaos(
     run: str | None = typer.Option(
         None, help="with --deployment: the run's name under its out (default: date and time)"
     ),
+    report: bool = typer.Option(
+        True, help="draw the report's figures and page (later: alliance report RUN_DIR)"
+    ),
 ) -> None:
     """Run a fault-injection scenario against a fleet and judge it.
 
@@ -744,7 +750,7 @@ def chaos(
         rerun = f"alliance chaos {scenario} --seed {{seed}}"
         if deployment is not None:
             rerun += f" --deployment {deployment}"
-        verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun, view=view)
+        verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun, view=view, report=report)
     except (ConfigError, ValueError, RuntimeError) as exc:
         _fail(exc)
     raise typer.Exit(verdict.exit_status)
@@ -856,11 +862,10 @@ def log_cmd(
         _fail(exc)
     printed = 0
     seen_events: set[tuple[str, int, float]] = set()
-    for e in rec.entries():
+    for e, m in rec.decoded():
         rel = rec.keys.relative(e.key) if e.key.startswith(rec.keys.prefix) else e.key
         if key is not None and not key_matches(key, rel):
             continue
-        m = rec.decode(e) if e.kind == "msg" else None
         if isinstance(m, MissionEvent) and not raw:
             ident = (m.robot, m.seq, m.sim_time)
             if ident in seen_events:
@@ -1002,7 +1007,9 @@ def bench_fleet(
 def bench_replay(
     scenario: str = typer.Argument(..., help="a scenario file, or a shipped scenario's name"),
     runs: int = typer.Option(5, min=1, help="how many runs"),
-    hog: bool = typer.Option(False, help="a busy loop on every core during every other run"),
+    hog: bool = typer.Option(
+        False, help="a busy loop on every core during every other run, the first included (3 of 5)"
+    ),
     seed: int | None = typer.Option(None, help="the seed of every run (default: the scenario's)"),
     out: Path | None = typer.Option(
         None, help="keep every run's record under this folder (run-1, run-2, ...), for diff"

@@ -27,9 +27,11 @@ def execute(
     show_verdict: bool = True,
     rerun: str = "",
     view: bool = False,
+    report: bool = True,
 ) -> Verdict:
-    """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report.
-    With ``view``, a live browser view follows the run (opened in the browser)."""
+    """Run ``scenario`` on ``fleet``; print and write the summary, the verdict, the report
+    (unless not ``report``). With ``view``, a live browser view follows the run (opened in
+    the browser)."""
     server = _start_view(fleet, echo) if view else None
     try:
         with run_bar(scenario.name, echo) as (say, progress):
@@ -55,7 +57,10 @@ def execute(
         if verdict.rerun:
             echo(f"rerun: {verdict.rerun}")
         echo(f"verdict: {out / 'verdict.json'}")
-    echo(f"report: {draw(out)}")
+    if report:
+        echo(f"report: {draw(out)}")
+    else:
+        echo(f"report: not drawn (alliance report {out} draws it)")
     return verdict
 
 

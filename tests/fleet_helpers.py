@@ -71,3 +71,44 @@ def finish(proc: subprocess.Popen[str], timeout: float = 600.0) -> tuple[int, st
         out, _ = proc.communicate()
         raise
     return proc.returncode, out
+
+
+def chaos(*args: str) -> tuple[int, str]:
+    """``alliance chaos ARGS`` as a user runs it: (exit status, what it printed)."""
+    out = subprocess.run(
+        [sys.executable, "-m", "alliance_app", "chaos", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    return out.returncode, out.stdout + out.stderr
+
+
+def check_shipped_run(name: str, out: Path, code: int, text: str) -> dict[str, Any]:
+    """What every run of a shipped scenario must show: it passed, nobody dropped a message
+    as malformed, and its report has the figures and the rerun command. Its verdict."""
+    assert code == 0, text
+    verdict: dict[str, Any] = json.loads((out / "verdict.json").read_text())
+    assert verdict["passed"] is True
+    assert all(e["passed"] for e in verdict["expectations"])
+    assert f"verdict of {name}: PASSED" in text
+    # one decoder a key: nobody dropped a message as malformed in the whole run
+    assert verdict["malformed"], "no member's counters reached the record"
+    members = set(verdict["malformed"])  # a member killed early may have sent none
+    assert {"world/world", "launcher/launcher", "recorder/recorder"} <= members, members
+    assert any(m.startswith("agent/") for m in members), members
+    assert sum(verdict["malformed"].values()) == 0, verdict["malformed"]
+    page = out / "report.html"
+    assert f"report: {page}" in text
+    body = page.read_text()
+    motivation = sorted(p.name for p in out.glob("motivation-*.png"))
+    assert motivation, "no motivation figure"
+    for png in ("activity.png", motivation[0], "progress.png"):
+        assert (out / png).stat().st_size > 10_000  # a drawn figure, not an empty file
+        assert f"src='{png}'" in body
+    assert "PASSED" in body
+    assert f"Rerun: <code>alliance chaos {name} --seed {verdict['seed']}</code>" in body
+    assert "<h2>Bus counters</h2>" in body
+    assert "evidence" not in body and "{&quot;" not in body  # sentences, not raw JSON
+    return verdict

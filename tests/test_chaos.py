@@ -13,19 +13,8 @@ from alliance_net.errors import ConfigError
 from alliance_net.missions import shipped
 from chaos.expectations import stopped_deciding
 from chaos.scenario import load_checked, load_scenario
-from tests.fleet_helpers import assert_no_fleet_process_left
-
-
-def chaos(*args: str) -> tuple[int, str]:
-    out = subprocess.run(
-        [sys.executable, "-m", "alliance_app", "chaos", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    return out.returncode, out.stdout + out.stderr
-
+from tests.fleet_helpers import assert_no_fleet_process_left, chaos, check_shipped_run
+from tests.test_replay import REPLAYED
 
 SHIPPED = [
     "box_nofault",
@@ -55,6 +44,7 @@ NOT_PASSING_YET: list[str] = []
 
 def test_every_shipped_scenario_is_listed_here() -> None:
     assert sorted(shipped("scenario")) == sorted(SHIPPED + NOT_PASSING_YET)
+    assert set(REPLAYED) <= set(SHIPPED)
     folder = Path(__file__).parent.parent / "missions"
     files = [p.stem for p in folder.glob("*/scenarios/*.toml")]
     assert sorted(files) == sorted(SHIPPED + NOT_PASSING_YET)
@@ -248,34 +238,14 @@ def test_shipped_scenarios_fit_their_mission(name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [n for n in SHIPPED if n not in REPLAYED])
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
+    """Every shipped scenario passes (those of REPLAYED: in tests/test_replay.py, whose
+    first run of each makes these checks)."""
     out = tmp_path / name
     code, text = chaos(name, "--out", str(out))
     try:
-        assert code == 0, text
-        verdict = json.loads((out / "verdict.json").read_text())
-        assert verdict["passed"] is True
-        assert all(e["passed"] for e in verdict["expectations"])
-        assert f"verdict of {name}: PASSED" in text
-        # one decoder a key: nobody dropped a message as malformed in the whole run
-        assert verdict["malformed"], "no member's counters reached the record"
-        members = set(verdict["malformed"])  # a member killed early may have sent none
-        assert {"world/world", "launcher/launcher", "recorder/recorder"} <= members, members
-        assert any(m.startswith("agent/") for m in members), members
-        assert sum(verdict["malformed"].values()) == 0, verdict["malformed"]
-        page = out / "report.html"
-        assert f"report: {page}" in text
-        body = page.read_text()
-        motivation = sorted(p.name for p in out.glob("motivation-*.png"))
-        assert motivation, "no motivation figure"
-        for png in ("activity.png", motivation[0], "progress.png"):
-            assert (out / png).stat().st_size > 10_000  # a drawn figure, not an empty file
-            assert f"src='{png}'" in body
-        assert "PASSED" in body
-        assert f"Rerun: <code>alliance chaos {name} --seed {verdict['seed']}</code>" in body
-        assert "<h2>Bus counters</h2>" in body
-        assert "evidence" not in body and "{&quot;" not in body  # sentences, not raw JSON
+        check_shipped_run(name, out, code, text)
     finally:
         assert_no_fleet_process_left(out)
 
@@ -305,6 +275,43 @@ def test_a_false_expectation_fails_with_its_evidence(tmp_path: Path) -> None:
         assert "FAIL  done in 10 s" in text
     finally:
         assert_no_fleet_process_left(out)
+
+
+APP = (sys.executable, "-m", "alliance_app")
+
+
+@pytest.mark.slow
+def test_a_battery_counts_the_passes_and_draws_the_report_of_a_failed_run(
+    tmp_path: Path,
+) -> None:
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(
+        'name = "short"\nmission = "box_pushing"\nduration = 20.0\ntime_scale = 0.0\n'
+        "[[expect]]\n"
+        'kind = "keeps_task"\nname = "r2-right keeps its end"\nrobot = "r2-right"\n'
+        'tasks = ["push-right"]\n'
+        "[[expect]]\n"
+        'kind = "mission_complete"\nname = "done in 5 s"\nwithin = 5.0\n'
+    )
+    out = tmp_path / "battery"
+    run = subprocess.run(
+        [*APP, "bench", "passes", str(scenario), "--seeds", "7,8", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    text = run.stdout + run.stderr
+    assert run.returncode == 1, text
+    lines = text.strip().splitlines()
+    assert lines[-1] == "passes: 0 of 2 runs", text
+    assert "short: 0 of 2 passed (failed at seed 7, 8)" in lines, text
+    for seed in (7, 8):
+        run_dir = out / f"short-{seed}"
+        assert json.loads((run_dir / "verdict.json").read_text())["seed"] == seed
+        assert f"report {run_dir / 'report.html'}" in text  # a failed run: drawn after it
+        assert (run_dir / "activity.png").stat().st_size > 10_000
+        assert_no_fleet_process_left(run_dir)
 
 
 def test_a_random_schedule_is_seeded_and_expanded(tmp_path: Path) -> None:

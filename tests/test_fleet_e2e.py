@@ -67,7 +67,9 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
     """The test kills r2-right's process itself (SIGKILL, pid from fleet.json) at sim 20 s;
     the launcher restarts it at sim 110 s."""
     out = tmp_path / "kill"
-    proc = start_up(out, "--time-scale", "0", "--duration", "300", "--restart", "r2-right@110")
+    proc = start_up(
+        out, "--time-scale", "0", "--duration", "300", "--restart", "r2-right@110", "--no-report"
+    )
     try:
         assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
         info = meta(out)
@@ -86,6 +88,8 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
             bus.close()
         code, text = finish(proc)
         assert code in (0, 1), text
+        assert f"report: not drawn (alliance report {out} draws it)" in text, text
+        assert (out / "summary.txt").exists() and not (out / "report.html").exists()
         rec = Record(out)
         # When it died: its last decision in the record. The clock this test sees can lag
         # the lockstep world on a loaded machine (once by 13 sim s), so not sim[0].

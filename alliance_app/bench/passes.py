@@ -5,16 +5,19 @@
 fleet of processes, and counts the runs that pass. With ``--hog`` a busy loop runs on every
 core for the whole battery. One line is printed a run, then one line a scenario,
 ``<scenario>: <passed> of <runs> passed``, and last ``passes: <passed> of <runs> runs``.
+Runs draw no report; with ``--out``, where the runs are kept, a run that fails has its
+report drawn after it (``alliance report``), to look at.
 """
 
 from __future__ import annotations
 
+import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from alliance_app.bench.replay import cpu_hog, one_run
+from alliance_app.bench.replay import APP, cpu_hog, one_run
 from alliance_app.progress import count_bar
 
 
@@ -84,7 +87,9 @@ def passes(
         for seed in seeds:
             for tally in tallies:
                 run_dir = root / f"{Path(tally.scenario).stem}-{seed}"
-                code, wall, verdict = one_run(tally.scenario, run_dir, "--seed", str(seed))
+                code, wall, verdict = one_run(
+                    tally.scenario, run_dir, "--seed", str(seed), "--no-report"
+                )
                 tally.walls.append(wall)
                 ok = code == 0 and bool(verdict.get("passed"))
                 if ok:
@@ -92,6 +97,12 @@ def passes(
                 else:
                     tally.failed.append((seed, code))
                 state = "PASSED" if ok else f"FAILED (exit {code})"
+                if not ok and out is not None and (run_dir / "record.bin").exists():
+                    drawn = subprocess.run(
+                        [*APP, "report", str(run_dir)], capture_output=True, check=False
+                    )
+                    if drawn.returncode == 0:
+                        state += f", report {run_dir / 'report.html'}"
                 advance()
                 say(
                     f"{Path(tally.scenario).stem:18s} seed {seed:<6d} {wall:6.1f} s wall  {state}"

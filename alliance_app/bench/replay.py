@@ -1,11 +1,11 @@
 """Replays: the same scenario and seed, run after run, must decide the same way.
 
 ``alliance bench replay SCENARIO --runs N [--hog]`` runs the scenario N times through the
-command line (each a whole fleet of processes) and compares the decision digests of the
-verdicts; with ``--hog`` every other run has a busy loop on every core, started before the
-run and stopped after it. ``alliance bench lockstep`` measures what the lockstep barrier
-and the holds cost: the wall time of runs with them against runs without (the lockstep of
-earlier versions), alternately.
+command line (each a whole fleet of processes, no report drawn) and compares the decision
+digests of the verdicts; with ``--hog`` every other run, the first included (3 of 5), has
+a busy loop on every core, started before the run and stopped after it. ``alliance bench
+lockstep`` measures what the lockstep barrier and the holds cost: the wall time of runs
+with them against runs without (the lockstep of earlier versions), alternately.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def replay(
 ) -> list[str]:
     """The digests of ``runs`` runs (printing one line a run); the last line printed is
     ``replay digests: <distinct> distinct of <N> runs``."""
-    extra = [] if seed is None else ["--seed", str(seed)]
+    extra = ["--no-report"] if seed is None else ["--no-report", "--seed", str(seed)]
     digests = []
     with (
         tempfile.TemporaryDirectory(prefix="replay-") as tmp,
@@ -84,7 +84,7 @@ def replay(
     ):
         root = out or Path(tmp)
         for i in range(runs):
-            loaded = hog and i % 2 == 1
+            loaded = hog and i % 2 == 0
             with cpu_hog(loaded):
                 code, wall, verdict = one_run(scenario, root / f"run-{i + 1}", *extra)
             digest = verdict.get("digest", {})
