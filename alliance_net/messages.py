@@ -434,6 +434,11 @@ class BusStats(Message, tag="stats", frozen=True, kw_only=True):
     """What a secured fleet refused at this member (its router): failed TLS handshakes
     (``handshake: <why>``) and messages its access control denied (``denied <certificate
     name> <what> <key>``), with how many times."""
+    tokens: dict[str, int] = msgspec.field(default_factory=dict)
+    """How many times each robot's agent has come onto the bus as this member has seen it
+    (its liveliness token arriving). The recorder publishes its counters at once when these
+    change: in lockstep the world ends a robot's join only once the recorder has seen its
+    agent come on again, so that what the robot sends from then on is recorded."""
 
 
 ALL_TYPES: tuple[type[Message], ...] = (

@@ -131,6 +131,10 @@ class Controller:
         """The command line that reruns the run; ``{seed}`` is filled in."""
         self._last_renew = self._last_status = 0.0
         self._world_sent: set[str] = set()
+        self._world_healed: Counter[str] = Counter()
+        """World faults healed, by id: the world's word on each is waited for at a hold, as
+        for a world fault sent (a heal taken a step late moved the run: in one of five runs
+        of waste_finder_obstructed, green was let go at 300.02 s, not 300.0 s)."""
         self.fleet = fleet
         self.echo = echo
         self.mission = mission or scenario.mission
@@ -249,6 +253,7 @@ class Controller:
         if world:
             fr.bus.publish(fr.keys.chaos_world, WorldHeal(ids=tuple(world)))
             self._world.difference_update(world)
+            self._world_healed.update(world)
         for robot in list(self._frozen):
             if ids is None or any(self.faulted.get(i) == robot for i in ids):
                 fr.signal("agent", robot, signal.SIGCONT)
@@ -398,6 +403,7 @@ class Controller:
                 (e.fault, str(e.event)) for e in fr.state.events
             )
             wanted = Counter((i, "applied") for i in self._world_sent)
+            wanted.update({(i, "healed"): n for i, n in self._world_healed.items()})
             wanted.update(fr.world_expected)
             rejected = {e.fault for e in fr.state.events if e.event == "rejected"}
             return all(seen[k] >= n or k[0] in rejected for k, n in wanted.items())

@@ -76,6 +76,20 @@ def test_the_dispenser_hands_a_baton_to_a_robot_that_asks_from_the_start_zone() 
     assert w.hear_event("a", "ask", w.sim_time) is None  # nothing left to hand out
 
 
+def test_an_ask_heard_late_is_answered_a_delay_after_it_was_made() -> None:
+    """The world hears a robot's event a step or two after the robot sent it, as the
+    machine goes: the answer comes a delay after the ask's own stamp, so the baton appears
+    at the same step however late the ask was heard (a loaded run of baton_two_robots
+    parted there)."""
+    on_time, late = two_nomads(), two_nomads()
+    on_time.hear_event("a", "ask", 0.0)
+    run(late, 0.2, a=cmd("a"))
+    late.hear_event("a", "ask", 0.0)  # heard two steps after it was sent
+    for w in (on_time, late):
+        run(w, 1.1 - w.sim_time, a=cmd("a"))
+    assert on_time.handed == late.handed and on_time.handed
+
+
 def test_a_baton_held_over_a_fence_is_taken_by_the_robot_on_the_other_side() -> None:
     w = two_nomads()
     w.hear_event("a", "ask", 0.0)

@@ -145,3 +145,39 @@ def test_the_recorders_death_is_its_own_outcome(tmp_path: Path, restart: bool) -
     assert (out / "record.bin").stat().st_size >= before  # nothing written before is lost
     assert not running(pid_of(out, "world", "world"))
     assert_no_fleet_process_left(out)
+
+
+@pytest.mark.slow
+def test_world_faults_and_their_heals_take_effect_at_their_sim_times(tmp_path: Path) -> None:
+    """At a world fault's time the controller holds the world until the world says it has
+    applied it, and at a heal's time until it says it has healed it: not a step late (a
+    heal taken at 300.02 s, not 300.0 s, made one of five runs of a scenario differ)."""
+    scenario = tmp_path / "world.toml"
+    scenario.write_text(
+        HEAD + "duration = 12.0\n"
+        '[[faults]]\nid = "held"\nkind = "world"\nrobot = "r2-right"\nat = 2.0\n'
+        'world = { kind = "hold", robot = "r2-right" }\n'
+        '[[faults]]\nid = "noisy"\nkind = "world"\nrobot = "r2-left"\nat = 3.3\n'
+        'world = { kind = "sensor_noise", robot = "r2-left", sensor = "pose", amount = 0.01 }\n'
+        '[[faults]]\nid = "let-go"\nkind = "heal"\nat = 4.5\nheals = ["held"]\n'
+        '[[faults]]\nid = "quiet"\nkind = "heal"\nat = 7.7\nheals = ["noisy"]\n'
+    )
+    out = tmp_path / "run"
+    proc = start_chaos(scenario, out, "--no-report")
+    text = finished(proc, out)
+    assert proc.returncode == 0, text
+    from alliance_net.messages import WorldEvent
+    from alliance_net.record import Record
+
+    events = [
+        (m.event, m.fault, m.sim_time)
+        for _e, m in Record(out).messages(WorldEvent)
+        if isinstance(m, WorldEvent)
+    ]
+    assert events == [
+        ("applied", "held", 2.0),
+        ("applied", "noisy", 3.3),
+        ("healed", "held", 4.5),
+        ("healed", "noisy", 7.7),
+    ], events
+    assert_no_fleet_process_left(out)

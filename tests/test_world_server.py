@@ -8,6 +8,7 @@ import sys
 import uuid
 from collections.abc import Iterator
 
+import msgspec
 import pytest
 
 from alliance_net.bus.base import Member
@@ -306,3 +307,102 @@ def test_declaring_a_token_again_shows_a_leave_and_a_join() -> None:
     a.redeclare_alive()
     b.dispatch(0.0)
     assert seen == [("join", "a"), ("leave", "a"), ("join", "a")]
+
+
+def test_a_robot_joins_once_the_recorder_has_seen_its_agent_come_on_again(
+    tmp_path: object,
+) -> None:
+    """box_storm, seed 5: r2-right thawed at 180.78 s after a stop longer than the lease
+    was not linked to the recorder again until later, and in some runs none of its traces
+    up to its kill at 190 s were recorded. The recorder says at once when an agent comes
+    onto the bus (BusStats.tokens), and a join ends only once it has seen the robot's
+    agent come on since the robot went."""
+    import threading
+    from pathlib import Path
+
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.messages import BusStats, WorldControl
+    from alliance_net.recorder import Recorder
+
+    keys, hub = Keys("rec-join"), MemoryHub()
+    bus = MemoryBus(hub, keys, Member("world", "world"))
+    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
+    ctl = keys.world_control
+    assert server._recorder_sees("r2-right")  # a fleet with no recorder: nothing to wait for
+    recorder = Recorder(MemoryBus(hub, keys, Member("recorder", "recorder")), Path(str(tmp_path)))
+    thread = threading.Thread(target=recorder.run, daemon=True)
+    thread.start()
+    try:
+        right = MemoryBus(hub, keys, Member("agent", "r2-right"))
+        right.declare_alive()
+
+        def recorded(n: int) -> bool:
+            bus.dispatch(0.0)
+            return server._recorded.get("r2-right", 0) == n
+
+        assert wait_until(lambda: recorded(1), 30.0)  # published at once, not in a while
+        assert server._recorder_sees("r2-right")
+        server._on_control(ctl, WorldControl(gone=("r2-right",)), "launcher")  # frozen
+        server._on_control(ctl, WorldControl(back=("r2-right",)), "launcher")  # thawed
+        assert "r2-right" in server._joining
+        assert not server._recorder_sees("r2-right")  # the token of before proves nothing
+        right.redeclare_alive()  # as the thawed agent does on its first frame
+        assert wait_until(lambda: recorded(2), 30.0)
+        assert server._recorder_sees("r2-right")
+    finally:
+        recorder.stop_event.set()
+        thread.join(timeout=30)
+
+    # a recorder started again counts from zero: what it has seen since counts
+    server._on_control(ctl, WorldControl(gone=("r2-left",)), "launcher")
+    stats = keys.stats("recorder", "recorder")
+    again = BusStats(role="recorder", id="recorder", counters={"received": 3})
+    server._on_recorder(stats, msgspec.structs.replace(again, tokens={"r2-right": 1}), "x")
+    assert not server._recorder_sees("r2-left")
+    server._on_recorder(stats, msgspec.structs.replace(again, tokens={"r2-left": 1}), "x")
+    assert server._recorder_sees("r2-left")
+
+
+def test_the_world_steps_only_once_it_has_heard_every_event_and_judges_them_in_order() -> None:
+    """A world with a report objective listens to the robots' events like a teammate: the
+    barrier stays shut until the world has heard every peer message a robot's answer counts
+    (activity and events), and the events heard by a step are judged at the next one in
+    the order they were sent, not as they came in. Two robots in the report area report at
+    once: the one that reported first is credited, whichever the world heard first (before,
+    an event heard a step late was judged where its robot stood a step later)."""
+    from alliance_net.bus.memory import MemoryBus, MemoryHub
+    from alliance_net.messages import MissionEvent
+
+    keys, hub = Keys("ears"), MemoryHub()
+    bus = MemoryBus(hub, keys, Member("world", "world"))
+    server = WorldServer(find_world("patrol"), bus, time_scale=0.0, start_timeout=0.0)
+    assert server.hears_events
+    agents = {}
+    for rid in ("r0", "r1", "r2"):
+        agents[rid] = MemoryBus(hub, keys, Member("agent", rid))
+        agents[rid].declare_alive()
+        server.world.robots[rid].body.position = (3.0, 3.4)  # in the report area
+    bus.dispatch(0.0)
+    for rid in agents:
+        server._last_frame[rid] = 0
+        server._on_cmd(keys.cmd(rid), ActuatorCommand(robot=rid, seq=0), rid)
+    assert server.live() == ["r0", "r1", "r2"] and server.barrier_open()
+
+    # r0 reports at sim 0.3, r1 at sim 0.5; r1's report comes in first
+    agents["r0"].advance_sim(0.3)
+    agents["r1"].advance_sim(0.5)
+    sent = {"r0": 1, "r1": 1, "r2": 0}
+    for rid, n in sent.items():
+        heard = {mate: m for mate, m in sent.items() if mate != rid}  # the teammates heard all
+        answer = ActuatorCommand(robot=rid, seq=0, sent=n, heard=heard)
+        server._on_cmd(keys.cmd(rid), answer, rid)
+    assert not server.barrier_open()
+    assert "the world to hear 1 from r0 (heard 0)" in server.barrier_waits()
+    for rid, at in (("r1", 0.5), ("r0", 0.3)):
+        m = MissionEvent(robot=rid, kind="report", seq=1, sim_time=at)
+        agents[rid].publish(keys.event(rid), m)
+        bus.dispatch(0.0)
+        assert server.barrier_open() == (rid == "r0")
+    assert not server.world._reported  # judged at the next step, not when heard
+    server._apply_events()
+    assert server.world._reported["report"] == (0.3, "r0")

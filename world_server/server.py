@@ -15,7 +15,10 @@ docs/lockstep.md):
   live robot had sent when it answered has reached every other live robot or been lost
   to a fault there. Each answer says how many peer messages its robot has sent
   (``ActuatorCommand.sent``) and received per teammate (``heard``); a robot that receives
-  more after its answer says so in a :class:`~alliance_net.messages.Heard` report. A live
+  more after its answer says so in a :class:`~alliance_net.messages.Heard` report. A
+  world that acts on the robots' mission events (report objectives, dispensers) waits
+  to have heard them too, and judges the events of a step at the next, in the order
+  they were sent (:meth:`WorldServer._apply_events`). A live
   robot is one whose agent is alive on the bus, has answered once, and was not declared
   gone (``WorldControl.gone``: stopped on purpose by the chaos controller). The barrier
   has no short timeout: waiting out a slow robot is what makes a loaded machine replay
@@ -45,8 +48,11 @@ import msgspec
 from alliance_net.bus.base import Bus
 from alliance_net.clock import WALL
 from alliance_net.clock import Clock as TimeSource
+from alliance_net.keys import key_owner
 from alliance_net.messages import (
+    Activity,
     ActuatorCommand,
+    BusStats,
     Clock,
     Heard,
     MissionEvent,
@@ -121,16 +127,38 @@ class WorldServer:
         self._reach: dict[str, dict[str, tuple[int | None, int]]] = {}
         """Per robot started again: for each teammate, (its boot, the joins it had seen of
         this robot) when this robot went; it is reachable once that count grows."""
+        self._recorded: dict[str, int] = {}
+        """How often the recorder has seen each robot's agent come onto the bus (its
+        ``BusStats.tokens``)."""
+        self._recorder_received = 0
+        self._recorded_then: dict[str, int] = {}
+        """Per robot that went: that count when it went; it is recorded again once the
+        count grows (see :meth:`_recorder_sees`)."""
         keys = bus.keys
         bus.lockstep = self.lockstep
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
         bus.subscribe(keys.key("robot/*/heard"), Heard, self._on_heard)
         bus.subscribe(keys.chaos_world, WorldDirective, self._on_directive)
         bus.subscribe(keys.world_control, WorldControl, self._on_control)
-        if self.world.reports or self.world.dispensers:
+        bus.subscribe(keys.key("stats/recorder/*"), BusStats, self._on_recorder, faults=False)
+        self.hears_events = bool(self.world.reports or self.world.dispensers)
+        """The world takes part in the barrier as a listener (see :meth:`barrier_open`)."""
+        self._world_heard: dict[str, int] = {}
+        """Peer messages the world has received from each robot (every start of its agent):
+        its activity and its mission events."""
+        self._world_base: dict[str, int] = {}
+        """Per robot: what the world will never receive of it (counted after a barrier
+        timeout)."""
+        self._events_due: list[tuple[float, str, int, MissionEvent]] = []
+        """Mission events heard and not applied yet, with their stamps (sent sim time, robot,
+        number): applied at the next step, in that order."""
+        if self.hears_events:
             # the referee of a report objective and the people at a dispenser hear every
-            # robot's mission events, whatever the faults do to the robots' radio
+            # robot's mission events, whatever the faults do to the robots' radio; the
+            # activity is only counted, so that the barrier can tell when the world has
+            # heard everything a robot sent (its answers count both)
             bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event, faults=False)
+            bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity, faults=False)
         bus.watch_members()
         self.paused = False
         bus.declare_alive()
@@ -164,12 +192,45 @@ class WorldServer:
         if self.world.command(cmd):
             self._commanders[cmd.robot] = self.clock.now()
 
+    def _count_peer(self, key: str, sender: str) -> None:
+        """Count a peer message the world received from ``sender``, on its own key."""
+        try:
+            owner = key_owner(self.bus.keys.relative(key))
+        except ValueError:
+            return
+        if owner == sender:
+            self._world_heard[sender] = self._world_heard.get(sender, 0) + 1
+
+    def _world_lacks(self, robot: str) -> int:
+        """How many of ``robot``'s peer messages the world has still to hear (its answers
+        say what it sent; what a barrier timeout gave up on is not waited for)."""
+        need = self._total_sent(robot) - self._world_base.get(robot, 0)
+        return need - self._world_heard.get(robot, 0)
+
+    def _on_activity(self, key: str, _m: Activity, sender: str) -> None:
+        self._count_peer(key, sender)
+
     def _on_event(self, key: str, ev: MissionEvent, sender: str) -> None:
+        self._count_peer(key, sender)
         if key != self.bus.keys.event(ev.robot):
             return  # an event in another robot's name is not that robot's report
-        met = self.world.hear_event(ev.robot, ev.kind, ev.sim_time)
-        if met is not None:
-            log.info("%s: %s at sim time %.2f", ev.robot, met, ev.sim_time)
+        o = self.bus.origin  # the stamp: a copy of an event is stamped when it is sent
+        sent, n = (o.sim_time, o.seq) if o is not None and o.seq >= 0 else (ev.sim_time, ev.seq)
+        self._events_due.append((sent, ev.robot, n, ev))
+
+    def _apply_events(self) -> None:
+        """The mission events heard since the last step, in the order they were sent. In
+        lockstep the barrier has made sure that the world heard every event sent before
+        this step, so which events a step applies, and where each robot stands then, is the
+        same in every run (before, an event heard a step late was judged where the robot
+        stood a step later)."""
+        if not self._events_due:
+            return
+        due, self._events_due = sorted(self._events_due, key=lambda e: e[:3]), []
+        for _t, _robot, _n, ev in due:
+            met = self.world.hear_event(ev.robot, ev.kind, ev.sim_time)
+            if met is not None:
+                log.info("%s: %s at sim time %.2f", ev.robot, met, ev.sim_time)
 
     def _on_heard(self, key: str, h: Heard, sender: str) -> None:
         if key == self.bus.keys.heard(h.robot) and self._current(h.robot, h.boot):
@@ -177,6 +238,16 @@ class WorldServer:
             seen = self._joins.setdefault(h.robot, {})
             for mate, n in h.joins.items():
                 seen[mate] = max(seen.get(mate, 0), n)
+
+    def _on_recorder(self, _key: str, stats: BusStats, sender: str) -> None:
+        received = stats.counters.get("received", 0)
+        if received < self._recorder_received:
+            # a recorder started again (--restart-recorder) counts from zero: what it has
+            # seen since it started is what counts
+            self._recorded, self._recorded_then = {}, {}
+        self._recorder_received = received
+        for rid, n in stats.tokens.items():
+            self._recorded[rid] = max(self._recorded.get(rid, 0), n)
 
     def _current(self, robot: str, boot: int) -> bool:
         """Whether a report comes from the robot's agent as it runs now. A new start of the
@@ -249,6 +320,9 @@ class WorldServer:
                     self._saw[rid] = {
                         t: (b, mine.get(t, 0)) for t, b in self._boot.items() if t != rid
                     }
+            for rid in ctl.gone:
+                if rid not in self._gone:
+                    self._recorded_then[rid] = self._recorded.get(rid, 0)
             for rid in ctl.gone:
                 if rid not in self._gone and rid in self._boot:
                     # what its agent says from now on, until it starts afresh (a new boot:
@@ -349,6 +423,7 @@ class WorldServer:
                 wall0 = self.clock.now()  # real-time pacing restarts after a pause
                 sim0 = w.sim_time
                 continue
+            self._apply_events()
             w.step()
             for due in w.frames_due():
                 if self.lockstep and due.robot in self._gone:
@@ -431,7 +506,10 @@ class WorldServer:
             for rid, (joined, deadline) in list(self._joining.items()):
                 answered = self._commanders.get(rid, -math.inf) > joined
                 if rid not in w.robots or (
-                    answered and self._reachable(rid) and self._sees_again(rid)
+                    answered
+                    and self._reachable(rid)
+                    and self._sees_again(rid)
+                    and self._recorder_sees(rid)
                 ):
                     del self._joining[rid]
                     self._reach.pop(rid, None)
@@ -440,15 +518,19 @@ class WorldServer:
                     self._pending.pop(rid, None)
                 elif now >= deadline:
                     log.warning(
-                        "%s: join wait ended (answered %s, reachable %s, sees again %s; "
-                        "teammates had seen it %s, tokens seen %s, boots %s)",
+                        "%s: join wait ended (answered %s, reachable %s, sees again %s, "
+                        "recorded %s; teammates had seen it %s, tokens seen %s, boots %s, "
+                        "the recorder's count of it %s, then %s)",
                         rid,
                         answered,
                         self._reachable(rid),
                         self._sees_again(rid),
+                        self._recorder_sees(rid),
                         self._reach.get(rid),
                         self._joins,
                         self._boot,
+                        self._recorded.get(rid),
+                        self._recorded_then.get(rid),
                     )
                     silent.append(rid)
                     del self._joining[rid]
@@ -481,6 +563,17 @@ class WorldServer:
                 return False
         return True
 
+    def _recorder_sees(self, rid: str) -> bool:
+        """Whether the recorder (when the fleet has one) has seen the agent of ``rid`` come
+        onto the bus since ``rid`` went: only then does what it sends reach the record. A
+        thawed agent is not linked to the recorder when its stop outlasted the lease, and a
+        new start links to it in its own time; without this wait, the traces of its first
+        steps could be missing from the record, in some runs and not in others (see
+        docs/lockstep.md, "When a robot joins")."""
+        if not any(role == "recorder" for role, _m in self.bus.members()):
+            return True
+        return self._recorded.get(rid, 0) > self._recorded_then.get(rid, 0)
+
     def _sees_again(self, rid: str) -> bool:
         """For a robot thawed (the same process, stopped meanwhile): it has seen the token
         of every live teammate started again while it was stopped. With the teammates
@@ -510,7 +603,8 @@ class WorldServer:
             for s in live:
                 if s != r and heard.get(s, 0) < self._total_sent(s) - base.get(s, 0):
                     return False
-        return True
+        # a world that hears events listens like a teammate that has been there from the start
+        return not (self.hears_events and any(self._world_lacks(s) > 0 for s in live))
 
     def _resync(self) -> None:
         """After a timeout: what each live robot has heard so far counts as all there was
@@ -522,6 +616,9 @@ class WorldServer:
             for s in live:
                 if s != r:
                     base[s] = max(base.get(s, 0), self._total_sent(s) - heard.get(s, 0))
+        if self.hears_events:
+            for s in live:
+                self._world_base[s] = self._world_base.get(s, 0) + max(0, self._world_lacks(s))
 
     def barrier_waits(self) -> list[str]:
         """What the barrier waits for, in words (for the log)."""
@@ -537,6 +634,13 @@ class WorldServer:
                 need = self._total_sent(s) - base.get(s, 0)
                 if s != r and heard.get(s, 0) < need:
                     out.append(f"{r} to hear {need} from {s} (heard {heard.get(s, 0)})")
+        if self.hears_events:
+            for s in live:
+                got = self._world_heard.get(s, 0)
+                if self._world_lacks(s) > 0:
+                    out.append(
+                        f"the world to hear {got + self._world_lacks(s)} from {s} (heard {got})"
+                    )
         return out
 
     def _barrier(self) -> None:

@@ -587,7 +587,11 @@ class World:
         for i, d in enumerate(self.dispensers):
             if d.event == kind and self._pending[i] and self._in_zone(r.body.position, d.zone):
                 if not any(a[1] == robot and a[2] == i for a in self._asks):
-                    self._asks.append((max(sim_time, self.sim_time) + d.delay, robot, i))
+                    # answered ``delay`` after the ask as the robot stamped it, not as it was
+                    # heard: the world hears an event a step or two late, and how late
+                    # depends on the machine (an ask heard later than that is answered at
+                    # once)
+                    self._asks.append((sim_time + d.delay, robot, i))
                 return f"ask at {d.zone}"
         return None
 

@@ -474,7 +474,12 @@ class Bus(ABC):
             malformed=malformed,
             final=final,
             faults=tuple(sorted(self.injector.active)) if self.injector else (),
+            tokens=self.agent_tokens(),
         )
+
+    def agent_tokens(self) -> dict[str, int]:
+        """How many times each robot's agent token has arrived here (see ``token_puts``)."""
+        return {m: n for (role, m), n in sorted(self.token_puts.items()) if role == "agent"}
 
     def publish_stats(self, final: bool = False) -> None:
         """Publish this member's counters on ``stats/<role>/<id>`` (for the record)."""
