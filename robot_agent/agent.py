@@ -235,7 +235,11 @@ class Agent:
         for _sent, _robot, _seq, m in due:
             if isinstance(m, Activity):
                 self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
-                self.learner.started(m.robot, m.task, self.now)
+                # a teammate's trial is timed from the tick this robot hears of it to the
+                # tick it sees the task done, each one tick after the teammate's own, so
+                # that it is measured as this robot's own trials are (a trial timed from
+                # the tick before would make every teammate a tick slower than it is)
+                self.learner.started(m.robot, m.task, now)
                 self._heard[(m.robot, m.task)] = self.now
             else:
                 self._event(m)

@@ -83,26 +83,36 @@ def test_each_frame_gets_a_command_and_the_active_set_is_broadcast(tmp_path: Pat
     assert len(got["trace"]) == 40
 
 
-def test_a_teammates_broadcast_reaches_the_core(tmp_path: Path) -> None:
-    agent, world, _got = setup(tmp_path)
+def hear_a_teammate(agent: Agent, world: MemoryBus, *also: Activity) -> None:
+    """Frame 1 (0.1 s); r2-right's claim on push-right stamped 0.1 s, then ``also`` on
+    r2-right's key; frame 2 (0.2 s), at which the agent applies them."""
     keys = world.keys
     mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
     world.publish(keys.sense("r2-left"), frame(1, 0.1))
     agent.bus.dispatch(0.0)
-    mate.publish(
-        keys.activity("r2-right"),
-        Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=0.1),
-    )
-    # a spoofed broadcast (robot and key disagree) is counted and ignored
-    mate.publish(
-        keys.activity("r2-right"),
-        Activity(robot="r9", task="push-left", behavior_set="x", sim_time=0.1),
-    )
+    claim = Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=0.1)
+    for m in (claim, *also):
+        mate.publish(keys.activity("r2-right"), m)
     agent.bus.dispatch(0.0)
     world.publish(keys.sense("r2-left"), frame(2, 0.2))
     agent.bus.dispatch(0.0)
+
+
+def test_a_teammates_broadcast_reaches_the_core(tmp_path: Path) -> None:
+    agent, world, _got = setup(tmp_path)
+    # a spoofed broadcast (robot and key disagree) is counted and ignored
+    hear_a_teammate(agent, world, Activity(robot="r9", task="push-left", behavior_set="x"))
     assert agent.core.claim_count() >= 1
     assert agent.counters["spoofed"] == 1
+
+
+def test_a_teammates_trial_is_timed_from_the_tick_it_is_heard_at(tmp_path: Path) -> None:
+    """Its end is seen a tick after the teammate's own (the event or the world says so at
+    the next tick), so its start is taken a tick after too: an equal teammate measures as
+    long as the robot's own trials, not a tick longer."""
+    agent, world, _got = setup(tmp_path)
+    hear_a_teammate(agent, world)
+    assert agent.learner.completed("push-right", 4.2) == ("r2-right", pytest.approx(4.0))
 
 
 def test_a_stranger_and_a_claim_from_the_future_are_refused_and_counted(tmp_path: Path) -> None:

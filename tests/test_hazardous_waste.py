@@ -25,6 +25,7 @@ from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 from missions.hazardous_waste.behaviors import (
     LANE_TIME,
     PRESSED,
+    REJECT_TIME,
     TRACK,
     Bounds,
     MoveSpill,
@@ -140,7 +141,7 @@ def _approaching(ir: dict[str, float]) -> tuple[Site, MoveSpill]:
 def test_what_spans_the_front_without_breaking_the_beam_is_given_up() -> None:
     """A spill object centred on the gripper breaks the beam as it meets the robot's front;
     a teammate or a crate, seen by both sides' forward IRs, does not. Pushing one for
-    PRESSED s ends the approach, and it is not approached again in this activation. An
+    PRESSED s ends the approach, and it is not approached again for REJECT_TIME s. An
     object met off-centre (one side sees it) or nothing at the bumper does not end it."""
     ahead = {"front:left": 0.2}
     wide = {"front:left": 0.02, "front:right": 0.02}
@@ -152,11 +153,48 @@ def test_what_spans_the_front_without_breaking_the_beam_is_given_up() -> None:
             ir = {"wide": wide, "one side": one_side}.get(case, ahead)
             move.step(_sees(board, n * 0.1, n, ir, bump=case != "not pressed"))
         if case == "wide":
-            assert move.phase == "sweep" and target in move.rejected, case
+            assert move.phase == "sweep" and target is not None, case
+            assert move.rejects(target, 5.0), case
             assert move.step(_sees(board, 5.0, 60, ahead)) is not None
             assert move.phase != "approach"  # the same sighting is not taken again
         else:
             assert move.phase == "approach" and not move.rejected, case
+
+
+def test_an_object_in_front_of_the_fingers_is_not_given_up_as_beside_the_robot() -> None:
+    """A target taken from afar can be off by more than TRACK (the robot's own pose is
+    noisy), and the robot then comes within 0.2 m of where it thought the object was with
+    the object in front of its fingers (waste_nofault at seed 520: given up 0.34 m from
+    it, and the spill kept its last object for 80 s more). What the finger IRs see is
+    the target; the approach goes on."""
+    board, move = _approaching({"front:left": 0.2})
+    assert move.target is not None
+    near = (move.target[0] - 0.15, move.target[1] - 0.05)  # "beside" the old target
+    fingers = {"finger:left": 0.05, "finger:right": 0.06}
+    move.step(_sees(board, 0.2, 2, fingers, at=near))
+    assert move.phase == "approach" and not move.rejected
+    assert move.target is not None and move.target[0] > near[0] + 0.3  # ahead of the fingers
+    board, move = _approaching({"front:left": 0.2})  # the same, the fingers seeing nothing
+    move.step(_sees(board, 0.2, 2, {}, at=near))
+    assert move.phase == "sweep" and move.rejected  # beside the target: given up
+
+
+def test_a_point_given_up_on_is_tried_again_later_in_the_same_activation() -> None:
+    """An object given up on (here: pushed askew until the approach ends) is not taken for
+    REJECT_TIME s, then it is: the sweep is not over before it has had a second try (a
+    spill once kept its last object through 80 s of sweeping beside it)."""
+    ahead = {"front:left": 0.2}
+    wide = {"front:left": 0.02, "front:right": 0.02}
+    board, move = _approaching(ahead)
+    n = 2
+    while move.phase == "approach":
+        move.step(_sees(board, n * 0.1, n, wide, bump=True))
+        n += 1
+    given_up = n * 0.1
+    move.step(_sees(board, given_up + REJECT_TIME - 1.0, n, ahead))
+    assert move.phase == "sweep"
+    move.step(_sees(board, given_up + REJECT_TIME + 0.1, n + 1, ahead))
+    assert move.phase == "approach" and move.target is not None
 
 
 def test_an_approach_keeps_to_the_object_it_chose() -> None:

@@ -81,6 +81,12 @@ forward IRs see it within ``SPANS``), the break-beam unbroken, before the robot 
 up: a spill object centred on the gripper breaks the beam as it meets the front, so what
 spans the front that long is larger (a teammate, a crate). An object met off-centre is
 seen on one side only, and the approach goes on (homing turns the robot onto it)."""
+REJECT_TIME = 40.0
+"""Sim seconds a point given up on during an approach is not approached again. What is
+given up on is mostly larger than a spill object (a teammate passing, a crate), and the
+sweep moves on meanwhile; but an object can be given up on too (met askew, found beside
+the robot), and it must be tried again before the sweep is over, or the site would be
+left with it."""
 SPANS = 0.1
 """Both sides' forward IRs nearer than this (m): something spans the robot's front."""
 DROP_BOX = (0.55, 0.3)
@@ -472,7 +478,8 @@ class MoveSpill(BehaviorSet):
         self.lanes: list[tuple[float, float]] | None = None
         """The sweep's lane points still to go to (None: not laid out yet)."""
         self.target: tuple[float, float] | None = None
-        self.rejected: list[tuple[float, float]] = []
+        self.rejected: list[tuple[tuple[float, float], float]] = []
+        """The points given up on during an approach, each with when (see REJECT_TIME)."""
         self.since = 0.0
         self.pressed_at: float | None = None
         """Since when the approach has been pressing something that spans the robot's front
@@ -546,12 +553,16 @@ class MoveSpill(BehaviorSet):
             lanes += [(xs[0], ry), (xs[1], ry)]
         return lanes
 
+    def rejects(self, p: tuple[float, float], now: float) -> bool:
+        """Whether ``p`` is by a point given up on less than REJECT_TIME ago."""
+        return any(math.dist(p, r) <= 0.25 and now - at < REJECT_TIME for r, at in self.rejected)
+
     def _plausible(self, ctx: Context, p: tuple[float, float]) -> bool:
-        """A spill object, not a wall, a crate far off or one already given up on."""
+        """A spill object, not a wall, a crate far off or one just given up on."""
         board: Site = ctx.board
         cx, cy = board.places[self.site]
         if any(math.dist(p, d) < LOOK_AROUND for d in self.looking):
-            return all(math.dist(p, r) > 0.25 for r in self.rejected)
+            return not self.rejects(p, ctx.now)
         if abs(p[0] - cx) > self.half[0] + 0.15 or not (
             -self.half[1] - 0.15 < p[1] - cy < self.half[1] * 1.4 + 0.3
         ):
@@ -560,7 +571,7 @@ class MoveSpill(BehaviorSet):
             x0, y0, x1, y1 = board.room
             if min(p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]) < 0.1:
                 return False  # the wall itself (an object shoved against it is taken)
-        return all(math.dist(p, r) > 0.25 for r in self.rejected)
+        return not self.rejects(p, ctx.now)
 
     def _spot(self, ctx: Context) -> tuple[float, float] | None:
         """The nearest plausible spill object the front or finger IRs see.
@@ -587,6 +598,29 @@ class MoveSpill(BehaviorSet):
             return None
         best = min((hit for hit in hits if self._plausible(ctx, hit[1])), default=None)
         return None if best is None else best[1]
+
+    def _at_fingers(self, ctx: Context) -> tuple[float, float] | None:
+        """Where the object the finger IRs see lies (the nearer finger's hit, an object's
+        half-width on), or None when they see nothing."""
+        pose = _pose(ctx)
+        if pose is None:
+            return None
+        x, y, h = pose
+        best: tuple[float, float, float] | None = None
+        for ray in ctx.body.sensors.ir:
+            if not ray.name.startswith("finger:"):
+                continue
+            d = ctx.ir.get(ray.name, math.inf)
+            if d < ray.range and (best is None or d < best[0]):
+                best = (d, ray.offset[0], ray.offset[1])
+        if best is None:
+            return None
+        d, ox, oy = best
+        ahead = ox + d + 0.05
+        return (
+            x + ahead * math.cos(h) - oy * math.sin(h),
+            y + ahead * math.sin(h) + oy * math.cos(h),
+        )
 
     def _home(self, ctx: Context, target: tuple[float, float]) -> Command:
         """Zero in on an object: face it (turning in place), then creep at it with the
@@ -671,7 +705,13 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "grasp")
                 return Step.running(Command(gripper="close"))
             spot = self._spot(ctx)
-            if spot is not None and self.target is not None:
+            held = self._at_fingers(ctx)
+            if held is not None:
+                # what the finger IRs see is what the gripper is on: the surest sighting
+                # there is (a target taken from afar can be off by more than TRACK, and the
+                # robot then stood "beside" it with the object in front of its fingers)
+                self.target = held
+            elif spot is not None and self.target is not None:
                 if math.dist(spot, self.target) < TRACK:
                     self.target = spot
                 elif all(math.dist(spot, p) > TRACK for p in board.seen[self.site]):
@@ -681,15 +721,17 @@ class MoveSpill(BehaviorSet):
                 self.pressed_at = None
             elif self.pressed_at is None:
                 self.pressed_at = ctx.now
-            beside = math.dist((x, y), self.target) < 0.2 if self.target else False
+            beside = (
+                held is None and self.target is not None and math.dist((x, y), self.target) < 0.2
+            )
             pushed = self.pressed_at is not None and ctx.now - self.pressed_at > PRESSED
             if self.target is None or beside or pushed or ctx.now - self.since > 15.0:
                 # lost, beside the robot where the gripper cannot reach, pushed without
-                # breaking the beam, or not got in time: given up on for this activation
+                # breaking the beam, or not got in time: given up on for REJECT_TIME
                 if pushed and spot is not None:
-                    self.rejected.append(spot)  # what it is pressed against now
+                    self.rejected.append((spot, ctx.now))  # what it is pressed against now
                 if self.target is not None:
-                    self.rejected.append(self.target)
+                    self.rejected.append((self.target, ctx.now))
                     board.seen[self.site] = [
                         p for p in board.seen[self.site] if math.dist(p, self.target) > 0.4
                     ]  # (what was seen beside it may have been part of it)
