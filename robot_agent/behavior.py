@@ -259,10 +259,24 @@ def blackboard_of(sets: list[BehaviorSet]) -> type[Blackboard]:
 
 @competence("avoid-obstacles")
 class AvoidObstacles(Competence):
-    """Turn away from anything close ahead; back off when bumped in front."""
+    """Turn away from anything close ahead; back off when bumped in front. It acts on a
+    command that drives forward only (a turn in place or a reverse is left as it is).
+
+    Once it turns one way it keeps turning that way, tick after tick, until nothing is
+    close ahead on either side. Choosing afresh each tick, a robot that faces a corner or
+    a teammate squarely, near on both sides, turned left and right on alternate ticks as
+    the noise of its IRs went, and stayed where it was: a patrol wanderer stood in a corner
+    of the room that way for 72 s, until ψ gave its task up."""
+
+    def __init__(self, args: Mapping[str, Any]) -> None:
+        super().__init__(args)
+        self.way = 0.0
+        """The way it is turning (1: counter-clockwise, -1: clockwise, 0: not turning)."""
+        self.last = -math.inf
+        """The sim time of the last tick at which it turned."""
 
     def adjust(self, ctx: Context, command: Command) -> Command:
-        if command.left <= 0 and command.right <= 0:
+        if command.left + command.right <= 0.02:
             return command  # not moving forward
         near = float(self.args.get("near", 0.15))
         left, right = ctx.ahead("left"), ctx.ahead("right")
@@ -270,13 +284,18 @@ class AvoidObstacles(Competence):
         if bumped:
             return Command(-0.05, -0.1, command.gripper)
         if left < near or right < near:
+            if self.way == 0.0 or ctx.now - self.last > TURN_GAP:
+                self.way = -1.0 if left < right else 1.0  # away from the nearer side
+            self.last = ctx.now
             turn = 0.1
-            return (
-                Command(turn, -turn, command.gripper)
-                if left < right
-                else Command(-turn, turn, command.gripper)
-            )
+            return Command(-turn * self.way, turn * self.way, command.gripper)
+        self.way = 0.0
         return command
+
+
+TURN_GAP = 0.5
+"""Sim seconds after its last turn past which avoid-obstacles chooses its way afresh (the
+behavior drove elsewhere meanwhile, or did not drive forward)."""
 
 
 @behavior("wander")

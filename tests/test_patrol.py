@@ -22,7 +22,7 @@ from missions.patrol.behaviors import (
     _nearest_wall,
     side_rays,
 )
-from robot_agent.behavior import Context, Status
+from robot_agent.behavior import AvoidObstacles, Command, Context, Status
 from tests.inproc_team import InProcessTeam
 
 MIDDLE = Pose(1.0, 2.0, 0.0)
@@ -166,6 +166,37 @@ def test_a_wanderer_off_its_side_heads_back() -> None:
     c = tick(b, 1.0, 2, pose=Pose(4.0, 2.0, math.pi))  # now facing its side (-x)
     cmd = wl.step(c).command
     assert cmd.left == cmd.right > 0.0  # straight back
+
+
+def test_avoid_obstacles_keeps_turning_one_way_while_something_is_near() -> None:
+    """A wanderer facing a corner squarely sees it near on both sides, and which side is
+    nearer flips with the IRs' noise from tick to tick: the competence keeps the way it
+    chose until both sides are clear (choosing afresh each tick, it turned left and right
+    on alternate ticks and stood in the corner until ψ)."""
+    b = Patrol()
+    avoid = AvoidObstacles({})
+    forward = Command(0.1, 0.1)
+    ways = []
+    for n in range(1, 11):
+        near_left = 0.10 if n % 2 else 0.12  # the nearer side flips every tick
+        ir = {"front:left": near_left, "front:right": 0.22 - near_left}
+        c = tick(b, n * 0.1, n, ir=ir)
+        ways.append(avoid.adjust(c, forward))
+    assert ways == [Command(0.1, -0.1)] * 10  # clockwise, away from the first nearer side
+    clear = avoid.adjust(tick(b, 1.1, 11), forward)
+    assert clear == forward  # nothing near: the behavior's command
+    # near again, on the right this time: the way is chosen afresh
+    again = avoid.adjust(tick(b, 1.2, 12, ir={"front:right": 0.1, "front:left": 0.14}), forward)
+    assert again == Command(-0.1, 0.1)
+
+
+def test_avoid_obstacles_leaves_a_turn_in_place_and_a_reverse_alone() -> None:
+    b = Patrol()
+    avoid = AvoidObstacles({})
+    c = tick(b, 0.1, 1, ir={"front:left": 0.05, "front:right": 0.06})
+    for cmd in (Command(-0.12, 0.12), Command(-0.25, 0.02), Command(-0.1, -0.1)):
+        assert avoid.adjust(c, cmd) == cmd  # the behavior backing off or turning: as it is
+    assert avoid.adjust(c, Command(0.1, 0.1)) == Command(0.1, -0.1)
 
 
 def test_boundary_patrol_is_done_only_after_a_loop_round_the_room() -> None:
