@@ -95,8 +95,7 @@ class Navigator:
     """Go to a point round what stands in the way.
 
     With something close ahead it veers away for ``detour`` s before heading for the point
-    again, so that steering and obstacle avoidance do not undo each other: it turns while
-    something is close ahead and drives straight on once nothing is; a detour begun
+    again, so that steering and obstacle avoidance do not undo each other; a detour begun
     soon after the last one veers the same way, so that the robot goes round a cluster
     (a spill, a pile at the goal) instead of bouncing between its sides. Points to keep
     clear of (the other spill) are passed on the room's side, by a waypoint ``around`` m
@@ -134,11 +133,6 @@ class Navigator:
                     target = via
                 break
         if ctx.now < self.until:
-            if self.detour_speed > 0 and min(ctx.ahead("left"), ctx.ahead("right")) >= self.blocked:
-                # clear ahead: on straight, to get past what was in the way (arcing on, the
-                # robot came round to face it again: BLUE, carrying an object past another,
-                # circled beside it for 20 s at seed 607 of waste_nofault)
-                return ctx.drive(self.detour_speed * speed, 0.0)
             return ctx.drive(self.detour_speed * speed, self.turn)
         if self._stuck(ctx, here):
             # no headway for a while (wedged against a teammate or a pile): back off,
