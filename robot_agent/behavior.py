@@ -257,6 +257,11 @@ def blackboard_of(sets: list[BehaviorSet]) -> type[Blackboard]:
     return best
 
 
+TURN_GAP = 0.5
+"""Sim seconds after its last turn past which avoid-obstacles chooses its way afresh (the
+behavior drove elsewhere meanwhile, or did not drive forward)."""
+
+
 @competence("avoid-obstacles")
 class AvoidObstacles(Competence):
     """Turn away from anything close ahead; back off when bumped in front. It acts on a
@@ -291,11 +296,6 @@ class AvoidObstacles(Competence):
             return Command(-turn * self.way, turn * self.way, command.gripper)
         self.way = 0.0
         return command
-
-
-TURN_GAP = 0.5
-"""Sim seconds after its last turn past which avoid-obstacles chooses its way afresh (the
-behavior drove elsewhere meanwhile, or did not drive forward)."""
 
 
 @behavior("wander")
