@@ -23,8 +23,6 @@ from alliance_net.messages import MissionEvent, Pose, SensorFrame
 from alliance_net.record import ActiveSpan
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 from missions.hazardous_waste.behaviors import (
-    BACK_TIME,
-    BUMPED,
     LANE_TIME,
     PRESSED,
     REJECT_TIME,
@@ -161,62 +159,6 @@ def test_what_spans_the_front_without_breaking_the_beam_is_given_up() -> None:
             assert move.phase != "approach"  # the same sighting is not taken again
         else:
             assert move.phase == "approach" and not move.rejected, case
-
-
-def test_a_bumper_pressed_for_long_without_the_beam_broken_ends_the_approach() -> None:
-    """A teammate's flank met at an angle is seen by one side's IRs only, like an object
-    met off-centre; but an object is centred on the gripper within a second or so, and the
-    teammate is pushed for as long as the approach lasts (BLUE pushed the waiting reporter
-    across the room for 110 s at seed 607 of waste_nofault). Pressed for BUMPED s in all,
-    whatever is pressed is given up; pressed for less, the approach goes on."""
-    one_side = {"front:left": 0.02}
-    board, move = _approaching({"front:left": 0.2})
-    n, t = 2, 0.2
-    while t < BUMPED - 0.5:  # pressed, with a second's break in the middle
-        move.step(_sees(board, t, n, one_side, bump=not 1.0 < t < 2.0))
-        n, t = n + 1, t + 0.1
-    assert move.phase == "approach" and not move.rejected
-    while t < BUMPED + 1.6:
-        move.step(_sees(board, t, n, one_side, bump=True))
-        n, t = n + 1, t + 0.1
-    assert move.phase == "sweep" and move.rejected
-
-
-def _backing(board: Site, move: MoveSpill, ir: dict[str, float], behind: bool = False) -> float:
-    """Put ``move`` to backing away after setting an object down at 10 s, step it until it
-    is done (with ``ir`` seen ahead, something behind if ``behind``); when it was done."""
-    c = _sees(board, 10.0, 100, ir)
-    move._enter(c, "back")
-    for n in range(101, 200):
-        frame_t = 10.0 + (n - 100) * 0.1
-        c = _sees(board, frame_t, n, ir)
-        if behind:
-            c.frame = SensorFrame(
-                robot="blue",
-                seq=n,
-                sim_time=frame_t,
-                pose=c.frame.pose,
-                bump=(False,) * 2 + (True, False),
-            )
-        step = move.step(c)
-        if step.status == "done":
-            return frame_t - 10.0
-        assert step.command.left < 0 and step.command.right < 0  # straight back
-    raise AssertionError("still backing after 10 s")
-
-
-def test_after_setting_an_object_down_the_robot_backs_until_nothing_is_close_ahead() -> None:
-    """It turns where it stands when it leaves, and its gripper sweeps along what is close
-    in front: an object set down earlier was shoved out of the goal that way (seed 520 of
-    waste_reporter_removed), where nobody looks for objects."""
-    board, move = _approaching({"front:left": 0.2})
-    assert _backing(board, move, {}) == pytest.approx(2.0, abs=0.11)  # nothing near: 2 s
-    board, move = _approaching({"front:left": 0.2})
-    assert _backing(board, move, {"front:right": 0.15}) == pytest.approx(BACK_TIME, abs=0.11)
-    board, move = _approaching({"front:left": 0.2})
-    behind = _backing(board, move, {"front:right": 0.15}, behind=True)
-    assert behind == pytest.approx(2.0, abs=0.11)  # a teammate behind: no further
-    assert board.delivered["right"] == 1  # one object set down, counted once
 
 
 def test_an_object_in_front_of_the_fingers_is_not_given_up_as_beside_the_robot() -> None:

@@ -81,14 +81,6 @@ forward IRs see it within ``SPANS``), the break-beam unbroken, before the robot 
 up: a spill object centred on the gripper breaks the beam as it meets the front, so what
 spans the front that long is larger (a teammate, a crate). An object met off-centre is
 seen on one side only, and the approach goes on (homing turns the robot onto it)."""
-BUMPED = 4.0
-"""Sim seconds, in all, an approach may have its front bumper pressed, the break-beam
-unbroken, before the robot gives up what it homes on, whatever its IRs see: an object is
-centred on the gripper (the beam broken) within a second or so of meeting the bumper,
-while a teammate met on one side (its flank seen by one side's IRs only) is pushed along
-as long as the approach lasts. At seed 607 of waste_nofault BLUE pushed the waiting
-reporter across the front of the room that way for 110 s, approach after approach, and
-gave the right spill up (ψ)."""
 REJECT_TIME = 40.0
 """Sim seconds a point given up on during an approach is not approached again. What is
 given up on is mostly larger than a spill object (a teammate passing, a crate), and the
@@ -97,11 +89,6 @@ the robot), and it must be tried again before the sweep is over, or the site wou
 left with it."""
 SPANS = 0.1
 """Both sides' forward IRs nearer than this (m): something spans the robot's front."""
-BACK_CLEAR = 0.25
-"""After setting an object down the robot backs away until its forward IRs see nothing
-nearer than this (m): an object there is within the reach of its gripper as it turns."""
-BACK_TIME = 5.0
-"""Sim seconds the backing away after setting an object down may take at most."""
 DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
@@ -497,9 +484,6 @@ class MoveSpill(BehaviorSet):
         self.pressed_at: float | None = None
         """Since when the approach has been pressing something that spans the robot's front
         (None: it is not)."""
-        self.bumped = 0.0
-        """Sim seconds, in all, the approach has had its front bumper pressed."""
-        self.last_step = -math.inf
         self.lane_since = 0.0
         """Since when the sweep has been on its way to its current lane point."""
         self.nav = Navigator(close=0.8)
@@ -532,7 +516,6 @@ class MoveSpill(BehaviorSet):
         self.phase = phase
         self.since = ctx.now
         self.pressed_at = None
-        self.bumped = 0.0
         self.lane_since = ctx.now
         self.suppresses = ("avoid-obstacles-ahead",) if phase in ("approach", "grasp") else ()
 
@@ -662,8 +645,6 @@ class MoveSpill(BehaviorSet):
         if pose is None:
             return Step.running(Command.stop())
         x, y, h = pose
-        tick = min(max(ctx.now - self.last_step, 0.0), 0.5)  # since the last step (a tick)
-        self.last_step = ctx.now
         holding = ctx.frame.beam and ctx.frame.gripper == "closed"
         if self.phase == "go":
             cx, cy = board.places[self.site]
@@ -736,8 +717,6 @@ class MoveSpill(BehaviorSet):
                 elif all(math.dist(spot, p) > TRACK for p in board.seen[self.site]):
                     board.seen[self.site].append(spot)  # another object: remembered
             spans = max(ctx.ahead("left"), ctx.ahead("right")) < SPANS
-            if any(ctx.frame.bump[:1]):
-                self.bumped += tick
             if not (any(ctx.frame.bump[:1]) and spans):
                 self.pressed_at = None
             elif self.pressed_at is None:
@@ -745,9 +724,7 @@ class MoveSpill(BehaviorSet):
             beside = (
                 held is None and self.target is not None and math.dist((x, y), self.target) < 0.2
             )
-            pushed = (
-                self.pressed_at is not None and ctx.now - self.pressed_at > PRESSED
-            ) or self.bumped > BUMPED
+            pushed = self.pressed_at is not None and ctx.now - self.pressed_at > PRESSED
             if self.target is None or beside or pushed or ctx.now - self.since > 15.0:
                 # lost, beside the robot where the gripper cannot reach, pushed without
                 # breaking the beam, or not got in time: given up on for REJECT_TIME
@@ -803,15 +780,7 @@ class MoveSpill(BehaviorSet):
             self.carrying = False
             self._enter(ctx, "back")
         if self.phase == "back":
-            # back away from what it set down, and on until nothing is close in front (an
-            # object set down earlier): the robot turns where it stands when it leaves, and
-            # its gripper would sweep what is close in front along (BLUE turning to leave
-            # the goal shoved an object 0.10 m out of it, at seed 520 of
-            # waste_reporter_removed, where nobody looks for objects)
-            backed = ctx.now - self.since
-            near = min(ctx.ahead("left"), ctx.ahead("right")) < BACK_CLEAR
-            blocked = len(ctx.frame.bump) > 2 and ctx.frame.bump[2]  # something behind
-            if backed < 2.0 or (near and backed < BACK_TIME and not blocked):
+            if ctx.now - self.since < 2.0:
                 return Step.running(ctx.drive(-0.12, 0.0))
             board.delivered[self.site] += 1
             ctx.emit("delivered", {"site": self.site, "count": board.delivered[self.site]})
