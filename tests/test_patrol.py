@@ -10,10 +10,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import pytest
+
 from alliance_net.messages import Pose, SensorFrame
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 from missions.patrol.behaviors import (
+    BACK_OFF,
     GOSSIP,
+    WEDGED_AFTER,
     BoundaryPatrol,
     Patrol,
     Report,
@@ -222,6 +226,37 @@ def test_boundary_patrol_is_done_only_after_a_loop_round_the_room() -> None:
     bp.extent.see(5.7, 3.7)
     c = tick(b, 60.0, n, pose=Pose(2.45, 0.3, math.pi - 0.1), ir=wall)
     assert bp.step(c).status is Status.DONE and "boundary-patrol" in b.done
+
+
+def test_a_wall_follower_wedged_where_it_turns_backs_off_and_turns_again() -> None:
+    """Following the wall on its left with a teammate parked ahead on its right, the
+    follower turns right, away from what is ahead, and its corner meets the teammate: the
+    turn gets nowhere (r0 stood so for 50 s at seed 628 of patrol_nofault). After
+    WEDGED_AFTER s of turning without its heading changing it backs off, straight, for
+    BACK_OFF s, then turns again; a turn that gets somewhere is left alone."""
+    b = Patrol()
+    bp = BoundaryPatrol("boundary-patrol", "boundary-patrol", {})
+    west = Pose(5.3, 0.28, math.pi)
+    c = tick(b, 0.0, 1, pose=west)
+    bp.activate(c)
+    bp.phase, bp.found = "follow", (5.7, 0.3)
+    ahead = {"front:right": 0.1, "side:left:front": 0.15, "side:left:rear": 0.15}
+    cmds = []
+    for n in range(2, 2 + int((WEDGED_AFTER + BACK_OFF + 0.5) / 0.1)):
+        cmds.append(bp.step(tick(b, n * 0.1, n, pose=west, ir=ahead)).command)
+    turning = [k for k, c in enumerate(cmds) if c.left > 0 > c.right]
+    backing = [k for k, c in enumerate(cmds) if c.left < 0 and c.right < 0]
+    assert turning[0] == 0 and backing, cmds  # turns right first, then backs off
+    assert (backing[0] + 2) * 0.1 > WEDGED_AFTER  # only once the turn got nowhere
+    assert len(backing) == pytest.approx(BACK_OFF / 0.1, abs=1.5)
+    assert turning[-1] > backing[-1]  # and then turns again
+    # a turn that gets somewhere: no backing off
+    bp.activate(c)
+    bp.phase, bp.found = "follow", (5.7, 0.3)
+    for n in range(100, 100 + int((WEDGED_AFTER + 1.0) / 0.1)):
+        h = math.pi - 0.1 * (n - 100)
+        cmd = bp.step(tick(b, n * 0.1, n, pose=Pose(5.3, 0.28, h), ir=ahead)).command
+        assert not (cmd.left < 0 and cmd.right < 0)
 
 
 def test_a_team_in_one_process_patrols_and_reports() -> None:

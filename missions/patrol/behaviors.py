@@ -46,6 +46,13 @@ NEAR = 0.3
 """Something closer than this ahead (m) is in the way."""
 STUCK_AFTER = 6.0
 """Sim seconds without 5 cm of headway after which a wanderer backs off and turns."""
+WEDGED_AFTER = 3.0
+"""Sim seconds a wall follower may turn in place, away from what is ahead, without its
+heading changing before it backs off: wedged between the wall and a teammate parked by it
+(at seed 628 of patrol_nofault r0 stood so for 50 s, until φ let a teammate take the
+patrol over)."""
+BACK_OFF = 1.5
+"""Sim seconds a wedged wall follower backs off, straight, before it turns again."""
 STRIDE = 0.15
 """Distances are counted in strides of this length (m) between measured positions, so
 that the noise of each position fix (a few cm) does not add up to metres."""
@@ -174,8 +181,14 @@ class BoundaryPatrol(_PatrolTask):
         wall after losing the one it followed, or away from what it was circling."""
         self.ccw = 0.0
         self.stride_heading = 0.0
+        self.turning: tuple[float, float] | None = None
+        """Since when, and from what heading, it has been turning away from what is ahead
+        (None: it is not)."""
+        self.backing_until = -math.inf
 
     def activate(self, ctx: Context) -> None:
+        self.turning = None
+        self.backing_until = -math.inf
         self.stride = None
         self.lost_since = None
         self.seeking = None
@@ -242,11 +255,22 @@ class BoundaryPatrol(_PatrolTask):
             board.finish(ctx, self.task)
             return Step.done()
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
+        if ctx.now < self.backing_until:
+            return Step.running(ctx.drive(-0.1, 0.0))
         if ahead < NEAR or (ctx.frame.bump and ctx.frame.bump[0]):
             if self.seeking is not None:  # reached what it headed for: follow it from here
                 self.seeking = None
                 self.lost_since = ctx.now
+            if self.turning is None:
+                self.turning = (ctx.now, h)
+            elif ctx.now - self.turning[0] > WEDGED_AFTER:
+                if abs(wrap(h - self.turning[1])) < 0.2:  # the turn gets nowhere: wedged
+                    self.backing_until = ctx.now + BACK_OFF
+                    self.turning = None
+                    return Step.running(ctx.drive(-0.1, 0.0))
+                self.turning = (ctx.now, h)
             return Step.running(ctx.drive(0.0, -1.0))  # a corner: turn right, away from it
+        self.turning = None
         if self.seeking is not None:  # straight on to the wall, whatever is beside it
             err = wrap(self.seeking - h)
             if abs(err) > 0.3:
