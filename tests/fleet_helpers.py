@@ -73,15 +73,20 @@ def finish(proc: subprocess.Popen[str], timeout: float = 600.0) -> tuple[int, st
     return proc.returncode, out
 
 
-def chaos(*args: str) -> tuple[int, str]:
-    """``alliance chaos ARGS`` as a user runs it: (exit status, what it printed)."""
-    out = subprocess.run(
-        [sys.executable, "-m", "alliance_app", "chaos", *args],
+def run_app(*args: str, timeout: float = 600.0) -> subprocess.CompletedProcess[str]:
+    """``alliance ARGS`` as a user runs it, to its end (its output captured)."""
+    return subprocess.run(
+        [sys.executable, "-m", "alliance_app", *args],
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=timeout,
         check=False,
     )
+
+
+def chaos(*args: str) -> tuple[int, str]:
+    """``alliance chaos ARGS`` as a user runs it: (exit status, what it printed)."""
+    out = run_app("chaos", *args)
     return out.returncode, out.stdout + out.stderr
 
 

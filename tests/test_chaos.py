@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,7 +11,7 @@ from alliance_net.errors import ConfigError
 from alliance_net.missions import shipped
 from chaos.expectations import stopped_deciding
 from chaos.scenario import load_checked, load_scenario
-from tests.fleet_helpers import assert_no_fleet_process_left, chaos, check_shipped_run
+from tests.fleet_helpers import assert_no_fleet_process_left, chaos, check_shipped_run, run_app
 from tests.test_replay import REPLAYED
 
 SHIPPED = [
@@ -277,9 +275,6 @@ def test_a_false_expectation_fails_with_its_evidence(tmp_path: Path) -> None:
         assert_no_fleet_process_left(out)
 
 
-APP = (sys.executable, "-m", "alliance_app")
-
-
 @pytest.mark.slow
 def test_a_battery_counts_the_passes_and_draws_the_report_of_a_failed_run(
     tmp_path: Path,
@@ -294,13 +289,7 @@ def test_a_battery_counts_the_passes_and_draws_the_report_of_a_failed_run(
         'kind = "mission_complete"\nname = "done in 5 s"\nwithin = 5.0\n'
     )
     out = tmp_path / "battery"
-    run = subprocess.run(
-        [*APP, "bench", "passes", str(scenario), "--seeds", "7,8", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    run = run_app("bench", "passes", str(scenario), "--seeds", "7,8", "--out", str(out))
     text = run.stdout + run.stderr
     assert run.returncode == 1, text
     lines = text.strip().splitlines()

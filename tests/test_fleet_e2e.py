@@ -5,8 +5,6 @@ from __future__ import annotations
 import itertools
 import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,7 +17,14 @@ from alliance_net.messages import Clock, MissionEvent, MotivationTrace, WorldTru
 from alliance_net.record import Record
 from alliance_net.waiting import wait_until
 from robot_agent.mission import load_mission
-from tests.fleet_helpers import assert_no_fleet_process_left, finish, meta, running, start_up
+from tests.fleet_helpers import (
+    assert_no_fleet_process_left,
+    finish,
+    meta,
+    run_app,
+    running,
+    start_up,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -206,13 +211,7 @@ def test_alliance_down_stops_a_running_fleet_frozen_members_too(tmp_path: Path) 
         procs = meta(out)["processes"]
         agent = next(p["pid"] for p in procs if p["role"] == "agent")
         os.kill(agent, signal.SIGSTOP)  # a frozen member must not outlive the fleet
-        done = subprocess.run(
-            [sys.executable, "-m", "alliance_app", "down", str(out)],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-        )
+        done = run_app("down", str(out), timeout=120)
         assert done.returncode == 0, done.stderr
         assert "none left" in done.stdout
         assert proc.wait(timeout=60) is not None
@@ -224,11 +223,5 @@ def test_alliance_down_stops_a_running_fleet_frozen_members_too(tmp_path: Path) 
         proc.stdout.close()
     assert_no_fleet_process_left(out)
     assert meta(out).get("state") == "stopped"
-    again = subprocess.run(
-        [sys.executable, "-m", "alliance_app", "down", str(tmp_path / "nothing")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    again = run_app("down", str(tmp_path / "nothing"), timeout=60)
     assert again.returncode == 2 and "no fleet.json" in again.stderr

@@ -4,14 +4,17 @@ seed gives another."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from alliance_app.bench.replay import cpu_hog, one_run
-from tests.fleet_helpers import assert_no_fleet_process_left, chaos, check_shipped_run
+from tests.fleet_helpers import (
+    assert_no_fleet_process_left,
+    chaos,
+    check_shipped_run,
+    run_app,
+)
 
 HOGGED = (1, 2, 4)  # which of the five runs have the hog
 LOADED = ("box_seize", "box_partition")
@@ -77,13 +80,7 @@ def test_another_seed_gives_another_run(tmp_path: Path) -> None:
     assert a != b
     # a run's report, not drawn with the run (--no-report), is drawn from its record later
     run_dir = tmp_path / "a" / "box_loss-0"
-    drawn = subprocess.run(
-        [sys.executable, "-m", "alliance_app", "report", str(run_dir)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    drawn = run_app("report", str(run_dir))
     assert drawn.returncode == 0, drawn.stderr
     assert (run_dir / "report.html").exists() and (run_dir / "activity.png").stat().st_size > 10_000
 

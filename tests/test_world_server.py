@@ -5,25 +5,34 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import threading
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 
 import msgspec
 import pytest
 
 from alliance_net.bus.base import Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint
+from alliance_net.bus.memory import MemoryBus, MemoryHub
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.messages import (
     ActuatorCommand,
+    BusStats,
     Clock,
+    Heard,
+    MissionEvent,
     SensorFrame,
+    WorldControl,
     WorldEvent,
     WorldFault,
     WorldHeal,
     WorldTruth,
 )
+from alliance_net.recorder import Recorder
+from alliance_net.testing.fake_clock import FakeClock
 from alliance_net.waiting import wait_until
 from alliance_net.worlds.spec import find_world
 from world_server.server import WorldServer
@@ -184,10 +193,8 @@ def test_in_lockstep_time_waits_for_the_agent_of_a_robot_added_mid_run() -> None
         proc.wait(timeout=30)
 
 
-def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
-    from pathlib import Path
-
-    path = Path(str(tmp_path)) / "w.toml"
+def test_a_bad_world_file_is_reported_with_its_field(tmp_path: Path) -> None:
+    path = tmp_path / "w.toml"
     path.write_text('name = "w"\nrobots = []\n[arena]\nwidth = 0\nheight = 1\n')
     out = subprocess.run(
         [
@@ -213,9 +220,6 @@ def test_a_bad_world_file_is_reported_with_its_field(tmp_path: object) -> None:
 def test_real_time_pacing_follows_the_servers_clock() -> None:
     """At time scale 2, one sim second takes half a second of the clock the server is
     given (a fake one here, which moves only when the server sleeps on it)."""
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
-    from alliance_net.testing.fake_clock import FakeClock
-
     clock = FakeClock(50.0)
     bus = MemoryBus(MemoryHub(), Keys("pace"), Member("world", "world"), clock=clock)
     server = WorldServer(
@@ -230,9 +234,6 @@ def test_lockstep_accounting_of_stops_thaws_and_restarts() -> None:
     """In lockstep: an agent's own wheel stop (no answer to a frame) moves nothing; a thaw
     of a robot the world never counted as stopped changes nothing; a robot started again
     joins once its teammates have seen its new agent on the bus."""
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
-    from alliance_net.messages import Heard, WorldControl
-
     keys, hub = Keys("acct"), MemoryHub()
     bus = MemoryBus(hub, keys, Member("world", "world"))
     server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
@@ -264,9 +265,6 @@ def test_a_thawed_robot_joins_once_every_teammate_has_seen_its_token_again() -> 
     r2-right thawed at 180.78 s. A stopped process takes no part in Zenoh's handshake, so
     the two connect only after the thaw: time waits until r2-left has seen r2-right's
     token declared again (the thawed agent does that on its first frame)."""
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
-    from alliance_net.messages import Heard, WorldControl
-
     keys, hub = Keys("thaw"), MemoryHub()
     bus = MemoryBus(hub, keys, Member("world", "world"))
     server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
@@ -295,7 +293,6 @@ def test_a_thawed_robot_joins_once_every_teammate_has_seen_its_token_again() -> 
 
 
 def test_declaring_a_token_again_shows_a_leave_and_a_join() -> None:
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
 
     keys, hub = Keys("redeclare"), MemoryHub()
     a = MemoryBus(hub, keys, Member("agent", "a"))
@@ -310,26 +307,19 @@ def test_declaring_a_token_again_shows_a_leave_and_a_join() -> None:
 
 
 def test_a_robot_joins_once_the_recorder_has_seen_its_agent_come_on_again(
-    tmp_path: object,
+    tmp_path: Path,
 ) -> None:
     """box_storm, seed 5: r2-right thawed at 180.78 s after a stop longer than the lease
     was not linked to the recorder again until later, and in some runs none of its traces
     up to its kill at 190 s were recorded. The recorder says at once when an agent comes
     onto the bus (BusStats.tokens), and a join ends only once it has seen the robot's
     agent come on since the robot went."""
-    import threading
-    from pathlib import Path
-
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
-    from alliance_net.messages import BusStats, WorldControl
-    from alliance_net.recorder import Recorder
-
     keys, hub = Keys("rec-join"), MemoryHub()
     bus = MemoryBus(hub, keys, Member("world", "world"))
     server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
     ctl = keys.world_control
     assert server._recorder_sees("r2-right")  # a fleet with no recorder: nothing to wait for
-    recorder = Recorder(MemoryBus(hub, keys, Member("recorder", "recorder")), Path(str(tmp_path)))
+    recorder = Recorder(MemoryBus(hub, keys, Member("recorder", "recorder")), tmp_path)
     thread = threading.Thread(target=recorder.run, daemon=True)
     thread.start()
     try:
@@ -370,9 +360,6 @@ def test_the_world_steps_only_once_it_has_heard_every_event_and_judges_them_in_o
     the order they were sent, not as they came in. Two robots in the report area report at
     once: the one that reported first is credited, whichever the world heard first (before,
     an event heard a step late was judged where its robot stood a step later)."""
-    from alliance_net.bus.memory import MemoryBus, MemoryHub
-    from alliance_net.messages import MissionEvent
-
     keys, hub = Keys("ears"), MemoryHub()
     bus = MemoryBus(hub, keys, Member("world", "world"))
     server = WorldServer(find_world("patrol"), bus, time_scale=0.0, start_timeout=0.0)
