@@ -167,9 +167,6 @@ def world(
     hold: bool = typer.Option(
         False, help="lockstep: hold at sim 0 until a controller sets a hold time (world/control)"
     ),
-    peer_barrier: bool = typer.Option(
-        True, help="lockstep: wait for the robots' messages to each other too, not only answers"
-    ),
 ) -> None:
     """Run the world server process of a fleet."""
     import logging
@@ -195,7 +192,6 @@ def world(
             time_scale=time_scale,
             seed=seed,
             start_timeout=start_timeout,
-            peer_barrier=peer_barrier,
             hold_at=0.0 if hold else None,
         )
         server.install_signal_handlers()
@@ -537,8 +533,11 @@ def up(
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
-    router: bool = typer.Option(
-        False, help="run every process as a client of a Zenoh router the launcher starts"
+    router: bool | None = typer.Option(
+        None,
+        "--router/--peer",
+        help="every process a client of a Zenoh router the launcher starts, or peers"
+        " (default: a router in lockstep and for teams of more than 24, else peers)",
     ),
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
@@ -569,7 +568,7 @@ def up(
             mission = default_package().name
         deployment = None
         if _is_deployment(mission):
-            if out is not None or router or secure or fleet is not None:
+            if out is not None or router is not None or secure or fleet is not None:
                 raise ValueError(
                     "--out, --fleet, --router and --secure: a deployment file says these"
                     " (out, fleet, its router, secure)"
@@ -677,12 +676,12 @@ def chaos(
     restart_recorder: bool = typer.Option(
         False, help="start the recorder again if it dies (else the run stops, exit status 4)"
     ),
-    peer_barrier: bool = typer.Option(
-        True, hidden=True, help="lockstep barrier on the robots' messages (off: to measure it)"
-    ),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
-    router: bool = typer.Option(
-        False, help="run every process as a client of a Zenoh router the launcher starts"
+    router: bool | None = typer.Option(
+        None,
+        "--router/--peer",
+        help="every process a client of a Zenoh router the launcher starts, or peers"
+        " (default: a router in lockstep and for teams of more than 24, else peers)",
     ),
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
@@ -728,13 +727,12 @@ def chaos(
             plan = runs.plan_for(
                 sc,
                 out,
-                peer_barrier=peer_barrier,
                 restart_recorder=restart_recorder,
                 router=router,
                 secure=secure,
             )
             if deployment is not None:
-                if out is not None or router or secure:
+                if out is not None or router is not None or secure:
                     raise ValueError(
                         "--out, --router and --secure: with --deployment the deployment file"
                         " says these (out, its router, secure)"
@@ -1045,20 +1043,6 @@ def bench_passes(
             names.extend(pkg.scenario_paths())
     tallies = passes.passes(names, seed_list, hog, echo=typer.echo, out=out)
     raise typer.Exit(0 if all(not t.failed for t in tallies) else 1)
-
-
-@bench_app.command("lockstep")
-def bench_lockstep(
-    scenario: str | None = typer.Argument(
-        None, help="a scenario to run (default: the default mission's main scenario)"
-    ),
-    runs: int = typer.Option(3, min=1, help="runs of each kind"),
-) -> None:
-    """Wall time of lockstep runs with the barrier and holds, against without them."""
-    from alliance_app.bench import replay
-    from alliance_net.missions import default_package
-
-    replay.lockstep_cost(scenario or default_package().default_scenario, runs, echo=typer.echo)
 
 
 @bench_app.command("learning")

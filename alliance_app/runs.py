@@ -83,9 +83,8 @@ def plan_for(
     scenario: Scenario,
     out: Path | None,
     *,
-    peer_barrier: bool = True,
     restart_recorder: bool = False,
-    router: bool = False,
+    router: bool | None = None,
     secure: bool = False,
 ) -> Plan:
     """The fleet a scenario runs on when the command line starts it."""
@@ -100,7 +99,6 @@ def plan_for(
         out=out,
         knowledge=None,  # in the run directory: every run starts from the same knowledge
         seed_knowledge=shipped,
-        peer_barrier=peer_barrier,
         restart_recorder=restart_recorder,
         router=router,
         secure=secure,

@@ -47,6 +47,9 @@ from alliance_net.watch import FleetWatch
 from chaos.scenario import Kill, MissionComplete, Restart, Scenario, Seize
 
 APP_COMMAND = (sys.executable, "-m", "alliance_app")
+PEER_MESH_MAX = 24
+"""The largest real-time team that runs peer to peer unless told otherwise (30 peers kept
+real time on 2 cores; 60 did not all link within 60 s)."""
 """How the launcher starts a fleet's processes: this command line's own entry point."""
 
 
@@ -75,12 +78,10 @@ class Plan:
     """Start the recorder again when it dies (the record goes on in the same file)."""
     formulas: str = "mission"
     """L-ALLIANCE's δ_fast formulas for every agent (see Mission.with_formulas)."""
-    peer_barrier: bool = True
-    """Lockstep: the world waits for the robots' messages to each other, not only their
-    answers (off only to measure what that costs)."""
-    router: bool = False
+    router: bool | None = None
     """Run the fleet through a Zenoh router (``alliance router``), every process its client,
-    as a fleet across machines runs; otherwise peer to peer."""
+    as a fleet across machines runs (True), or peer to peer (False); None: as
+    :meth:`uses_router` picks."""
     secure: bool = False
     """Mutual TLS on every link, with credentials made for the run (``<out>/keys``): only
     the fleet's own processes can join it."""
@@ -96,10 +97,17 @@ class Plan:
 
     @property
     def holds(self) -> bool:
-        """Whether the world is driven by holds (lockstep: the controller sets each one).
-        Without the peer barrier the fleet runs lockstep as earlier versions did: no holds
-        either (to measure what the two cost)."""
-        return self.time_scale == 0 and self.peer_barrier
+        """Whether the world is driven by holds (lockstep: the controller sets each one)."""
+        return self.time_scale == 0
+
+    def uses_router(self, robots: int) -> bool:
+        """The topology: the plan's, else a router in lockstep (every message goes between a
+        robot and the world, a star) and for teams of more than :data:`PEER_MESH_MAX`
+        robots (a full mesh of peers is N² links: 60 peers did not all link within 60 s on
+        2 cores), else peer to peer (one hop: the lowest latency)."""
+        if self.router is not None:
+            return self.router
+        return self.time_scale == 0 or robots > PEER_MESH_MAX
 
     def run_seed(self, mission: Mission) -> int:
         """The one seed of the run: the plan's (the scenario's or ``--seed``), else the
@@ -220,6 +228,13 @@ class FleetRun(ProcessFaults):
             )
             plan.router = True
         else:
+            team = len(mission.robots)
+            chosen = plan.router is not None
+            plan.router = plan.uses_router(team)
+            how = "as asked" if chosen else f"for {team} robots at time scale {plan.time_scale:g}"
+            other = "--peer for peer to peer" if plan.router else "--router for a router"
+            topology = "through a router" if plan.router else "peer to peer"
+            echo(f"topology: {topology} ({how}; {other})")
             self.endpoint = free_tcp_endpoint()
             if plan.secure:
                 self.credentials = self.out / "keys"
@@ -366,8 +381,6 @@ class FleetRun(ProcessFaults):
             world_argv += ["--seed", str(self.seed)]
             if plan.holds:
                 world_argv.append("--hold")
-            if not plan.peer_barrier:
-                world_argv.append("--no-peer-barrier")
             fleet.start("world", "world", fleet.argv(*world_argv))
             self.wait_alive([("world", "world")])
         except _Stopped:

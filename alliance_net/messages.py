@@ -51,6 +51,11 @@ class MissionEvent(Message, tag="event", frozen=True, kw_only=True):
     data: dict[str, Scalar] = msgspec.field(default_factory=dict)
 
 
+Broadcast = Activity | MissionEvent
+"""What robots broadcast to each other (the peer keys ``robot/*/activity`` and
+``robot/*/event``)."""
+
+
 class Pose(msgspec.Struct, frozen=True, array_like=True):
     x: float
     y: float
@@ -66,15 +71,15 @@ class SensorFrame(Message, tag="sense", frozen=True, kw_only=True):
     pose: Pose | None = None
     """Position from the positioning system (with its noise); None if it has none."""
     lockstep: bool = False
-    """The world runs in lockstep: peer messages sent before this step have all reached
-    (or been dropped for) this robot, and fault delays are sim seconds."""
+    """The world runs in lockstep: it is the radio (teammates' broadcasts come in
+    ``inbox``, not over the bus) and fault delays are sim seconds."""
     alive: tuple[str, ...] | None = None
     """Lockstep: the robots the world counts as live at this step (the step at which a
     teammate is seen gone depends on the scenario, not on the operating system)."""
-    joining: bool = False
-    """Lockstep: a join frame (time waits for this robot's first answer and, after a stop,
-    for it and its teammates to reach each other again); a robot back from a stop sends no
-    broadcast in answer to one."""
+    inbox: tuple[Broadcast, ...] = ()
+    """Lockstep: the teammates' broadcasts the world delivers at this step, in the order
+    the robot applies them (sent sim time, sender, activity before event, number), after
+    the fault layer's decisions for this receiver."""
     ir: tuple[float, ...] = ()
     """IR ranges in metres, one per ray, in the body type's order; inf means nothing seen."""
     bump: tuple[bool, ...] = ()
@@ -98,25 +103,9 @@ class ActuatorCommand(Message, tag="cmd", frozen=True, kw_only=True):
     lift: float = 0.0
     task: str = ""
     """The task active when the robot answered (the world reports it at a hold)."""
-    sent: int = 0
-    """Peer messages (activity, events) this robot had sent when it answered."""
-    heard: dict[str, int] = msgspec.field(default_factory=dict)
-    """Peer messages it had received (or lost to a fault), per teammate."""
-    boot: int = 0
-    """Which start of the robot's agent sent it (a restarted agent counts from 0 again)."""
-
-
-class Heard(Message, tag="heard", frozen=True, kw_only=True):
-    """Lockstep: the peer messages a robot has received (or lost to a fault) so far, per
-    teammate; sent whenever that changes after its answer, so the world knows when every
-    message of a step has arrived."""
-
-    robot: Id
-    heard: dict[str, int] = msgspec.field(default_factory=dict)
-    boot: int = 0
-    joins: dict[str, int] = msgspec.field(default_factory=dict)
-    """How many times each teammate's agent has come onto the bus, as this robot has seen
-    it (a teammate started again is reachable from here once this count has grown)."""
+    outbox: tuple[Broadcast, ...] = ()
+    """Lockstep: what the robot broadcast while answering this frame (also published on
+    its own keys); the world delivers it to the teammates at their next frames."""
 
 
 class MotivationTrace(Message, tag="trace", frozen=True, kw_only=True):
@@ -398,12 +387,13 @@ class WorldControl(Message, tag="world_ctl", frozen=True, kw_only=True):
     injects each fault at a hold, so it happens at its sim time exactly)."""
     gone: tuple[str, ...] = ()
     """Robots whose agents were stopped on purpose: the lockstep barrier stops waiting for
-    them at once."""
+    them at once (what teammates broadcast meanwhile waits in the world for them)."""
     back: tuple[str, ...] = ()
-    """Robots whose agents were thawed: time waits for their first answer."""
+    """Robots whose agents were thawed: time waits for their first answer, and their next
+    frame brings what teammates broadcast while they were stopped."""
     started: tuple[str, ...] = ()
     """Robots whose agents were started again (new processes): time waits for their first
-    answer, and they are not expected to hear what was sent before."""
+    answer, and they hear only what is broadcast from then on."""
 
 
 class WorldEvent(Message, tag="world_event", frozen=True, kw_only=True):
@@ -434,11 +424,6 @@ class BusStats(Message, tag="stats", frozen=True, kw_only=True):
     """What a secured fleet refused at this member (its router): failed TLS handshakes
     (``handshake: <why>``) and messages its access control denied (``denied <certificate
     name> <what> <key>``), with how many times."""
-    tokens: dict[str, int] = msgspec.field(default_factory=dict)
-    """How many times each robot's agent has come onto the bus as this member has seen it
-    (its liveliness token arriving). The recorder publishes its counters at once when these
-    change: in lockstep the world ends a robot's join only once the recorder has seen its
-    agent come on again, so that what the robot sends from then on is recorded."""
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
@@ -459,5 +444,4 @@ ALL_TYPES: tuple[type[Message], ...] = (
     WorldControl,
     WorldEvent,
     BusStats,
-    Heard,
 )

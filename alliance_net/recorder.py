@@ -50,16 +50,9 @@ class Recorder:
         self.writer.append("leave", self.bus.keys.alive(role, member), member, b"")
 
     def run(self) -> None:
-        tokens = self.bus.agent_tokens()
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
-                seen = self.bus.agent_tokens()
-                if seen != tokens:
-                    # an agent came onto the bus (again): say so at once, the world waits
-                    # for it before a robot's join ends (BusStats.tokens)
-                    tokens = seen
-                    self.bus.publish_stats()
                 self.writer.maybe_flush()
                 if self.world_presence.gone_for_good():
                     log.warning(

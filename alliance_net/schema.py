@@ -20,7 +20,6 @@ from alliance_net.messages import (
     Clock,
     FaultDirective,
     HealDirective,
-    Heard,
     HostReport,
     MissionEvent,
     MotivationTrace,
@@ -44,7 +43,6 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
     ("robot/*/event", MissionEvent),
     ("robot/*/trace", MotivationTrace),
     ("robot/*/cmd", ActuatorCommand),
-    ("robot/*/heard", Heard),
     ("world/*/sense", SensorFrame),
     ("clock", Clock),
     ("world/state", WorldState),
@@ -64,11 +62,7 @@ DROP_WHEN_CONGESTED = ("world/*/sense", "world/state", "robot/*/trace", "stats/*
 unreachable subscriber must not hold the publisher): each message is replaced by the next
 (the world resends a frame to a robot it waits for)."""
 
-PEER_KEYS = ("robot/*/activity", "robot/*/event")
-"""What robots send each other: the lockstep barrier waits until every message on these
-keys sent before a step has reached every live teammate (or been lost to a fault)."""
-
-LOCKSTEP_KEYS = ("robot/*/cmd", "robot/*/heard", "world/**", "clock")
+LOCKSTEP_KEYS = ("robot/*/cmd", "world/**", "clock")
 """The lockstep protocol between the world and the robots: no transport fault touches it in
 a lockstep world (a sensor or effector fault is a world fault)."""
 

@@ -6,8 +6,15 @@ behavior set gives its sensory feedback, the motivation core ticks, the active s
 (ending at once when it says done or failed) and the always-on competences adjust its
 command. It then publishes the actuator command (answering that frame), its activity
 broadcast at rate ρ and the tick's trace. Teammates' activity broadcasts feed the core;
-their mission events feed the blackboard. Time is the frames' sim time; only the silence
-timeout is in wall seconds, read from the injected clock.
+their mission events feed the blackboard. Where they come from and where the robot's own
+go is the one seam between a lockstep world and a real-time fleet
+(:mod:`robot_agent.radio`), chosen by the first frame. Time is the frames' sim time; only
+the silence timeout is in wall seconds, read from the injected clock.
+
+A tick is a walk through named stages, each a method of its own: frame (:meth:`_accept`)
+→ inbox (:meth:`_receive`) → beliefs (:meth:`_hear`, :meth:`_believe`) → feedback
+(:meth:`_sense`) → motivation (:meth:`_motivate`) → behavior (:meth:`_behave`) → command
+(:meth:`_adjust`) → outbox (:meth:`_broadcast`) → answer (:meth:`_answer`).
 
 L-ALLIANCE: the agent observes trials (claims heard, its own activations, completions
 seen through its feedback), saves the learned knowledge every ``save_every`` sim
@@ -18,10 +25,10 @@ only when the mission says so. Beside the knowledge it keeps the blackboard's me
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import random
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,12 +37,12 @@ from alliance_net.clock import WALL, Clock
 from alliance_net.core.broadcast import BroadcastSchedule
 from alliance_net.core.learning import Learner
 from alliance_net.core.motivation import MotivationCore
-from alliance_net.core.trace import EndReason
+from alliance_net.core.trace import EndReason, TickTrace
 from alliance_net.knowledge import load_knowledge, save_knowledge
 from alliance_net.messages import (
     Activity,
     ActuatorCommand,
-    Heard,
+    Broadcast,
     MissionEvent,
     MotivationTrace,
     SensorFrame,
@@ -53,11 +60,9 @@ from robot_agent.behavior import (
     blackboard_of,
 )
 from robot_agent.memory import Memory, load_memory, save_memory
+from robot_agent.radio import PeerRadio, Radio, WorldRadio
 
 log = logging.getLogger(__name__)
-
-MAX_INBOX = 20_000
-"""Teammate messages kept for later steps (lockstep) at the most; the furthest ahead go."""
 
 
 class Agent:
@@ -95,25 +100,14 @@ class Agent:
         self.seq = 0
         self.stop_event = StopFlag()
         self.last_frame_wall = clock.now()
-        self.boot = time.time_ns() // 1000
-        """This start of the agent (later starts have larger numbers)."""
         self.last_seq = -1
         self.waiting = True
+        self.radio: Radio | None = None
+        """Where the inbox comes from and the outbox goes: chosen by the first frame."""
+        self._answer_sent: ActuatorCommand | None = None
+        """The answer to the latest frame (sent again if the world sends that frame again)."""
         self._events: list[tuple[float, str, str, dict[str, Any]]] = []
-        self._inbox: list[tuple[float, str, int, Activity | MissionEvent]] = []
         self._alive: set[str] = set()
-        self._heard_reported: dict[str, int] = {}
-        self._joins: dict[str, int] = {}
-        self._joins_reported: dict[str, int] = {}
-        self._boot_reported = self.boot
-        self._rejoining = False
-        """Lockstep: answering join frames (a start, a restart, a thaw), the world's join of
-        it not yet over: no broadcasts, and the traces held (see _send_copies)."""
-        self._held_events: list[MissionEvent] = []
-        self._held_traces: list[MotivationTrace] = []
-        """Traces of ticks answered while joining: published once time goes on (a thawed
-        process may not yet be connected to the recorder again, which the world does not
-        wait for; the trace of its first tick was then missing from the record)."""
         self._seen_events: dict[tuple[str, int, float], None] = {}  # insertion-ordered
         self._copies: list[tuple[float, MissionEvent]] = []  # (due, event) still to send again
         self._heard: dict[tuple[str, str], float] = {}
@@ -125,6 +119,7 @@ class Agent:
             "strangers": 0,
             "from_the_future": 0,
             "event_copies": 0,
+            "frames_again": 0,
         }
         self._team = set(mission.robots)
 
@@ -149,10 +144,7 @@ class Agent:
         self._next_save = learning.save_every
         self._activated_at = 0.0
 
-        keys = bus.keys
-        bus.subscribe(keys.sense(robot), SensorFrame, self._on_frame)
-        bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_activity)
-        bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event)
+        bus.subscribe(bus.keys.sense(robot), SensorFrame, self._on_frame)
         bus.watch_members(on_leave=self._on_leave)
         self.world_presence = WorldPresence(bus, clock, exit_without_world)
         """The agent stops once the world has been off the bus ``exit_without_world`` wall
@@ -161,17 +153,10 @@ class Agent:
 
     # -- teammates ------------------------------------------------------------------------
 
-    # A teammate's message is kept until a tick, and applied there in one order whatever
-    # the order of arrival: (the sim time it was sent at, sender, sender's number). In
-    # lockstep, a tick applies exactly the messages sent before its sim time: the world
-    # sends the tick's frame only once all of those have reached this robot (or been lost
-    # to a fault), so the same run decides the same way.
-
-    def _queue(self, m: Activity | MissionEvent) -> None:
-        origin = self.bus.origin
-        sent = origin.sim_time if origin is not None and origin.seq >= 0 else m.sim_time
-        seq = origin.seq if origin is not None else 0
-        self._inbox.append((sent, m.robot, seq, m))
+    # A tick applies the teammates' messages its frame's radio gives it, in their one order
+    # (sent sim time, sender, activity before event, number), at the time of the tick
+    # before: in lockstep the world delivers exactly what the fault layer lets through by
+    # the frame's sim time, so the same run decides the same way.
 
     def _refuse(self, why: str) -> None:
         """Count a refused message here and in the bus counters (the record has those)."""
@@ -185,54 +170,23 @@ class Agent:
         self._refuse("strangers")
         return True
 
-    def _on_activity(self, key: str, m: Activity, _sender: str) -> None:
-        if m.robot == self.robot:
-            return
-        if key != self.bus.keys.activity(m.robot):
-            self._refuse("spoofed")
-            return
-        if self._stranger(m.robot):
-            return
-        self._queue(m)
-
-    def _on_event(self, key: str, m: MissionEvent, _sender: str) -> None:
-        if m.robot == self.robot:
-            return
-        if key != self.bus.keys.event(m.robot):
-            self._refuse("spoofed")
-            return
-        if self._stranger(m.robot):
-            return
-        self._queue(m)
-
-    def _from_the_future(self, sent: float, m: Activity | MissionEvent, now: float) -> bool:
-        """A message due now whose stamps (sent, its sim time, an activity's start) are
-        later than this robot's clock by more than FUTURE_TOLERANCE: no teammate is that
-        far ahead (in lockstep a message is due only once its step is past), so it is a
-        forgery or a broken clock; kept, it would be a claim that never grows stale."""
+    def _from_the_future(self, sent: float, m: Broadcast, now: float) -> bool:
+        """A message whose stamps (sent, its sim time, an activity's start) are later than
+        this robot's clock by more than FUTURE_TOLERANCE: no teammate is that far ahead,
+        so it is a forgery or a broken clock; kept, it would be a claim that never grows
+        stale."""
         stamp = max(sent, m.sim_time, m.since if isinstance(m, Activity) else 0.0)
         if stamp > now + FUTURE_TOLERANCE:
             self._refuse("from_the_future")
             return True
         return False
 
-    def _apply_inbox(self, now: float, lockstep: bool) -> None:
-        """Apply the teammates' messages due at a tick at ``now`` (in lockstep: those sent
-        before it), in their one order, at the time of the tick before (``self.now``)."""
-        if not self._inbox:
-            return
-        due = [e for e in self._inbox if not lockstep or e[0] < now]
-        self._inbox = [e for e in self._inbox if lockstep and e[0] >= now]
-        if len(self._inbox) > MAX_INBOX:  # stamped far ahead, never due: forged
-            self._inbox.sort(key=lambda e: e[0])
-            for _ in self._inbox[MAX_INBOX:]:
-                self._refuse("from_the_future")
-            del self._inbox[MAX_INBOX:]
-        due = [e for e in due if not self._from_the_future(e[0], e[3], now)]
-        if not due:
-            return
-        due.sort(key=lambda e: (e[0], e[1], isinstance(e[3], MissionEvent), e[2]))
-        for _sent, _robot, _seq, m in due:
+    def _hear(self, inbox: list[tuple[float, Broadcast]], now: float) -> None:
+        """Stage *beliefs* (teammates): apply the messages of a tick at ``now``, at the
+        time of the tick before (``self.now``)."""
+        for sent, m in inbox:
+            if self._stranger(m.robot) or self._from_the_future(sent, m, now):
+                continue
             if isinstance(m, Activity):
                 self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
                 # a teammate's trial is timed from the tick this robot hears of it to the
@@ -270,93 +224,94 @@ class Agent:
     def _heard_on(self, task: str, within: float) -> list[str]:
         return [r for (r, t), at in self._heard.items() if t == task and self.now - at <= within]
 
-    # -- the control step --------------------------------------------------------------------
+    # -- the control step: one method a stage ------------------------------------------------
 
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
         self.seq += 1
         m = MissionEvent(robot=self.robot, kind=kind, seq=self.seq, sim_time=self.now, data=data)
-        if self._rejoining:
-            self._held_events.append(m)  # sent once the teammates reach this robot again
-        else:
-            self.bus.publish(self.bus.keys.event(self.robot), m)
+        assert self.radio is not None  # (a behavior emits during a tick, after the first frame)
+        self.radio.send(m)
         spec = self.mission.spec
         for i in range(1, spec.event_copies):
             self._copies.append((self.now + i * spec.event_spacing, m))
 
-    def _send_copies(self) -> None:
-        if self._rejoining:
-            return
-        for t in self._held_traces:
-            self.bus.publish(self.bus.keys.trace(self.robot), t)
-        self._held_traces.clear()
-        for m in self._held_events:
-            self.bus.publish(self.bus.keys.event(self.robot), m)
-        self._held_events.clear()
-        due = [c for c in self._copies if c[0] <= self.now]
-        if due:
-            self._copies = [c for c in self._copies if c[0] > self.now]
-            for _at, m in due:
-                self.bus.publish(self.bus.keys.event(self.robot), m)
-
     def _on_frame(self, _key: str, frame: SensorFrame, _sender: str) -> None:
+        if not self._accept(frame):
+            return
+        inbox = self._receive(frame)
+        now = frame.sim_time
+        self._hear(inbox, now)
+        if frame.alive is not None:
+            self._follow_alive(frame.alive)
+        self.now = now
+        self.bus.sim_now = now
+        self.tick_count += 1
+        self._send_copies()
+        ctx = self._context(frame)
+        self._believe(ctx)
+        feedback = self._sense(ctx)
+        trace = self._motivate(ctx, feedback)
+        trace, command, suppressed = self._behave(ctx, trace)
+        command = self._adjust(ctx, command, suppressed)
+        self._broadcast(trace)
+        self.bus.publish(
+            self.bus.keys.trace(self.robot),
+            MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace),
+        )
+        self._remember()  # (before the answer: in lockstep a kill comes after it)
+        self._answer(frame, command, trace.active_task)
+        if self.knowledge_path is not None and self.now >= self._next_save:
+            self.save_knowledge()
+            self._next_save = self.now + self.mission.spec.learning.save_every
+
+    def _accept(self, frame: SensorFrame) -> bool:
+        """Stage *frame*: whether to tick on it. A frame sent again (the world's answer
+        wait: the first answer may have been lost) gets the answer it got before."""
         if frame.robot != self.robot:
             self._refuse("spoofed")
-            return
+            return False
+        if frame.seq == self.last_seq and self._answer_sent is not None:
+            self.counters["frames_again"] += 1
+            self.bus.publish(self.bus.keys.cmd(self.robot), self._answer_sent)
+            return False
         if frame.sim_time < self.now or frame.seq <= self.last_seq:
-            self.counters["stale_frames"] += 1  # old, or the same frame sent again
-            return
-        # In lockstep the world sends no frames to an agent it counts as stopped (frozen):
-        # a gap in the numbers means this agent was stopped, and what teammates sent
-        # meanwhile it has lost, as the world's barrier has it. Whatever of that came in
-        # anyway (the transport may hold some, as many as its timing allows) is dropped,
-        # so that the run is the same every time.
-        stopped = frame.lockstep and 0 <= self.last_seq < frame.seq - 1
+            self.counters["stale_frames"] += 1  # old
+            return False
         self.last_seq = frame.seq
-        if stopped:
-            # to the world's barrier this is a new start of the agent (a new boot number,
-            # its counts from zero), as it counts a thawed robot's teammates from the thaw
-            self.boot = max(self.boot + 1, time.time_ns() // 1000)
-            self.bus.count_afresh(frame.sim_time)
-            # a teammate started again while this process was stopped may not reach it,
-            # nor it the teammate: declaring the token again shows the world when they
-            # do, and until the world counts this robot live again it broadcasts nothing
-            # (what it sent would be lost or not, as the OS has it)
-            self.bus.redeclare_alive()
-            self._rejoining = True
-            missed = [e for e in self._inbox if e[0] <= frame.sim_time]
-            self._inbox = [e for e in self._inbox if e[0] > frame.sim_time]
-            self.counters["missed_while_stopped"] = self.counters.get(
-                "missed_while_stopped", 0
-            ) + len(missed)
         self.counters["frames"] += 1
         self.last_frame_wall = self.clock.now()
         if self.waiting:
             log.info("%s: sensor frames arriving (sim time %.2f)", self.robot, frame.sim_time)
             self.waiting = False
-        bus = self.bus
-        bus.lockstep = frame.lockstep
-        bus.advance_sim(frame.sim_time)  # copies a fault held until now come in first
-        self._apply_inbox(frame.sim_time, frame.lockstep)
-        if frame.alive is not None:
-            self._follow_alive(frame.alive)
-        if frame.joining:
-            # Lockstep: the world waits for this robot's answer before time goes on (a
-            # start, a restart, a thaw), and its teammates are not yet counted as able to
-            # hear it. It broadcasts nothing until time goes on, so that no peer message is
-            # stamped with the held step after the hold began: what a teammate thawed at
-            # this step drops, it drops whole (see Bus.count_afresh).
-            self._rejoining = True
-        elif self._rejoining:
-            self._rejoining = False  # the world has ended its join: time goes on
-        self.now = frame.sim_time
-        bus.sim_now = frame.sim_time
-        self.tick_count += 1
+        if self.radio is None:
+            self.bus.lockstep = frame.lockstep
+            self.radio = (
+                WorldRadio(self.bus, self.robot)
+                if frame.lockstep
+                else PeerRadio(self.bus, self.robot, self._refuse)
+            )
+            gc.freeze()  # what start-up made lives as long as the process: never scanned
+        return True
+
+    def _receive(self, frame: SensorFrame) -> list[tuple[float, Broadcast]]:
+        """Stage *inbox*: the teammates' messages this frame's radio gives."""
+        assert self.radio is not None
+        return self.radio.inbox(frame)
+
+    def _send_copies(self) -> None:
+        due = [c for c in self._copies if c[0] <= self.now]
+        if due:
+            assert self.radio is not None
+            self._copies = [c for c in self._copies if c[0] > self.now]
+            for _at, m in due:
+                self.radio.send(m)
+
+    def _context(self, frame: SensorFrame) -> Context:
         ir = {
             n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(self.ir_names)
         }
-        self._send_copies()
         events, self._events = sorted(self._events, key=lambda e: (e[0], e[1])), []
-        ctx = Context(
+        return Context(
             robot=self.robot,
             now=self.now,
             frame=frame,
@@ -369,16 +324,27 @@ class Agent:
             tick=self.tick_count,
             events=events,
         )
+
+    def _believe(self, ctx: Context) -> None:
+        """Stage *beliefs* (the mission's blackboard): started on the first tick, updated
+        once a tick before any feedback."""
         if self.tick_count == 1:
             self.board.start(ctx)
             self._recall(ctx)
-        self.board.update(ctx)  # the beliefs hook: once a tick, before any feedback
+        self.board.update(ctx)
+
+    def _sense(self, ctx: Context) -> dict[str, bool]:
+        """Stage *feedback*: every behavior set's sensory feedback; a set whose feedback
+        went off has seen its task done."""
         feedback = {name: bool(s.applicable(ctx)) for name, s in self.sets.items()}
         for name, fb in feedback.items():
             if self._feedback.get(name) and not fb:
                 self._completed(self.sets[name].task)
         self._feedback = feedback
+        return feedback
 
+    def _motivate(self, ctx: Context, feedback: dict[str, bool]) -> TickTrace:
+        """Stage *motivation*: the core's tick, and the sets it ends and starts."""
         trace = self.core.tick(self.now, feedback)
         if trace.deactivated is not None:
             reason = trace.end_reason.value if trace.end_reason else "unknown"
@@ -389,73 +355,65 @@ class Agent:
             self.sets[trace.activated].activate(ctx)
             self._activated_at = self.now
             self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
+        return trace
 
+    def _behave(self, ctx: Context, trace: TickTrace) -> tuple[TickTrace, Command, tuple[str, ...]]:
+        """Stage *behavior*: the active set's step; a set that says done or failed ends in
+        this tick. Returns the trace, the command and the competences it suppresses."""
         active = self.sets.get(trace.active) if trace.active else None
-        command = Command.stop()
-        suppressed: tuple[str, ...] = ()
-        if active is not None:
-            step = active.step(ctx)
-            command = step.command
-            suppressed = active.suppresses
-            if step.status is not Status.RUNNING:
-                # the set ends in this tick: done (a completed trial) or failed
-                done = step.status is Status.DONE
-                trace = self.core.finish(EndReason.DONE if done else EndReason.FAILED)
-                active.deactivate(ctx, step.status.value)
-                self._feedback[active.name] = False
-                self._own_attempt(active.name, done=done)
-                if done:
-                    self._completed(active.task)
+        if active is None:
+            return trace, Command.stop(), ()
+        step = active.step(ctx)
+        if step.status is not Status.RUNNING:
+            done = step.status is Status.DONE
+            trace = self.core.finish(EndReason.DONE if done else EndReason.FAILED)
+            active.deactivate(ctx, step.status.value)
+            self._feedback[active.name] = False
+            self._own_attempt(active.name, done=done)
+            if done:
+                self._completed(active.task)
+        return trace, step.command, active.suppresses
+
+    def _adjust(self, ctx: Context, command: Command, suppressed: tuple[str, ...]) -> Command:
+        """Stage *command*: the always-on competences the active set does not suppress."""
         for c in self.competences:
             if c.registry_name not in suppressed:
                 command = c.adjust(ctx, command)
-        keys = self.bus.keys
+        return command
+
+    def _broadcast(self, trace: TickTrace) -> None:
+        """Stage *outbox*: the ALLIANCE broadcast, at rate ρ while a set is active."""
         task = trace.active_task
-        if (
-            not self._rejoining
-            and self.schedule.due(self.now, task)
-            and task is not None
-            and trace.active is not None
-        ):
-            self.seq += 1
-            self.bus.publish(
-                keys.activity(self.robot),
-                Activity(
-                    robot=self.robot,
-                    task=task,
-                    behavior_set=trace.active,
-                    seq=self.seq,
-                    sim_time=self.now,
-                    since=self.core.active_since or self.now,
-                ),
-            )
-        traced = MotivationTrace(robot=self.robot, seq=self.tick_count, trace=trace)
-        if self._rejoining:
-            self._held_traces.append(traced)
-        else:
-            self.bus.publish(keys.trace(self.robot), traced)
-        self._remember()  # (before the answer: in lockstep a kill comes after it)
-        # the answer to the frame goes last: it says what this tick sent to the teammates
-        heard = dict(self.bus.peer_heard)
-        self._heard_reported = heard
-        self.bus.publish(
-            keys.cmd(self.robot),
-            ActuatorCommand(
+        if task is None or trace.active is None or not self.schedule.due(self.now, task):
+            return
+        assert self.radio is not None
+        self.seq += 1
+        self.radio.send(
+            Activity(
                 robot=self.robot,
-                seq=frame.seq,
+                task=task,
+                behavior_set=trace.active,
+                seq=self.seq,
                 sim_time=self.now,
-                left=command.left,
-                right=command.right,
-                gripper=command.gripper,  # type: ignore[arg-type]
-                task=task or "",
-                sent=self.bus.peer_sent,
-                heard=heard,
-                boot=self.boot,
-            ),
+                since=self.core.active_since or self.now,
+            )
         )
-        if self.knowledge_path is not None and self.now >= self._next_save:
-            self.save_knowledge()
-            self._next_save = self.now + self.mission.spec.learning.save_every
+
+    def _answer(self, frame: SensorFrame, command: Command, task: str | None) -> None:
+        """Stage *answer*: the command, last (in lockstep it carries the outbox, and it is
+        what the world waits for)."""
+        assert self.radio is not None
+        self._answer_sent = ActuatorCommand(
+            robot=self.robot,
+            seq=frame.seq,
+            sim_time=self.now,
+            left=command.left,
+            right=command.right,
+            gripper=command.gripper,  # type: ignore[arg-type]
+            task=task or "",
+            outbox=self.radio.outbox(),
+        )
+        self.bus.publish(self.bus.keys.cmd(self.robot), self._answer_sent)
 
     def _recall(self, ctx: Context) -> None:
         if self.memory_path is None:
@@ -510,31 +468,6 @@ class Agent:
         )
         return True
 
-    def report_heard(self) -> bool:
-        """Lockstep: tell the world what has arrived from teammates since the last answer or
-        report, when that changed. Returns whether it sent a report."""
-        # every arrival of a teammate's token counts, also one for a teammate already seen
-        # (its token comes after its subscriptions: from then on what this robot sends
-        # reaches it; the world waits for that before a restarted teammate's first step)
-        self._joins = {
-            m: n for (r, m), n in self.bus.token_puts.items() if r == "agent" and m != self.robot
-        }
-        if not self.bus.lockstep or (
-            self.bus.peer_heard == self._heard_reported
-            and self._joins == self._joins_reported
-            and self.boot == self._boot_reported
-        ):
-            return False
-        heard = dict(self.bus.peer_heard)
-        self._heard_reported = heard
-        self._joins_reported = dict(self._joins)
-        self._boot_reported = self.boot  # a new boot reports what it has seen, at once
-        self.bus.publish(
-            self.bus.keys.heard(self.robot),
-            Heard(robot=self.robot, heard=heard, boot=self.boot, joins=dict(self._joins)),
-        )
-        return True
-
     def world_gone(self) -> bool:
         """Whether the world has been off the bus for ``exit_without_world`` wall seconds."""
         return self.world_presence.gone_for_good()
@@ -543,7 +476,6 @@ class Agent:
         try:
             while not self.stop_event.is_set():
                 self.bus.dispatch(0.1)
-                self.report_heard()
                 self.check_silence()
                 if self.world_gone():
                     log.warning(

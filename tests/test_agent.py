@@ -307,99 +307,53 @@ def lockstep_frame(seq: int, t: float) -> SensorFrame:
     return msgspec.structs.replace(frame(seq, t), lockstep=True)
 
 
-def test_after_a_gap_in_its_frames_an_agent_drops_what_teammates_said_meanwhile(
+def test_in_lockstep_the_inbox_comes_in_the_frame_and_the_outbox_goes_in_the_answer(
     tmp_path: Path,
 ) -> None:
-    """In lockstep a stopped (frozen) agent gets no frames; when it runs again, what came
-    in from teammates while it was stopped is dropped, as the world's barrier counts it,
-    so that the run does not depend on how much of it the transport held."""
-    for gap in (False, True):
-        agent, world, _got = setup(tmp_path / str(gap))
-        keys = world.keys
-        mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
-        world.publish(keys.sense("r2-left"), lockstep_frame(1, 0.1))
-        agent.bus.dispatch(0.0)
-        mate.sim_now = 0.15  # the teammate's clock: its message is stamped 0.15
-        mate.publish(
-            keys.activity("r2-right"),
-            Activity(robot="r2-right", task="push-left", behavior_set="push-left", sim_time=0.15),
-        )
-        agent.bus.dispatch(0.0)
-        nxt = 30 if gap else 2
-        world.publish(keys.sense("r2-left"), lockstep_frame(nxt, nxt * 0.1))
-        agent.bus.dispatch(0.0)
-        assert (agent.core.claim_count() > 0) is not gap
-        assert agent.counters.get("missed_while_stopped", 0) == (1 if gap else 0)
-
-
-def test_what_teammates_sent_at_the_step_an_agent_is_thawed_at_is_dropped_too(
-    tmp_path: Path,
-) -> None:
-    """The teammates answered the held step before the world thawed this agent there, so
-    what they sent at that step went out while it was stopped: it is dropped whether it
-    came in before the agent's first frame or after (arrival depends on the machine's
-    load). And an agent answering a join frame broadcasts nothing until time goes on."""
-    agent, world, _got = setup(tmp_path)
-    keys = world.keys
-    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
-
-    def say(t: float) -> None:
-        mate.sim_now = t
-        mate.publish(
-            keys.activity("r2-right"),
-            Activity(robot="r2-right", task="push-left", behavior_set="push-left", sim_time=t),
-        )
-
-    world.publish(keys.sense("r2-left"), lockstep_frame(1, 0.1))
-    agent.bus.dispatch(0.0)
-    say(3.0)  # stamped with the step the agent is thawed at, in before its frame
-    agent.bus.dispatch(0.0)
-    thaw = msgspec.structs.replace(lockstep_frame(30, 3.0), joining=True)
-    world.publish(keys.sense("r2-left"), thaw)
-    agent.bus.dispatch(0.0)
-    say(3.0)  # the same step, in after its frame
-    agent.bus.dispatch(0.0)
-    assert agent.counters.get("missed_while_stopped", 0) == 1
-    assert agent.bus.counters["missed_while_stopped"] == 1
-    world.publish(keys.sense("r2-left"), lockstep_frame(31, 3.1))
-    agent.bus.dispatch(0.0)
-    assert agent.core.claim_count() == 0  # neither reached the team's model
-    say(3.1)  # after the held step: heard as usual
-    agent.bus.dispatch(0.0)
-    world.publish(keys.sense("r2-left"), lockstep_frame(32, 3.2))
-    agent.bus.dispatch(0.0)
-    assert agent.core.claim_count() > 0
-
-
-def test_an_agent_broadcasts_nothing_in_answer_to_a_join_frame(tmp_path: Path) -> None:
-    """Pushing (its activity broadcast every half second), the agent is stopped and thawed:
-    on the join frame it answers but broadcasts nothing, and holds its trace of that tick;
-    once time goes on, it broadcasts again, and the held trace goes out before the next."""
+    """The world is the radio: a teammate's broadcast on the bus does not reach a lockstep
+    agent, what its frame brings does; what it broadcasts goes out on its own keys and in
+    its answer to the frame it broadcast it at, and only there."""
     agent, world, got = setup(tmp_path)
     keys = world.keys
-    for i in range(1, 21):
-        world.publish(keys.sense("r2-left"), lockstep_frame(i, i * 0.1))
-        agent.bus.dispatch(0.0)
-        world.dispatch(0.0)
-    assert got["activity"], "pushing after 2 s"
-    joining = msgspec.structs.replace(lockstep_frame(22, 2.2), joining=True)  # 2.1 missed
-    for _ in range(3):  # the world sends its join frame again until it has the answer
-        world.publish(keys.sense("r2-left"), joining)
+    mate = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
+    world.publish(keys.sense("r2-left"), lockstep_frame(1, 0.1))
+    agent.bus.dispatch(0.0)
+    claim = Activity(robot="r2-right", task="push-right", behavior_set="push-right", sim_time=0.1)
+    mate.publish(keys.activity("r2-right"), claim)  # over the bus: not the lockstep radio
+    world.publish(keys.sense("r2-left"), lockstep_frame(2, 0.2))
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() == 0
+    inbox = msgspec.structs.replace(lockstep_frame(3, 0.3), inbox=(claim,))
+    world.publish(keys.sense("r2-left"), inbox)
+    agent.bus.dispatch(0.0)
+    assert agent.core.claim_count() > 0
+    for i in range(4, 31):  # a thaw after a gap changes nothing: the world kept what was sent
+        world.publish(keys.sense("r2-left"), lockstep_frame(i + (5 if i > 20 else 0), i * 0.1))
         agent.bus.dispatch(0.0)
     world.dispatch(0.0)
     cmds = [c for c in got["cmd"] if isinstance(c, ActuatorCommand)]
-    assert cmds[-1].seq == 22  # answered
-    stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
-    assert max(stamped) < 2.0, stamped  # (one was due at 2.1)
-    traced = [t.seq for t in got["trace"] if isinstance(t, MotivationTrace)]
-    assert traced == list(range(1, 21)), traced  # the join frame's trace held
-    world.publish(keys.sense("r2-left"), lockstep_frame(23, 2.3))
+    carried = [(c.sim_time, a) for c in cmds for a in c.outbox]
+    published = [a for a in got["activity"] if isinstance(a, Activity) and a.robot == "r2-left"]
+    assert published and [a for _t, a in carried] == published
+    assert all(a.sim_time == t for t, a in carried)  # each in the answer of its own tick
+
+
+def test_a_frame_sent_again_gets_the_answer_it_got_before(tmp_path: Path) -> None:
+    """The world sends a frame again when its answer is late (lost, or the agent's
+    subscription came late): the agent answers it with the same answer, and does not tick
+    twice."""
+    agent, world, got = setup(tmp_path)
+    keys = world.keys
+    for i in range(1, 16):
+        world.publish(keys.sense("r2-left"), lockstep_frame(i, i * 0.1))
+        agent.bus.dispatch(0.0)
+    world.publish(keys.sense("r2-left"), lockstep_frame(15, 1.5))
     agent.bus.dispatch(0.0)
     world.dispatch(0.0)
-    stamped = [a.sim_time for a in got["activity"] if isinstance(a, Activity)]
-    assert stamped[-1] == pytest.approx(2.3), stamped
-    traced = [t.seq for t in got["trace"] if isinstance(t, MotivationTrace)]
-    assert traced == list(range(1, 23)), traced  # held, then the next tick's
+    cmds = [c for c in got["cmd"] if isinstance(c, ActuatorCommand)]
+    assert [c.seq for c in cmds[-2:]] == [15, 15] and cmds[-1] == cmds[-2]
+    assert len(got["trace"]) == 15
+    assert agent.counters["frames_again"] == 1
 
 
 def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path: Path) -> None:
@@ -437,40 +391,3 @@ def test_an_agent_and_a_recorder_stop_once_the_world_has_left_for_good(tmp_path:
     agent.run()  # returns at once: the world has been gone for 61 s
     recorder.run()
     assert (tmp_path / "rec" / "record.bin").exists()
-
-
-def test_an_agent_back_from_a_stop_declares_its_token_again_and_is_quiet_while_joining(
-    tmp_path: Path,
-) -> None:
-    import msgspec as _msgspec
-
-    sent: dict[bool, int] = {}
-    for joining in (False, True):
-        agent, world, got = setup(tmp_path / str(joining))
-        keys = world.keys
-        watcher = MemoryBus(world._hub, keys, Member("agent", "r2-right"))  # type: ignore[attr-defined]
-        seen: list[str] = []
-        watcher.watch_members(
-            lambda _r, m, seen=seen: seen.append(f"join {m}"),
-            lambda _r, m, seen=seen: seen.append(f"leave {m}"),
-        )
-        for i in range(1, 16):  # pushing at its end by now, and broadcasting
-            world.publish(keys.sense("r2-left"), lockstep_frame(i, i * 0.1))
-            agent.bus.dispatch(0.0)
-            world.dispatch(0.0)
-        assert agent.core.active is not None
-        watcher.dispatch(0.0)
-        seen.clear()
-        before = len(got["activity"])
-        # stopped meanwhile: the next frame jumps in number (a join frame, or, to compare,
-        # the same frame without the flag)
-        nxt = _msgspec.structs.replace(lockstep_frame(16 + 5, 1.6), joining=joining)
-        world.publish(keys.sense("r2-left"), nxt)
-        agent.bus.dispatch(0.0)
-        world.dispatch(0.0)
-        watcher.dispatch(0.0)
-        assert seen == ["leave r2-left", "join r2-left"]  # its token declared again
-        assert got["cmd"][-1].seq == 21  # the frame is answered either way
-        sent[joining] = len(got["activity"]) - before
-        assert agent._rejoining is joining
-    assert sent[False] == 1 and sent[True] == 0  # nothing broadcast in answer to a join frame

@@ -103,26 +103,6 @@ def test_a_session_is_not_used_across_a_fork() -> None:
         bus.close()
 
 
-def test_a_token_declared_again_is_seen_to_leave_and_join_over_zenoh() -> None:
-    keys = Keys(f"redeclare-{os.getpid()}")
-    endpoint = free_tcp_endpoint()
-    a = ZenohBus(keys, Member("agent", "a"), BusConfig(listen=(endpoint,)))
-    b = ZenohBus(keys, Member("agent", "b"), BusConfig(connect=(endpoint,)))
-    try:
-        seen: list[tuple[str, str]] = []
-        b.watch_members(
-            lambda _r, m: seen.append(("join", m)), lambda _r, m: seen.append(("leave", m))
-        )
-        a.declare_alive()
-        assert wait_until(lambda: ("join", "a") in seen, 20.0, poll=b.dispatch)
-        a.redeclare_alive()
-        assert wait_until(lambda: seen.count(("join", "a")) == 2, 20.0, poll=b.dispatch)
-        assert seen == [("join", "a"), ("leave", "a"), ("join", "a")]
-    finally:
-        b.close()
-        a.close()
-
-
 def test_what_a_congested_link_drops_and_what_it_waits_on() -> None:
     """Per key (BusConfig.congestion): what the next message replaces is dropped towards a
     peer whose queue is full; the ALLIANCE broadcasts, commands and control wait. What it

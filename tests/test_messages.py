@@ -19,7 +19,6 @@ from alliance_net.messages import (
     Clock,
     FaultDirective,
     HealDirective,
-    Heard,
     HostProcess,
     HostReport,
     Message,
@@ -107,7 +106,6 @@ SAMPLES: list[Message] = [
     WorldControl(paused=True),
     WorldEvent(sim_time=3.0, event="applied", fault="blue-ir", kind="sensor_off", robot="BLUE"),
     BusStats(role="agent", id="r1", counters={"received": 4}, malformed={"x/**": 1}),
-    Heard(robot="r1", heard={"r2": 7}, boot=12),
 ]
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import threading
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,10 +18,9 @@ from alliance_net.bus.memory import MemoryBus, MemoryHub
 from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.keys import Keys
 from alliance_net.messages import (
+    Activity,
     ActuatorCommand,
-    BusStats,
     Clock,
-    Heard,
     MissionEvent,
     SensorFrame,
     WorldControl,
@@ -31,7 +29,6 @@ from alliance_net.messages import (
     WorldHeal,
     WorldTruth,
 )
-from alliance_net.recorder import Recorder
 from alliance_net.testing.fake_clock import FakeClock
 from alliance_net.waiting import wait_until
 from alliance_net.worlds.spec import find_world
@@ -230,166 +227,125 @@ def test_real_time_pacing_follows_the_servers_clock() -> None:
     assert clock.now() - 50.0 == pytest.approx(0.5, abs=0.02)
 
 
-def test_lockstep_accounting_of_stops_thaws_and_restarts() -> None:
-    """In lockstep: an agent's own wheel stop (no answer to a frame) moves nothing; a thaw
-    of a robot the world never counted as stopped changes nothing; a robot started again
-    joins once its teammates have seen its new agent on the bus."""
-    keys, hub = Keys("acct"), MemoryHub()
+def _lockstep_server(world: str = "box_pushing") -> tuple[WorldServer, MemoryBus, MemoryHub]:
+    keys, hub = Keys(f"ls-{uuid.uuid4().hex[:6]}"), MemoryHub()
     bus = MemoryBus(hub, keys, Member("world", "world"))
-    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
-    mate = MemoryBus(hub, keys, Member("agent", "r2-right"))
-    mate.declare_alive()
-    bus.dispatch(0.0)
+    server = WorldServer(find_world(world), bus, time_scale=0.0, start_timeout=0.0)
+    return server, bus, hub
+
+
+def _frame_to(server: WorldServer, robot: str, t: float) -> SensorFrame:
+    """The world makes and sends ``robot``'s frame at sim time ``t`` (as a step would)."""
+    server.world.sim_time = t
+    frame = server._lockstep_frame(server.world.frame(robot))
+    server._send(frame)
+    return frame
+
+
+def _answer(server: WorldServer, frame: SensorFrame, *outbox: Activity | MissionEvent) -> None:
+    cmd = ActuatorCommand(robot=frame.robot, seq=frame.seq, sim_time=frame.sim_time, outbox=outbox)
+    server._on_cmd(server.bus.keys.cmd(frame.robot), cmd, frame.robot)
+
+
+def test_in_lockstep_only_the_answer_to_the_latest_frame_moves_the_wheels() -> None:
+    """An agent's own wheel stop (no answer to a frame) moves nothing; an answer to an older
+    frame (flushed at a thaw) or one given twice is ignored; a thaw of a robot the world
+    never counted as stopped changes nothing."""
+    server, bus, _hub = _lockstep_server()
+    keys = bus.keys
     body = server.world.robots["r2-left"]
-    server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=3, left=0.2), "x")
+    old = _frame_to(server, "r2-left", 0.1)
+    latest = _frame_to(server, "r2-left", 0.2)
+    go = ActuatorCommand(robot="r2-left", seq=latest.seq, left=0.2)
+    server._on_cmd(keys.cmd("r2-left"), go, "x")
     server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=-1), "x")
     assert body.left == 0.2  # the stop was ignored
     assert bus.counters["lockstep_stops_ignored"] == 1
-
+    server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=old.seq), "x")
+    server._on_cmd(keys.cmd("r2-left"), ActuatorCommand(robot="r2-left", seq=latest.seq), "x")
+    assert body.left == 0.2
+    assert bus.counters["lockstep_stale_answers_ignored"] == 2
     server._on_control(keys.world_control, WorldControl(back=("r2-left",)), "launcher")
     assert "r2-left" not in server._joining  # never stopped: nothing to join
 
-    server._on_heard(keys.heard("r2-right"), Heard(robot="r2-right", joins={"r2-left": 1}), "x")
-    server._on_control(keys.world_control, WorldControl(gone=("r2-left",)), "launcher")
-    server._on_control(keys.world_control, WorldControl(started=("r2-left",)), "launcher")
-    assert "r2-left" in server._joining
-    server._answered["r2-right"] = 0  # r2-right is live
-    assert "r2-right" in server.live()
-    assert not server._reachable("r2-left")  # r2-right has not seen the new agent yet
-    server._on_heard(keys.heard("r2-right"), Heard(robot="r2-right", joins={"r2-left": 2}), "x")
-    assert server._reachable("r2-left")
 
+def test_the_world_is_the_radio_a_frozen_robot_hears_at_its_thaw_a_new_start_afresh() -> None:
+    """What a robot broadcasts in its answer reaches its teammates in their next frames
+    (not in a frame of the same step); what is broadcast while a robot is frozen waits in
+    the world and comes in its join frame after the thaw; a new start of an agent hears
+    nothing sent before it."""
+    server, bus, _hub = _lockstep_server()
+    ctl = bus.keys.world_control
+    claim = Activity(robot="r2-left", task="push-left", behavior_set="push-left", sim_time=0.1)
+    _answer(server, _frame_to(server, "r2-left", 0.1), claim)
+    assert _frame_to(server, "r2-right", 0.2).inbox == (claim,)
+    assert _frame_to(server, "r2-right", 0.3).inbox == ()  # delivered once
 
-def test_a_thawed_robot_joins_once_every_teammate_has_seen_its_token_again() -> None:
-    """box_storm, seed 5: r2-right frozen at 175.78 s, r2-left started again at 178 s,
-    r2-right thawed at 180.78 s. A stopped process takes no part in Zenoh's handshake, so
-    the two connect only after the thaw: time waits until r2-left has seen r2-right's
-    token declared again (the thawed agent does that on its first frame)."""
-    keys, hub = Keys("thaw"), MemoryHub()
-    bus = MemoryBus(hub, keys, Member("world", "world"))
-    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
-    ctl = keys.world_control
-    left = MemoryBus(hub, keys, Member("agent", "r2-left"))
-    left.declare_alive()
-    bus.dispatch(0.0)
-
-    def heard(robot: str, boot: int, joins: dict[str, int]) -> None:
-        server._on_heard(keys.heard(robot), Heard(robot=robot, boot=boot, joins=joins), "x")
-
-    heard("r2-left", 1, {"r2-right": 1})
-    heard("r2-right", 1, {"r2-left": 1})
     server._on_control(ctl, WorldControl(gone=("r2-right",)), "launcher")  # frozen
-    server._on_control(ctl, WorldControl(gone=("r2-left",)), "launcher")  # killed
-    server._on_control(ctl, WorldControl(started=("r2-left",)), "launcher")
-    heard("r2-left", 2, {"r2-right": 1})  # the new process saw the stopped one's old token
-    server._answered["r2-left"] = 0
-    server._joining.pop("r2-left")  # it joined while r2-right was stopped
-    assert "r2-left" in server.live()
+    later = msgspec.structs.replace(claim, sim_time=0.4, seq=2)
+    _answer(server, _frame_to(server, "r2-left", 0.4), later)
+    assert server.radio.waiting("r2-right") == 1
+    server.start_timeout = 0.3  # (no agent answers here: the join is given up after it)
     server._on_control(ctl, WorldControl(back=("r2-right",)), "launcher")  # thawed
     assert "r2-right" in server._joining
-    assert not server._reachable("r2-right")  # the old token proves nothing
-    heard("r2-left", 2, {"r2-right": 2})  # it saw the token declared again
-    assert server._reachable("r2-right")
+    server.world.sim_time = 0.5
+    assert server._wait_for_joining() == ["r2-right"]
+    assert server._sent["r2-right"][0].inbox == (later,)
+
+    server._on_control(ctl, WorldControl(gone=("r2-right",)), "launcher")  # killed
+    _answer(server, _frame_to(server, "r2-left", 0.6), msgspec.structs.replace(claim, seq=3))
+    server._on_control(ctl, WorldControl(started=("r2-right",)), "launcher")
+    assert server.radio.waiting("r2-right") == 0  # a new process: nothing from before
 
 
-def test_declaring_a_token_again_shows_a_leave_and_a_join() -> None:
-
-    keys, hub = Keys("redeclare"), MemoryHub()
-    a = MemoryBus(hub, keys, Member("agent", "a"))
-    b = MemoryBus(hub, keys, Member("agent", "b"))
-    seen: list[tuple[str, str]] = []
-    b.watch_members(lambda _r, m: seen.append(("join", m)), lambda _r, m: seen.append(("leave", m)))
-    a.declare_alive()
-    b.dispatch(0.0)
-    a.redeclare_alive()
-    b.dispatch(0.0)
-    assert seen == [("join", "a"), ("leave", "a"), ("join", "a")]
+def test_a_broadcast_in_another_robots_name_is_refused() -> None:
+    server, bus, _hub = _lockstep_server()
+    forged = Activity(robot="r2-right", task="push-right", behavior_set="push-right")
+    _answer(server, _frame_to(server, "r2-left", 0.1), forged)
+    assert bus.counters["radio_spoofed"] == 1
+    assert server.radio.waiting("r2-right") == 0
 
 
-def test_a_robot_joins_once_the_recorder_has_seen_its_agent_come_on_again(
-    tmp_path: Path,
-) -> None:
-    """box_storm, seed 5: r2-right thawed at 180.78 s after a stop longer than the lease
-    was not linked to the recorder again until later, and in some runs none of its traces
-    up to its kill at 190 s were recorded. The recorder says at once when an agent comes
-    onto the bus (BusStats.tokens), and a join ends only once it has seen the robot's
-    agent come on since the robot went."""
-    keys, hub = Keys("rec-join"), MemoryHub()
-    bus = MemoryBus(hub, keys, Member("world", "world"))
-    server = WorldServer(find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0)
-    ctl = keys.world_control
-    assert server._recorder_sees("r2-right")  # a fleet with no recorder: nothing to wait for
-    recorder = Recorder(MemoryBus(hub, keys, Member("recorder", "recorder")), tmp_path)
-    thread = threading.Thread(target=recorder.run, daemon=True)
-    thread.start()
-    try:
-        right = MemoryBus(hub, keys, Member("agent", "r2-right"))
-        right.declare_alive()
-
-        def recorded(n: int) -> bool:
-            bus.dispatch(0.0)
-            return server._recorded.get("r2-right", 0) == n
-
-        assert wait_until(lambda: recorded(1), 30.0)  # published at once, not in a while
-        assert server._recorder_sees("r2-right")
-        server._on_control(ctl, WorldControl(gone=("r2-right",)), "launcher")  # frozen
-        server._on_control(ctl, WorldControl(back=("r2-right",)), "launcher")  # thawed
-        assert "r2-right" in server._joining
-        assert not server._recorder_sees("r2-right")  # the token of before proves nothing
-        right.redeclare_alive()  # as the thawed agent does on its first frame
-        assert wait_until(lambda: recorded(2), 30.0)
-        assert server._recorder_sees("r2-right")
-    finally:
-        recorder.stop_event.set()
-        thread.join(timeout=30)
-
-    # a recorder started again counts from zero: what it has seen since counts
-    server._on_control(ctl, WorldControl(gone=("r2-left",)), "launcher")
-    stats = keys.stats("recorder", "recorder")
-    again = BusStats(role="recorder", id="recorder", counters={"received": 3})
-    server._on_recorder(stats, msgspec.structs.replace(again, tokens={"r2-right": 1}), "x")
-    assert not server._recorder_sees("r2-left")
-    server._on_recorder(stats, msgspec.structs.replace(again, tokens={"r2-left": 1}), "x")
-    assert server._recorder_sees("r2-left")
-
-
-def test_the_world_steps_only_once_it_has_heard_every_event_and_judges_them_in_order() -> None:
-    """A world with a report objective listens to the robots' events like a teammate: the
-    barrier stays shut until the world has heard every peer message a robot's answer counts
-    (activity and events), and the events heard by a step are judged at the next one in
-    the order they were sent, not as they came in. Two robots in the report area report at
-    once: the one that reported first is credited, whichever the world heard first (before,
-    an event heard a step late was judged where its robot stood a step later)."""
-    keys, hub = Keys("ears"), MemoryHub()
-    bus = MemoryBus(hub, keys, Member("world", "world"))
-    server = WorldServer(find_world("patrol"), bus, time_scale=0.0, start_timeout=0.0)
+def test_the_world_judges_the_events_of_a_step_at_the_next_in_the_order_sent() -> None:
+    """A world with a report objective takes the robots' mission events from their answers,
+    and judges those of a step at the next one in the order they were sent, not as the
+    answers came in. Two robots in the report area report: the one that reported first is
+    credited, whichever answer the world had first."""
+    server, _bus, _hub = _lockstep_server("patrol")
     assert server.hears_events
-    agents = {}
-    for rid in ("r0", "r1", "r2"):
-        agents[rid] = MemoryBus(hub, keys, Member("agent", rid))
-        agents[rid].declare_alive()
+    for rid in ("r0", "r1"):
         server.world.robots[rid].body.position = (3.0, 3.4)  # in the report area
-    bus.dispatch(0.0)
-    for rid in agents:
-        server._last_frame[rid] = 0
-        server._on_cmd(keys.cmd(rid), ActuatorCommand(robot=rid, seq=0), rid)
-    assert server.live() == ["r0", "r1", "r2"] and server.barrier_open()
-
-    # r0 reports at sim 0.3, r1 at sim 0.5; r1's report comes in first
-    agents["r0"].advance_sim(0.3)
-    agents["r1"].advance_sim(0.5)
-    sent = {"r0": 1, "r1": 1, "r2": 0}
-    for rid, n in sent.items():
-        heard = {mate: m for mate, m in sent.items() if mate != rid}  # the teammates heard all
-        answer = ActuatorCommand(robot=rid, seq=0, sent=n, heard=heard)
-        server._on_cmd(keys.cmd(rid), answer, rid)
-    assert not server.barrier_open()
-    assert "the world to hear 1 from r0 (heard 0)" in server.barrier_waits()
-    for rid, at in (("r1", 0.5), ("r0", 0.3)):
-        m = MissionEvent(robot=rid, kind="report", seq=1, sim_time=at)
-        agents[rid].publish(keys.event(rid), m)
-        bus.dispatch(0.0)
-        assert server.barrier_open() == (rid == "r0")
+    f0 = _frame_to(server, "r0", 0.3)
+    f1 = _frame_to(server, "r1", 0.5)
+    _answer(server, f1, MissionEvent(robot="r1", kind="report", seq=1, sim_time=0.5))
+    _answer(server, f0, MissionEvent(robot="r0", kind="report", seq=1, sim_time=0.3))
     assert not server.world._reported  # judged at the next step, not when heard
     server._apply_events()
     assert server.world._reported["report"] == (0.3, "r0")
+
+
+def test_the_barrier_waits_for_every_live_robots_answer_and_sends_a_frame_again() -> None:
+    """A live robot that has not answered its latest frame holds the step; after
+    ``resend_after`` the frame goes again unchanged; the answer opens the barrier."""
+    server, bus, hub = _lockstep_server()
+    keys = bus.keys
+    agents = {r: MemoryBus(hub, keys, Member("agent", r)) for r in ("r2-left", "r2-right")}
+    frames: dict[str, list[SensorFrame]] = {"r2-left": [], "r2-right": []}
+    for rid, a in agents.items():
+        a.declare_alive()
+        a.subscribe(keys.sense(rid), SensorFrame, lambda _k, f, _s: frames[f.robot].append(f))
+    bus.dispatch(0.0)
+    for rid in agents:
+        _answer(server, _frame_to(server, rid, 0.1))
+    assert server.live() == ["r2-left", "r2-right"]
+    for rid in agents:
+        _frame_to(server, rid, 0.2)
+    assert server._unanswered(server.live()) == ["r2-left", "r2-right"]
+    server.resend_after = 0.0
+    server._send_again(["r2-right"])
+    for a in agents.values():
+        a.dispatch(0.0)
+    assert frames["r2-right"][-1] == frames["r2-right"][-2]  # the same frame, again
+    for rid in agents:
+        _answer(server, frames[rid][-1])
+    assert server._unanswered(server.live()) == []

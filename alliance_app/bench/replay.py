@@ -14,7 +14,6 @@ import contextlib
 import json
 import os
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -98,28 +97,3 @@ def replay(
             )
     echo(f"replay digests: {len(set(digests))} distinct of {runs} runs")
     return digests
-
-
-def lockstep_cost(scenario: str, runs: int, echo: Callable[[str], None] = print) -> float:
-    """Median wall time with the barrier and holds against without, alternately; returns
-    the ratio (printed last)."""
-    with_b: list[float] = []
-    without: list[float] = []
-    with (
-        tempfile.TemporaryDirectory(prefix="lockstep-") as tmp,
-        count_bar("lockstep", 2 * runs, echo) as (say, advance),
-    ):
-        for i in range(runs):
-            for on, into in ((True, with_b), (False, without)):
-                args = [] if on else ["--no-peer-barrier"]
-                code, wall, verdict = one_run(scenario, Path(tmp) / f"{i}-{on}", *args)
-                into.append(wall)
-                advance()
-                say(
-                    f"run {i + 1} {'barrier   ' if on else 'no barrier'}: {wall:5.1f} s wall, "
-                    f"{'PASSED' if verdict.get('passed') else f'FAILED (exit {code})'}"
-                )
-    a, b = statistics.median(with_b), statistics.median(without)
-    echo(f"median wall time: {a:.1f} s with the barrier and holds, {b:.1f} s without")
-    echo(f"lockstep cost: {a / b:.2f}x wall time")
-    return a / b

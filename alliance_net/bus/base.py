@@ -16,7 +16,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
-import math
 import queue
 import threading
 from abc import ABC, abstractmethod
@@ -28,9 +27,9 @@ from typing import Any, TypeVar
 from alliance_net.clock import WALL, Clock
 from alliance_net.codec import Decoder, encode
 from alliance_net.faults import FaultInjector, Origin
-from alliance_net.keys import Keys, check_chunk, key_matches, key_owner
+from alliance_net.keys import Keys, check_chunk, key_owner
 from alliance_net.messages import BusStats, FaultDirective, HealDirective, Message
-from alliance_net.schema import LOCKSTEP_KEYS, PEER_KEYS, TransportDirective, carried_on, type_name
+from alliance_net.schema import LOCKSTEP_KEYS, TransportDirective, carried_on, type_name
 
 log = logging.getLogger(__name__)
 
@@ -103,8 +102,8 @@ class Bus(ABC):
         self.counters: Counter[str] = Counter()
         self.token_puts: Counter[tuple[str, str]] = Counter()
         """(role, id) → how many times a member's token has arrived, including a token that
-        came again for a member already seen (after this process was stopped, its peers'
-        new tokens come that way: no leave was seen in between)."""
+        came again for a member already seen (a member started again may come that way: no
+        leave seen in between)."""
         self.injector = FaultInjector(member.id) if faults else None
         # queue.Queue, not SimpleQueue: a signal arriving during SimpleQueue.get(timeout)
         # could leave the main thread waiting forever in C, its handler never run.
@@ -119,18 +118,9 @@ class Bus(ABC):
         """The world runs in lockstep (the owner says so): fault delays count sim time, and
         the lockstep protocol's keys are exempt from faults."""
         self._out_per_key: dict[str, int] = {}  # messages sent, numbered per key
-        self.peer_sent = 0
-        """Messages this member sent on the peer keys (what robots send each other)."""
-        self.peer_heard: Counter[str] = Counter()
-        """Peer messages received per sender, whatever a fault then did with them."""
-        self.deaf_through = -math.inf
-        """Peer messages sent (by their stamp) at or before this sim time are dropped
-        uncounted: what teammates said while this member was stopped, up to the step it
-        runs again at (see :meth:`count_afresh`)."""
         self.origin: Origin | None = None
         """The stamp of the message being delivered (read it in a handler)."""
         self._faults_seen: tuple[str, ...] = ()
-        self._peer_keys: dict[str, bool] = {}  # key → whether it is a peer key (cached)
         self._seq = itertools.count()
         self._subs: dict[int, _Subscription] = {}
         self._sub_ids = itertools.count(1)
@@ -195,8 +185,6 @@ class Bus(ABC):
         n = self._out_per_key[key] = self._out_per_key.get(key, 0) + 1
         self._put(key, payload, stamp(self._sender, n, self.sim_now))
         self.counters["sent"] += 1
-        if self._is_peer(key):
-            self.peer_sent += 1
 
     # -- subscribing ----------------------------------------------------------------
 
@@ -208,7 +196,7 @@ class Bus(ABC):
         (:mod:`alliance_net.schema`) says the key carries: one decoder a subscription.
         Payloads that do not decode are counted (``counters['dropped_malformed']`` and the
         decoder's own counts) and dropped. ``faults=False``: the transport faults in force
-        do not apply to this subscription (nor is what it hears counted as a peer's)."""
+        do not apply to this subscription."""
         if self._closed:
             raise BusClosed(f"bus of {self.member.id} is closed")
         try:
@@ -258,15 +246,6 @@ class Bus(ABC):
         this process closes, dies, or stops answering for a lease."""
         self._token = self._declare_token(self.keys.alive(self.member.role, self.member.id))
 
-    def redeclare_alive(self) -> None:
-        """Withdraw this member's token and declare it again: every member connected to
-        this one sees it leave and join (lockstep: an agent thawed after a stop does this,
-        so the world knows when its teammates reach it again; see the world server)."""
-        token = getattr(self, "_token", None)
-        if token is not None:
-            self._undeclare_token(token)
-        self.declare_alive()
-
     def watch_members(
         self, on_join: MemberHandler | None = None, on_leave: MemberHandler | None = None
     ) -> None:
@@ -314,30 +293,6 @@ class Bus(ABC):
         self._report_faults()
         return handled + self._release_delayed()
 
-    def count_afresh(self, sim_time: float) -> None:
-        """Lockstep, after this member was stopped: count peer messages from zero, as a new
-        start of it would, and drop those sent at or before ``sim_time`` (held for it by the
-        transport, as many as its timing allowed) unread and uncounted.
-
-        ``sim_time`` is the step of the frame it runs again on. The teammates answered that
-        step before the world held there and thawed this member, so what they sent at it
-        went out while this member was stopped too: whether it came through depends on
-        whether the transport's link to the stopped process outlived the stop (a lease of a
-        wall second against a stop of a few sim seconds, so on the machine's load). Nothing
-        stamped with that step is sent after the thaw: an agent answering a join frame
-        broadcasts nothing (see the agent)."""
-        self.deaf_through = sim_time
-        self.peer_heard.clear()
-        self.peer_sent = 0
-
-    def _is_peer(self, key: str) -> bool:
-        """Whether robots send each other messages on ``key`` (looked up once per key:
-        this runs for every message sent and received)."""
-        known = self._peer_keys.get(key)
-        if known is None:
-            known = self._peer_keys[key] = _is_peer(self.keys, key)
-        return known
-
     def advance_sim(self, sim_time: float) -> int:
         """The owner's sim time is now ``sim_time``: deliver every copy that a fault held
         until then, in the order of their due time, sender and sender's number (the same
@@ -380,11 +335,6 @@ class Bus(ABC):
         sub = self._subs.get(sub_id)
         if sub is not None and not sub.faults:
             return self._deliver(item)
-        if sender != self.member.id and self._is_peer(key):
-            if origin.seq >= 0 and origin.sim_time <= self.deaf_through:
-                self.counters["missed_while_stopped"] += 1
-                return 0
-            self.peer_heard[sender] += 1  # accounted for, whatever a fault does with it
         injector = self.injector
         if injector is None or not injector.in_force:
             return self._deliver(item)
@@ -402,7 +352,7 @@ class Bus(ABC):
         now = self.clock.now()
         for c in copies:
             if c.due_sim is not None:
-                if c.due_sim <= self.sim_now and not self.lockstep:
+                if c.due_sim <= self.sim_now:
                     handled += self._deliver(item)
                 else:
                     entry = (c.due_sim, sender, key, origin.seq, next(self._seq), item)
@@ -474,12 +424,7 @@ class Bus(ABC):
             malformed=malformed,
             final=final,
             faults=tuple(sorted(self.injector.active)) if self.injector else (),
-            tokens=self.agent_tokens(),
         )
-
-    def agent_tokens(self) -> dict[str, int]:
-        """How many times each robot's agent token has arrived here (see ``token_puts``)."""
-        return {m: n for (role, m), n in sorted(self.token_puts.items()) if role == "agent"}
 
     def publish_stats(self, final: bool = False) -> None:
         """Publish this member's counters on ``stats/<role>/<id>`` (for the record)."""
@@ -555,11 +500,3 @@ def parse_stamp(raw: bytes) -> Origin:
         except ValueError:
             pass
     return Origin(who, -1, 0.0)
-
-
-def _is_peer(keys: Keys, key: str) -> bool:
-    try:
-        rel = keys.relative(key)
-    except ValueError:
-        return False
-    return any(key_matches(p, rel) for p in PEER_KEYS)

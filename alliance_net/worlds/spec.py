@@ -153,6 +153,13 @@ class Physics(Strict, frozen=True, forbid_unknown_fields=True):
     truth_rate: Positive = 2.0
 
 
+class RadioSpec(Strict, frozen=True, forbid_unknown_fields=True):
+    """How the robots' broadcasts carry in a lockstep world (the world is the radio)."""
+
+    range: Positive | None = None
+    """Metres: a broadcast reaches only teammates this near its sender (None: all)."""
+
+
 class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
     name: Name
     arena: Arena
@@ -164,6 +171,7 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
     dispensers: list[Dispenser] = msgspec.field(default_factory=list)
     body_types: dict[str, BodyType] = msgspec.field(default_factory=dict)
     physics: Physics = msgspec.field(default_factory=Physics)
+    radio: RadioSpec = msgspec.field(default_factory=RadioSpec)
     seed: int = 0
 
     def body_type(self, name: str) -> BodyType:
