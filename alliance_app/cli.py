@@ -994,11 +994,21 @@ def bench_world(
 def bench_fleet(
     robots: int = typer.Option(30, min=1, help="agent processes"),
     duration: float = typer.Option(30.0, help="sim seconds to run"),
+    time_scale: float = typer.Option(
+        1.0, min=0.0, help="sim seconds per wall second; 0: lockstep, as fast as it goes"
+    ),
+    router: bool | None = typer.Option(
+        None, "--router/--peer", help="force the topology (default: as alliance up picks)"
+    ),
 ) -> None:
-    """Real-time factor, CPU and memory per agent, bus traffic of a fleet of N robots."""
+    """Start-up time, real-time factor, CPU and memory per agent, bus traffic of a fleet
+    of N robots; prints ``fleet rtf: <x>`` last (sim s per wall s, start-up excluded)."""
     from alliance_app.bench import fleet
 
-    fleet.run(robots, duration, echo=typer.echo)
+    try:
+        fleet.run(robots, duration, echo=typer.echo, time_scale=time_scale, router=router)
+    except RuntimeError as exc:
+        _fail(exc)
 
 
 @bench_app.command("replay")

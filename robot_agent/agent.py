@@ -35,7 +35,7 @@ from typing import Any
 from alliance_net.bus.base import Bus
 from alliance_net.clock import WALL, Clock
 from alliance_net.core.broadcast import BroadcastSchedule
-from alliance_net.core.learning import Learner
+from alliance_net.core.learning import Knowledge, Learner
 from alliance_net.core.motivation import MotivationCore
 from alliance_net.core.trace import EndReason, TickTrace
 from alliance_net.knowledge import load_knowledge, save_knowledge
@@ -142,6 +142,7 @@ class Agent:
         if learning.apply:
             self.core.apply_learned(self.learner.rates())
         self._next_save = learning.save_every
+        self._saved: Knowledge | None = None
         self._activated_at = 0.0
 
         bus.subscribe(bus.keys.sense(robot), SensorFrame, self._on_frame)
@@ -449,8 +450,13 @@ class Agent:
     # -- lifecycle ---------------------------------------------------------------------------
 
     def save_knowledge(self) -> None:
-        if self.knowledge_path is not None:
-            save_knowledge(self.knowledge_path, self.learner.knowledge())
+        """Write the learned knowledge, unless it is what was written last."""
+        if self.knowledge_path is None:
+            return
+        knowledge = self.learner.knowledge()
+        if knowledge != self._saved:
+            save_knowledge(self.knowledge_path, knowledge)
+            self._saved = knowledge
 
     def check_silence(self) -> bool:
         """After ``silence_timeout`` wall seconds without a frame, stop the body and wait

@@ -3,11 +3,13 @@
 The mission is generated: N robots of the first built-in body type in a square arena,
 four patrol tasks that every
 robot can do (a ``wander`` behavior set each), so the decision cores, the broadcasts and
-the world's sensors all work as in a mission. The fleet runs through ``alliance up`` at
-time scale 1 (the world keeps real time if it can); while it runs, the CPU time and
-resident memory of every agent are read from /proc. From the record: the achieved
-real-time factor (sim seconds per wall second, from the world's clock messages) and the
-messages per second on the bus.
+the world's sensors all work as in a mission. The fleet runs through ``alliance up``, at
+time scale 1 (the world keeps real time if it can) or in lockstep (time scale 0: as fast
+as the robots keep up), in the topology ``alliance up`` picks unless told. While it runs,
+the CPU time and resident memory of every agent are read from /proc. Printed: how long
+the fleet took to reach "running" (every agent on the bus), the CPU and memory per agent,
+the messages per second recorded, and last the achieved speed, ``fleet rtf: <x>``: sim
+seconds per wall second from the world's clock messages, start-up excluded.
 """
 
 from __future__ import annotations
@@ -100,19 +102,29 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
     return cpu, rss
 
 
-def run(robots: int, duration: float = 30.0, echo: Callable[[str], None] = print) -> float:
+def run(
+    robots: int,
+    duration: float = 30.0,
+    echo: Callable[[str], None] = print,
+    time_scale: float = 1.0,
+    router: bool | None = None,
+) -> float:
     with tempfile.TemporaryDirectory(prefix="alliance-bench-") as tmp:
         d = Path(tmp)
         mission = write_mission(d, robots)
         out = d / "run"
         argv = [sys.executable, "-m", "alliance_app", "up", str(mission), "--out", str(out)]
-        argv += ["--knowledge", str(d / "k"), "--time-scale", "1", "--duration", str(duration)]
-        argv += ["--fleet", f"bench-{os.getpid()}"]
+        argv += ["--knowledge", str(d / "k"), "--time-scale", f"{time_scale:g}"]
+        argv += ["--duration", str(duration), "--fleet", f"bench-{os.getpid()}", "--no-report"]
+        if router is not None:
+            argv.append("--router" if router else "--peer")
         t0 = time.monotonic()
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        log = open(d / "up.log", "wb")  # noqa: SIM115
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
         first: dict[int, tuple[float, float]] = {}
         last: dict[int, tuple[float, float]] = {}
         t_first = t_last = 0.0
+        t_running: float | None = None
         while proc.poll() is None:
             time.sleep(0.5)
             try:
@@ -121,6 +133,8 @@ def run(robots: int, duration: float = 30.0, echo: Callable[[str], None] = print
                 continue
             if info.get("state") != "running":
                 continue
+            if t_running is None:
+                t_running = time.monotonic() - t0
             agents = [p["pid"] for p in info["processes"] if p["role"] == "agent"]
             now = time.monotonic()
             for pid in agents:
@@ -133,25 +147,39 @@ def run(robots: int, duration: float = 30.0, echo: Callable[[str], None] = print
                 last[pid] = s
                 t_last = now
         wall_total = time.monotonic() - t0
-        rec = Record(out)
-        clocks = [(e.t, m.sim_time) for e, m in rec.messages(Clock) if isinstance(m, Clock)]
-        count = sum(1 for e in rec.entries() if e.kind == "msg")
-        span = rec_span(rec)
+        log.close()
+        said = (d / "up.log").read_text(errors="replace").splitlines()
+        try:
+            rec = Record(out)
+            clocks = [(e.t, m.sim_time) for e, m in rec.messages(Clock) if isinstance(m, Clock)]
+            count = sum(1 for e in rec.entries() if e.kind == "msg")
+            span = rec_span(rec)
+        except OSError:
+            clocks, count, span = [], 0, 1.0
     if len(clocks) < 2 or not last:
-        raise RuntimeError("the fleet did not run (no clock in the record)")
-    (w0, s0), (w1, s1) = clocks[0], clocks[-1]
-    rtf = (s1 - s0) / (w1 - w0)
+        tail = "\n".join(said[-15:])
+        raise RuntimeError(f"the fleet did not run (no clock in the record); it said:\n{tail}")
+    # from the first step on (the clock at sim 0 is published before time starts)
+    moving = [c for c in clocks if c[1] > 0.0] or clocks
+    (w0, s0), (w1, s1) = moving[0], moving[-1]
+    rtf = (s1 - s0) / max(1e-9, w1 - w0)
     window = max(1e-9, t_last - t_first)
     cpu = [(last[p][0] - first[p][0]) / window for p in last if p in first]
     rss = [last[p][1] for p in last]
-    echo(f"fleet: {robots} agent processes + world + recorder, time scale 1, {duration:.0f} sim s")
+    mode = "lockstep" if time_scale == 0 else f"time scale {time_scale:g}"
+    topology = next((line for line in said if line.startswith("topology:")), "topology: ?")
+    echo(f"fleet: {robots} agent processes + world + recorder, {mode}, {duration:.0f} sim s")
+    echo(f"  {topology}")
+    echo(f"  start-up: {robots} agents running {t_running or 0.0:.1f} s after the launch")
     echo(f"  wall time {wall_total:.1f} s (including start and stop)")
     echo(
         f"  CPU per agent {100 * statistics.mean(cpu):.1f} % of a core"
         f" (max {100 * max(cpu):.1f} %);"
         f" resident memory per agent {statistics.mean(rss):.1f} MiB"
+        f" (max {max(rss):.1f} MiB)"
     )
     echo(f"  bus: {count / span:.0f} messages/s recorded ({count} in {span:.1f} s)")
+    echo(f"  {s1 - s0:.1f} sim s in {w1 - w0:.1f} wall s once running")
     echo(f"fleet rtf: {rtf:.2f}")
     return rtf
 
