@@ -25,7 +25,6 @@ only when the mission says so. Beside the knowledge it keeps the blackboard's me
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import random
@@ -48,6 +47,7 @@ from alliance_net.messages import (
     SensorFrame,
 )
 from alliance_net.mission import Mission
+from alliance_net.settle import settle
 from alliance_net.stopflag import StopFlag
 from alliance_net.watch import FUTURE_TOLERANCE, WorldPresence
 from robot_agent.behavior import (
@@ -291,7 +291,7 @@ class Agent:
                 if frame.lockstep
                 else PeerRadio(self.bus, self.robot, self._refuse)
             )
-            gc.freeze()  # what start-up made lives as long as the process: never scanned
+            settle()  # start-up is over: what it made is never scanned again
         return True
 
     def _receive(self, frame: SensorFrame) -> list[tuple[float, Broadcast]]:

@@ -59,6 +59,7 @@ from alliance_net.messages import (
 )
 from alliance_net.radio import Radio
 from alliance_net.schema import TransportDirective, WorldDirective
+from alliance_net.settle import settle
 from alliance_net.stopflag import StopFlag
 from alliance_net.worlds.spec import WorldSpec
 from world_server.world import World
@@ -110,6 +111,7 @@ class WorldServer:
         """Mission events heard and not applied yet, with their stamps (sent sim time, robot,
         number): applied at the next step, in that order."""
         self._heard = itertools.count()
+        self._counted_now: tuple[str, ...] | None = None
         keys = bus.keys
         bus.lockstep = self.lockstep
         bus.subscribe(keys.key("robot/*/cmd"), ActuatorCommand, self._on_cmd)
@@ -152,6 +154,8 @@ class WorldServer:
                 # thaw): it neither moves the wheels nor counts as the answer time waits for
                 self.bus.counters["lockstep_stale_answers_ignored"] += 1
                 return
+            if robot not in self._answered:
+                self._recount()
             self._answered[robot] = cmd.seq
             self._task[robot] = cmd.task
             self._broadcast(robot, sent[0].sim_time, cmd)
@@ -216,6 +220,7 @@ class WorldServer:
                 for ev in self.world.heal(directive.ids):
                     self._publish_event(ev)
         after = set(self.world.robots)
+        self._recount()
         for rid in before - after:  # a body that left hears nothing more
             self.radio.forget(rid)
             self._carry.pop(rid, None)
@@ -228,6 +233,7 @@ class WorldServer:
         thawed): in lockstep, time waits for their agents' first answer as it does at the
         start. ``fresh``: a new start of its agent, which hears nothing sent before now."""
         deadline = self.clock.now() + self.start_timeout
+        self._recount()
         for rid in robots:
             self._gone.discard(rid)
             self._joining[rid] = deadline
@@ -241,6 +247,8 @@ class WorldServer:
             self.paused = ctl.paused
         if ctl.hold_at is not None:
             self.hold_at = ctl.hold_at
+        if ctl.gone:
+            self._recount()
         for rid in ctl.gone:
             self._gone.add(rid)
             self._joining.pop(rid, None)
@@ -276,13 +284,22 @@ class WorldServer:
         teammates' broadcasts due by its time."""
         if not self.lockstep:
             return frame
-        counted = tuple(
-            r
-            for r in sorted(self.world.robots)
-            if r not in self._gone and (r in self._answered or r in self._joining)
-        )
         inbox = self.radio.deliver(frame.robot, frame.sim_time)
-        return msgspec.structs.replace(frame, lockstep=True, alive=counted, inbox=inbox)
+        return msgspec.structs.replace(frame, lockstep=True, alive=self._counted(), inbox=inbox)
+
+    def _counted(self) -> tuple[str, ...]:
+        """The robots counted as live, worked out again only after a change of the bodies,
+        of who is gone or joining, or a first answer (:meth:`_recount`)."""
+        if self._counted_now is None:
+            self._counted_now = tuple(
+                r
+                for r in sorted(self.world.robots)
+                if r not in self._gone and (r in self._answered or r in self._joining)
+            )
+        return self._counted_now
+
+    def _recount(self) -> None:
+        self._counted_now = None
 
     def _send(self, frame: SensorFrame) -> None:
         self.bus.publish(self.bus.keys.sense(frame.robot), frame)
@@ -306,6 +323,7 @@ class WorldServer:
         silent = self.wait_for_agents(self.start_timeout)
         if silent:
             log.warning("starting without an answer from %s", ", ".join(silent))
+        settle()
         next_clock = next_state = next_truth = 0.0
         wall0 = self.clock.now()
         sim0 = w.sim_time
@@ -411,9 +429,11 @@ class WorldServer:
                 if rid not in w.robots or (
                     frame is not None and self._answered.get(rid, -1) >= frame.seq
                 ):
+                    self._recount()
                     del self._joining[rid]
                     self._pending.pop(rid, None)
                 elif now >= deadline:
+                    self._recount()
                     log.warning(
                         "%s: no answer to its join frame in %.0f s", rid, self.start_timeout
                     )
