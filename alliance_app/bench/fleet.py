@@ -88,8 +88,10 @@ def write_mission(directory: Path, robots: int) -> Path:
     return mission
 
 
-def _proc_sample(pid: int) -> tuple[float, float] | None:
-    """(CPU seconds so far, resident MiB) of a process."""
+def _proc_sample(pid: int) -> tuple[float, float, float] | None:
+    """(CPU seconds so far, resident MiB, proportional MiB) of a process. The proportional
+    set size counts a page shared by n processes (the interpreter's and Zenoh's libraries,
+    mapped by every agent) as 1/n of a page: what one more agent costs the machine."""
     try:
         with open(f"/proc/{pid}/stat") as f:
             fields = f.read().rsplit(")", 1)[1].split()
@@ -97,9 +99,11 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
         cpu = (int(fields[11]) + int(fields[12])) / ticks
         with open(f"/proc/{pid}/status") as f:
             rss = next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            pss = next(int(line.split()[1]) for line in f if line.startswith("Pss:")) / 1024
     except (OSError, StopIteration, ValueError, IndexError):
         return None
-    return cpu, rss
+    return cpu, rss, pss
 
 
 def run(
@@ -121,8 +125,8 @@ def run(
         t0 = time.monotonic()
         log = open(d / "up.log", "wb")  # noqa: SIM115
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
-        first: dict[int, tuple[float, float]] = {}
-        last: dict[int, tuple[float, float]] = {}
+        first: dict[int, tuple[float, float, float]] = {}
+        last: dict[int, tuple[float, float, float]] = {}
         t_first = t_last = 0.0
         t_running: float | None = None
         while proc.poll() is None:
@@ -166,6 +170,7 @@ def run(
     window = max(1e-9, t_last - t_first)
     cpu = [(last[p][0] - first[p][0]) / window for p in last if p in first]
     rss = [last[p][1] for p in last]
+    pss = [last[p][2] for p in last]
     mode = "lockstep" if time_scale == 0 else f"time scale {time_scale:g}"
     topology = next((line for line in said if line.startswith("topology:")), "topology: ?")
     echo(f"fleet: {robots} agent processes + world + recorder, {mode}, {duration:.0f} sim s")
@@ -176,7 +181,7 @@ def run(
         f"  CPU per agent {100 * statistics.mean(cpu):.1f} % of a core"
         f" (max {100 * max(cpu):.1f} %);"
         f" resident memory per agent {statistics.mean(rss):.1f} MiB"
-        f" (max {max(rss):.1f} MiB)"
+        f" (max {max(rss):.1f} MiB), proportional {statistics.mean(pss):.1f} MiB"
     )
     echo(f"  bus: {count / span:.0f} messages/s recorded ({count} in {span:.1f} s)")
     echo(f"  {s1 - s0:.1f} sim s in {w1 - w0:.1f} wall s once running")
