@@ -24,6 +24,7 @@ import msgspec
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.patches import Patch
 
 from alliance_app import arena
 from alliance_app.scene import faults_of, load_scene
@@ -46,6 +47,26 @@ def _mark_faults(ax: Any, faults: list[dict[str, Any]]) -> None:
             rotation=90,
             transform=ax.get_xaxis_transform(),
         )
+
+
+LARGE_TEAM = 12
+"""Above this many robots the activity figure gives each robot one row (its active set's
+colour), and motivation figures are drawn for this many robots only: those a fault hit,
+then those that finished a task, then the rest by name."""
+
+
+def _worth_showing(
+    robots: list[str], traces: dict[str, list[MotivationTrace]], faults: list[dict[str, Any]]
+) -> list[str]:
+    hit = {str(f.get("robot", "")) for f in faults}
+    finished = {
+        r
+        for r in robots
+        if any(
+            m.trace.end_reason is not None and m.trace.end_reason.value == "done" for m in traces[r]
+        )
+    }
+    return sorted(robots, key=lambda r: (r not in hit, r not in finished, r))[:LARGE_TEAM]
 
 
 def draw(directory: str | Path) -> Path:
@@ -71,11 +92,12 @@ def draw(directory: str | Path) -> Path:
     if robots:
         tasks = sorted({s.task for r in robots for m in traces[r] for s in m.trace.sets})
         colour = {task: f"C{i}" for i, task in enumerate(tasks)}
-        rows = max(len(traces[r][0].trace.sets) for r in robots)
+        large = len(robots) > LARGE_TEAM
+        rows = 1 if large else max(len(traces[r][0].trace.sets) for r in robots)
         fig, axes = plt.subplots(
             len(robots),
             1,
-            figsize=(10, 1.2 + 1.1 * len(robots) * max(1, rows) / 2),
+            figsize=(10, 1.2 + (0.35 * len(robots) if large else 1.1 * len(robots) * rows / 2)),
             sharex=True,
             squeeze=False,
         )
@@ -83,13 +105,21 @@ def draw(directory: str | Path) -> Path:
             sets = [(bs.name, bs.task) for bs in traces[robot][0].trace.sets]
             spans = _active_spans(traces[robot])
             for i, (name, task) in enumerate(sets):
-                ax.broken_barh(spans.get(name, []), (i - 0.35, 0.7), color=colour[task])
-            ax.set_yticks(range(len(sets)), [label(name) for name, _ in sets], fontsize=8)
-            ax.set_ylim(-0.6, len(sets) - 0.4)
+                row = 0 if large else i
+                ax.broken_barh(spans.get(name, []), (row - 0.35, 0.7), color=colour[task])
+            if large:
+                ax.set_yticks([])
+                ax.set_ylim(-0.6, 0.6)
+            else:
+                ax.set_yticks(range(len(sets)), [label(name) for name, _ in sets], fontsize=8)
+                ax.set_ylim(-0.6, len(sets) - 0.4)
             ax.set_ylabel(robot, rotation=0, ha="right", va="center")
             _mark_faults(ax, faults)
             ax.grid(axis="x", alpha=0.3)
         axes[-1, 0].set_xlabel("sim time (s)")
+        if large:
+            handles = [Patch(color=colour[t], label=label(t)) for t in tasks]
+            fig.legend(handles=handles, loc="upper right", fontsize=7, ncol=min(5, len(tasks)))
         fig.suptitle("active behavior set per robot")
         fig.tight_layout()
         fig.savefig(d / "activity.png", dpi=110)
@@ -99,7 +129,7 @@ def draw(directory: str | Path) -> Path:
         )
 
     # motivation per behavior set, threshold dashed
-    for robot in robots:
+    for robot in robots if len(robots) <= LARGE_TEAM else _worth_showing(robots, traces, faults):
         ms = traces[robot]
         names = [s.name for s in ms[0].trace.sets]
         theta = ms[0].trace.theta

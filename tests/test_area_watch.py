@@ -1,18 +1,12 @@
-"""The area watch mission: a large team, in process (the same World and Agent classes on
-an in-memory bus) and its behavior set tick by tick. The fleet runs of its scenarios,
+"""The area watch mission's behavior set, tick by tick. The fleet runs of its scenarios,
 thirty real processes in lockstep, are in tests/test_chaos.py."""
 
 from __future__ import annotations
-
-from collections import Counter
-
-import pytest
 
 from alliance_net.messages import Pose, SensorFrame
 from missions.area_watch.behaviors import Watch, WatchArea
 from robot_agent.behavior import Context, Status
 from robot_agent.mission import load_mission
-from tests.inproc_team import InProcessTeam
 
 
 def context(
@@ -70,26 +64,3 @@ def test_a_watcher_goes_to_its_area_wanders_there_and_reports_from_inside() -> N
     assert step.status is Status.DONE
     assert ("watched-a1", {"area": "a1"}) in emitted  # the report the world counts
     assert "a1" in board.watched
-
-
-@pytest.mark.slow
-def test_thirty_robots_in_process_watch_every_area_each_area_once() -> None:
-    team = InProcessTeam("area_watch", seed=3)
-    run = team.run(400.0)
-    assert run.complete_at is not None, run.end_time
-    done = Counter(
-        task
-        for rid, traces in run.traces.items()
-        for tr in traces
-        for task in [tr.activated]
-        if task
-    )
-    assert set(done) == {f"watch-a{k}" for k in range(1, 11)}
-    # each area taken up by one robot for good (short double activations settled by the
-    # tie-break aside)
-    long_held = Counter()
-    for traces in run.traces.values():
-        for tr in traces:
-            if tr.end_reason is not None and tr.end_reason.value == "done" and tr.deactivated:
-                long_held[tr.deactivated] += 1
-    assert all(n == 1 for n in long_held.values()), long_held

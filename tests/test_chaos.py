@@ -35,7 +35,11 @@ SHIPPED = [
     "baton_relay",
     "baton_empty_bay",
     "baton_two_robots",
+    "watch_nofault",
+    "watch_storm",
 ]
+LARGE = ["watch_nofault", "watch_storm"]
+"""Thirty robots: run without drawing the report (it takes about as long as the run)."""
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
 
@@ -236,7 +240,7 @@ def test_shipped_scenarios_fit_their_mission(name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in SHIPPED if n not in REPLAYED])
+@pytest.mark.parametrize("name", [n for n in SHIPPED if n not in REPLAYED and n not in LARGE])
 def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     """Every shipped scenario passes (those of REPLAYED: in tests/test_replay.py, whose
     first run of each makes these checks)."""
@@ -244,6 +248,25 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     code, text = chaos(name, "--out", str(out))
     try:
         check_shipped_run(name, out, code, text)
+    finally:
+        assert_no_fleet_process_left(out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", LARGE)
+def test_a_team_of_thirty_in_lockstep(tmp_path: Path, name: str) -> None:
+    """Thirty agent processes. watch_storm: a third of them killed or seized, each on its
+    area, and four more frozen: every dead robot's area is taken over and watched."""
+    out = tmp_path / name
+    code, text = chaos(name, "--out", str(out), "--no-report")
+    try:
+        assert code == 0, text
+        verdict = json.loads((out / "verdict.json").read_text())
+        assert verdict["passed"] is True
+        assert sum(verdict["malformed"].values()) == 0, verdict["malformed"]
+        for e in verdict["expectations"]:
+            if e["name"].startswith("every dead robot"):
+                assert e["evidence"]["deaths on a task"] >= 10, e
     finally:
         assert_no_fleet_process_left(out)
 
