@@ -1,7 +1,9 @@
 """A run's decision digest: what to compare when two runs should be the same run.
 
 For each robot, its decisions in order: (sim time, ``+`` activated / ``-`` deactivated,
-behavior set, the reason it ended); and the ground truth at fixed sim times, rounded.
+behavior set, the reason it ended); in lockstep, what it heard, in order: (the sim time of
+the frame that delivered it, sender, ``activity`` or the event's kind, the sender's number),
+as the world's frames carried it; and the ground truth at fixed sim times, rounded.
 ``sha256`` hashes all of it, so two verdicts compare at a glance; :func:`first_difference`
 says where two digests part.
 """
@@ -12,7 +14,7 @@ import hashlib
 import json
 from typing import Any
 
-from alliance_net.messages import MotivationTrace, WorldTruth
+from alliance_net.messages import Activity, MotivationTrace, SensorFrame, WorldTruth
 from alliance_net.record import Record
 
 TRUTH_EVERY = 5.0
@@ -23,9 +25,21 @@ DIGITS = 4
 
 def decision_digest(record: Record) -> dict[str, Any]:
     decisions: dict[str, list[list[Any]]] = {}
+    heard: dict[str, dict[int, list[list[Any]]]] = {}
     truths: list[WorldTruth] = []
-    for _e, m in record.messages(MotivationTrace, WorldTruth):
-        if isinstance(m, MotivationTrace):
+    for _e, m in record.messages(MotivationTrace, WorldTruth, SensorFrame):
+        if isinstance(m, SensorFrame):
+            if m.inbox:  # (a frame sent again is the same frame: its number counts once)
+                heard.setdefault(m.robot, {})[m.seq] = [
+                    [
+                        round(m.sim_time, 3),
+                        b.robot,
+                        "activity" if isinstance(b, Activity) else b.kind,
+                        b.seq,
+                    ]
+                    for b in m.inbox
+                ]
+        elif isinstance(m, MotivationTrace):
             t = m.trace
             mine = decisions.setdefault(m.robot, [])
             if t.deactivated is not None:
@@ -49,7 +63,12 @@ def decision_digest(record: Record) -> dict[str, Any]:
         values = {k: round(v, DIGITS) for k, v in sorted(truth.progress.items())}
         samples.append([mark, round(truth.sim_time, 3), values, truth.complete])
         mark += TRUTH_EVERY
-    body = {"decisions": dict(sorted(decisions.items())), "truth": samples}
+    body: dict[str, Any] = {"decisions": dict(sorted(decisions.items())), "truth": samples}
+    if heard:
+        body["heard"] = {
+            r: [x for _seq, xs in sorted(frames.items()) for x in xs]
+            for r, frames in sorted(heard.items())
+        }
     text = json.dumps(body, sort_keys=True, separators=(",", ":"))
     return {"sha256": hashlib.sha256(text.encode()).hexdigest(), **body}
 
@@ -65,6 +84,14 @@ def first_difference(a: dict[str, Any], b: dict[str, Any]) -> str | None:
         if part is not None:
             t, i, x, y = part
             found.append((t, f"{robot}'s decision {i + 1}: {_say(x)} against {_say(y)}"))
+    ha, hb = a.get("heard", {}), b.get("heard", {})
+    for robot in sorted(set(ha) | set(hb)):
+        part = _parting(ha.get(robot, []), hb.get(robot, []))
+        if part is not None:
+            t, i, x, y = part
+            found.append(
+                (t, f"what {robot} heard, message {i + 1}: {_heard(x)} against {_heard(y)}")
+            )
     part = _parting(a.get("truth", []), b.get("truth", []))
     if part is not None:
         t, _i, x, y = part
@@ -94,6 +121,13 @@ def _say(d: list[Any] | None) -> str:
     t, sign, name, reason = d
     what = "activated" if sign == "+" else f"ended ({reason})" if reason else "ended"
     return f"{name} {what} at {t:.2f} s"
+
+
+def _heard(x: list[Any] | None) -> str:
+    if x is None:
+        return "nothing"
+    t, sender, kind, seq = x
+    return f"{sender}'s {kind} {seq} at {t:.2f} s"
 
 
 def _truth(x: list[Any] | None) -> str:

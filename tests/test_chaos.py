@@ -35,31 +35,33 @@ SHIPPED = [
     "baton_relay",
     "baton_empty_bay",
     "baton_two_robots",
-    "watch_nofault",
     "watch_storm",
 ]
-LARGE = ["watch_nofault", "watch_storm"]
+LARGE = ["watch_storm"]
 """Thirty robots: run without drawing the report (it takes about as long as the run)."""
+BY_HAND = ["watch_nofault"]
+"""Shipped and passing, run by hand (missions/area_watch/README.md), not in the suite: a
+minute and a half of a worker for what watch_storm, which the suite runs, shows too."""
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
 
 
 def test_every_shipped_scenario_is_listed_here() -> None:
-    assert sorted(shipped("scenario")) == sorted(SHIPPED + NOT_PASSING_YET)
+    assert sorted(shipped("scenario")) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET)
     assert set(REPLAYED) <= set(SHIPPED)
     folder = Path(__file__).parent.parent / "missions"
     files = [p.stem for p in folder.glob("*/scenarios/*.toml")]
-    assert sorted(files) == sorted(SHIPPED + NOT_PASSING_YET)
+    assert sorted(files) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET)
 
 
 def test_chaos_list_names_every_shipped_scenario() -> None:
     code, text = chaos("--list")
     assert code == 0, text
     listed = {line.split()[0] for line in text.splitlines() if line.strip()}
-    assert listed == set(SHIPPED + NOT_PASSING_YET)
+    assert listed == set(SHIPPED + BY_HAND + NOT_PASSING_YET)
 
 
-@pytest.mark.parametrize("name", SHIPPED + NOT_PASSING_YET)
+@pytest.mark.parametrize("name", SHIPPED + BY_HAND + NOT_PASSING_YET)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 
@@ -233,7 +235,7 @@ def test_a_scenario_that_does_not_fit_its_mission_fails_before_any_process_start
     assert not out.exists()  # no fleet was started
 
 
-@pytest.mark.parametrize("name", SHIPPED + NOT_PASSING_YET)
+@pytest.mark.parametrize("name", SHIPPED + BY_HAND + NOT_PASSING_YET)
 def test_shipped_scenarios_fit_their_mission(name: str) -> None:
     sc, mission = load_checked(name)
     assert sc.name == name and mission.name == sc.mission

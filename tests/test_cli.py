@@ -21,8 +21,8 @@ def test_missions_lists_each_mission_with_its_robot_types_and_scenarios() -> Non
     out = alliance("missions")
     assert out.returncode == 0, out.stderr
     text = out.stdout
-    assert text.startswith("baton_passing:")  # in order of name
-    assert "\nbox_pushing:" in text
+    assert text.startswith("area_watch:")  # in order of name
+    assert "\nbaton_passing:" in text and "\nbox_pushing:" in text
     assert "robot type R-2: robots r2-left, r2-right" in text
     assert "robot type Genghis-II: robots genghis" in text
     assert "box_seize" in text and "box_partition" in text
@@ -32,7 +32,7 @@ def test_an_unknown_world_is_one_line_naming_the_shipped_ones() -> None:
     out = alliance("world", "no_such_world", "--fleet", "t-cli-world")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
-        "error: world 'no_such_world': $: one of the shipped worlds ['baton_pair', 'baton_passing', 'box_pushing', 'hazardous_waste', 'patrol']"
+        "error: world 'no_such_world': $: one of the shipped worlds ['area_watch', 'baton_pair', 'baton_passing', 'box_pushing', 'hazardous_waste', 'patrol']"
     ]
 
 

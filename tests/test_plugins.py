@@ -61,7 +61,7 @@ def test_an_installed_mission_is_unknown_without_its_entry_point(tmp_path: Path)
     out = alliance(tmp_path, "up", "toy_goal")
     assert out.returncode == 2
     assert (
-        "mission 'toy_goal': $: one of the shipped missions ['baton_passing', 'box_pushing', 'hazardous_waste', 'patrol']"
+        "mission 'toy_goal': $: one of the shipped missions ['area_watch', 'baton_passing', 'box_pushing', 'hazardous_waste', 'patrol']"
         in out.stderr
     )
 

@@ -101,3 +101,16 @@ def test_the_digest_says_where_two_runs_part() -> None:
     assert first_difference(a, dict(a)) is None
     where = first_difference(a, b)
     assert where is not None and where.startswith("first difference at sim 3.00 s: r1's decision 2")
+
+
+def test_the_digest_says_where_what_a_robot_heard_parts() -> None:
+    """In lockstep the digest holds what each robot heard, as the world's frames carried
+    it: two runs whose decisions agree but whose deliveries do not are two runs."""
+    from chaos.digest import first_difference
+
+    same = {"decisions": {}, "truth": []}
+    a = {"sha256": "x", **same, "heard": {"r1": [[0.2, "r2", "activity", 1]]}}
+    b = {"sha256": "y", **same, "heard": {"r1": [[0.3, "r2", "activity", 1]]}}
+    where = first_difference(a, b)
+    assert where is not None and "what r1 heard, message 1" in where, where
+    assert where.startswith("first difference at sim 0.20 s")
