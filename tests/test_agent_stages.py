@@ -8,7 +8,7 @@ from pathlib import Path
 import msgspec
 
 from alliance_net.bus.memory import MemoryBus
-from alliance_net.core.trace import EndReason
+from alliance_net.core.trace import EndReason, TickTrace
 from alliance_net.messages import Activity, ActuatorCommand, MissionEvent
 from robot_agent.agent import Agent
 from robot_agent.behavior import Command, Status, Step
@@ -26,6 +26,18 @@ def started(
     agent.bus.dispatch(0.0)
     world.dispatch(0.0)
     return agent, world, got
+
+
+def until_active(agent: Agent) -> tuple[float, TickTrace]:
+    """Motivate the agent's sets (every feedback on) tick by tick until one is active."""
+    feedback = {n: True for n in agent.sets}
+    t, trace = 0.2, None
+    while (trace is None or trace.active is None) and t < 60.0:
+        t += 0.1
+        agent.now = t
+        trace = agent._motivate(agent._context(lockstep_frame(int(t * 10), t)), feedback)
+    assert trace is not None and trace.active is not None
+    return t, trace
 
 
 def claim(robot: str, t: float) -> Activity:
@@ -111,13 +123,7 @@ def test_motivation_an_activation_runs_the_sets_activate_hook(tmp_path: Path) ->
 
 def test_behavior_a_set_that_says_done_ends_in_the_same_tick(tmp_path: Path) -> None:
     agent, _world, _got = started(tmp_path)
-    feedback = {n: True for n in agent.sets}
-    t, trace = 0.2, None
-    while (trace is None or trace.active is None) and t < 60.0:
-        t += 0.1
-        agent.now = t
-        trace = agent._motivate(agent._context(lockstep_frame(int(t * 10), t)), feedback)
-    assert trace is not None and trace.active is not None
+    t, trace = until_active(agent)
     active = agent.sets[trace.active]
     active.step = lambda ctx: Step.done(Command(0.1, 0.1))  # type: ignore[method-assign]
     ended, command, _suppressed = agent._behave(agent._context(lockstep_frame(999, t)), trace)
@@ -139,13 +145,7 @@ def test_command_the_competences_adjust_what_the_set_does_not_suppress(tmp_path:
 
 def test_outbox_and_answer_the_broadcast_rides_in_the_answer_to_its_frame(tmp_path: Path) -> None:
     agent, world, got = started(tmp_path)
-    feedback = {n: True for n in agent.sets}
-    t, trace = 0.2, None
-    while (trace is None or trace.active is None) and t < 60.0:
-        t += 0.1
-        agent.now = t
-        trace = agent._motivate(agent._context(lockstep_frame(int(t * 10), t)), feedback)
-    assert trace is not None
+    t, trace = until_active(agent)
     agent._broadcast(trace)
     agent._broadcast(trace)  # at rate ρ: not twice in one tick
     f = lockstep_frame(int(t * 10), t)
