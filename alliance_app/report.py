@@ -32,10 +32,12 @@ from alliance_net.messages import BusStats, Clock, MotivationTrace, WorldTruth
 from alliance_net.record import Record
 
 
-def _mark_faults(ax: Any, faults: list[dict[str, Any]]) -> None:
+def _mark_faults(ax: Any, faults: list[dict[str, Any]], labels: bool = True) -> None:
     for f in faults:
         t = float(f.get("sim_time", 0.0))
         ax.axvline(t, color="crimson", linestyle=":", linewidth=1.2)
+        if not labels:
+            continue
         label = f"{f.get('kind')} {f.get('robot', '')}".strip()
         ax.text(
             t,
@@ -114,7 +116,8 @@ def draw(directory: str | Path) -> Path:
                 ax.set_yticks(range(len(sets)), [label(name) for name, _ in sets], fontsize=8)
                 ax.set_ylim(-0.6, len(sets) - 0.4)
             ax.set_ylabel(robot, rotation=0, ha="right", va="center")
-            _mark_faults(ax, faults)
+            # a large team's rows are too low for the labels: only the top row has them
+            _mark_faults(ax, faults, labels=not large or robot == robots[0])
             ax.grid(axis="x", alpha=0.3)
         axes[-1, 0].set_xlabel("sim time (s)")
         if large:
