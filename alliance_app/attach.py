@@ -222,6 +222,7 @@ class AttachedDeployment(ProcessFaults, AttachedFleet):
             )
         self.agent_argv = {r: list(a) for r, a in meta.get("agent_args", {}).items()}
         self._seized: set[str] = set()
+        self._on_purpose: set[int] = set()
         missing = client.wait_hosts(30.0, self.stop)
         if missing and not self.stop.is_set():
             raise RuntimeError(f"the host daemons of {', '.join(missing)} are not on the bus")

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
+
+# what a plug-in written against an older API should change: shown once per place
+warnings.filterwarnings("default", category=DeprecationWarning, module=r"robot_agent\.")
 
 if TYPE_CHECKING:
     from alliance_net.bus.config import BusConfig
@@ -29,6 +34,9 @@ MODE_HELP = (
 
 
 KEYS_HELP = "the fleet's credentials folder (alliance keys init): every link mutual TLS"
+RESTART_CRASHED = (
+    "start an agent that crashes again (default: it stays down and the run ends in an error)"
+)
 OR_FREE_HELP = "listen on a free port instead when the --listen one is taken (else: an error)"
 
 
@@ -256,6 +264,17 @@ def agent(
         a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
         a.install_signal_handlers()
         a.run()
+    except Exception:
+        # a bug in a behavior (or in the agent): the traceback, plain, as the last lines of
+        # the log, where the launcher reads it for its crash report
+        import traceback
+
+        sys.stdout.flush()
+        traceback.print_exc()
+        sys.stderr.flush()
+        from alliance_app.up import EXIT_CRASHED
+
+        raise SystemExit(EXIT_CRASHED) from None
     finally:
         bus.close()
 
@@ -532,6 +551,7 @@ def up(
         [], help="ROBOT@SIM_S: kill that agent and take its body out of the arena"
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
+    restart_crashed: bool = typer.Option(False, help=RESTART_CRASHED),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool | None = typer.Option(
         None,
@@ -555,7 +575,8 @@ def up(
     """Start a whole fleet, run the mission, stop everything, report: on this machine, or
     across machines through the host daemons of a deployment file.
 
-    Exit status 0 exactly when the mission completed."""
+    Exit status 0 exactly when the mission completed (and no agent crashed); 5 when an
+    agent crashed."""
     from alliance_app import runs
     from alliance_app.up import FleetRun, Plan, parse_at, up_scenario
     from alliance_net.errors import ConfigError
@@ -594,6 +615,7 @@ def up(
             kill=parse_at(kill, "--kill"),
             seize=parse_at(seize, "--seize"),
             restart=parse_at(restart, "--restart"),
+            restart_crashed=restart_crashed,
             router=router,
             secure=secure,
         )
@@ -605,6 +627,8 @@ def up(
         _fail(exc)
     done = "complete" if verdict.completed else "not complete"
     typer.echo(f"mission {m.name}: {done}")
+    if verdict.error and verdict.crashed:
+        raise typer.Exit(verdict.exit_status)
     raise typer.Exit(0 if verdict.completed else 1)
 
 
@@ -676,6 +700,7 @@ def chaos(
     restart_recorder: bool = typer.Option(
         False, help="start the recorder again if it dies (else the run stops, exit status 4)"
     ),
+    restart_crashed: bool = typer.Option(False, help=RESTART_CRASHED),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool | None = typer.Option(
         None,
@@ -701,7 +726,8 @@ def chaos(
     """Run a fault-injection scenario against a fleet and judge it.
 
     Exit status: 0 every expectation holds, 1 one does not, 2 a bad input, 3 interrupted
-    (SIGINT, SIGTERM), 4 the recorder died."""
+    (SIGINT, SIGTERM), 4 the recorder died, 5 an agent crashed (verdict error; unless the
+    scenario says ``crashes = "expected"``)."""
     from alliance_net.errors import ConfigError
 
     if list_:
@@ -728,6 +754,7 @@ def chaos(
                 sc,
                 out,
                 restart_recorder=restart_recorder,
+                restart_crashed=restart_crashed,
                 router=router,
                 secure=secure,
             )
@@ -843,11 +870,18 @@ def log_cmd(
     raw: bool = typer.Option(
         False, help="every entry as recorded, each copy of a mission event included"
     ),
+    spans: bool = typer.Option(
+        False,
+        "--spans",
+        help="each robot's activations instead: behavior set, task, start, end, why it ended",
+    ),
 ) -> None:
     """Print (a filtered part of) a run's record, one message per line.
 
     A mission event sent several times (its mission's ``event_copies``) is printed once,
-    as the record reader and the checks count it; ``--raw`` prints every copy."""
+    as the record reader and the checks count it; ``--raw`` prints every copy. With
+    ``--spans``, one line per activation of a behavior set (``--robot``, ``--since``,
+    ``--until`` and ``--limit`` apply)."""
     import msgspec
 
     from alliance_net.keys import key_matches
@@ -858,6 +892,9 @@ def log_cmd(
         rec = Record(directory)
     except (OSError, ValueError) as exc:
         _fail(exc)
+    if spans:
+        _print_spans(rec, robot, since, until, limit)
+        return
     printed = 0
     seen_events: set[tuple[str, int, float]] = set()
     for e, m in rec.decoded():
@@ -890,6 +927,34 @@ def log_cmd(
         printed += 1
         if limit is not None and printed >= limit:
             break
+
+
+def _print_spans(
+    rec: Any, robot: str | None, since: float | None, until: float | None, limit: int | None
+) -> None:
+    """One line per activation: robot, set, task, start, end, length and end reason."""
+    shown = [
+        s
+        for s in rec.spans()
+        if (robot is None or s.robot == robot)
+        and (since is None or s.end >= since)
+        and (until is None or s.start <= until)
+    ][:limit]
+    if not shown:
+        typer.echo("no activations in the record" + (f" of {robot}" if robot else ""))
+        return
+    w_robot = max(5, *(len(s.robot) for s in shown))
+    w_set = max(12, *(len(s.behavior_set) for s in shown))
+    w_task = max(4, *(len(s.task) for s in shown))
+    typer.echo(
+        f"{'robot':{w_robot}}  {'behavior set':{w_set}}  {'task':{w_task}}  "
+        f"{'start':>8}  {'end':>8}  {'length':>7}  ended by"
+    )
+    for s in shown:
+        typer.echo(
+            f"{s.robot:{w_robot}}  {s.behavior_set:{w_set}}  {s.task:{w_task}}  "
+            f"{s.start:8.2f}  {s.end:8.2f}  {s.length:7.2f}  {s.reason}"
+        )
 
 
 @app.command("view")

@@ -33,7 +33,7 @@ class _Processes(Protocol):
 class ProcessFaults:
     """Needs: ``fleet``, ``bus``, ``keys``, ``state``, ``mission``, ``echo``, ``faults``,
     ``extra_meta``, ``world_expected``, ``agent_argv`` (robot → its agent's arguments),
-    ``_seized`` and ``wait_alive(members)``."""
+    ``_seized``, ``_on_purpose`` and ``wait_alive(members)``."""
 
     fleet: _Processes
     bus: ZenohBus
@@ -46,6 +46,9 @@ class ProcessFaults:
     world_expected: list[tuple[str, str]]
     agent_argv: dict[str, list[str]]
     _seized: set[str]
+    _on_purpose: set[int]
+    """The process ids of agents a fault ended (or told to end): any other agent that ends
+    has crashed."""
 
     @property
     def sim_time(self) -> float:
@@ -80,6 +83,12 @@ class ProcessFaults:
         ids = (directive.id,) if isinstance(directive, WorldFault) else directive.ids
         self.world_expected.extend((i, event) for i in ids)
 
+    def _ending(self, robot: str) -> None:
+        """The robot's agent is about to be ended by a fault: its end is no crash."""
+        c = self.fleet.child("agent", robot)
+        if c is not None:
+            self._on_purpose.add(c.pid)
+
     def _running(self, robot: str) -> bool:
         c = self.fleet.child("agent", robot)
         return c is not None and c.alive()
@@ -88,6 +97,7 @@ class ProcessFaults:
         """Kill the robot's agent if one runs (a frozen one too); whether one did."""
         if not self._running(robot):
             return False
+        self._ending(robot)
         self.fleet.signal("agent", robot, signal.SIGCONT)
         self.fleet.signal("agent", robot, signal.SIGKILL)
         return True
@@ -103,12 +113,14 @@ class ProcessFaults:
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
 
     def kill(self, robot: str) -> None:
+        self._ending(robot)
         self.fleet.signal("agent", robot, signal.SIGKILL)
         self._control(gone=(robot,))
         self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
         self.record_fault("kill", robot=robot)
 
     def seize(self, robot: str) -> None:
+        self._ending(robot)
         self.fleet.signal("agent", robot, signal.SIGKILL)
         self._control(gone=(robot,))
         self._world(WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot), "applied")
@@ -149,6 +161,7 @@ class ProcessFaults:
         # pause first: the world would otherwise run on while the launcher works
         self.bus.publish(self.keys.world_control, WorldControl(paused=True))
         pose = self.state.bodies.get(old)
+        self._ending(old)
         self.fleet.signal("agent", old, signal.SIGCONT)  # a frozen one dies as well
         self.fleet.signal("agent", old, signal.SIGKILL)
         self._control(gone=(old,))
@@ -169,6 +182,8 @@ class ProcessFaults:
         self.record_fault("replace", robot=old, by=new)
 
     def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
+        if role == "agent" and sig in (signal.SIGTERM, signal.SIGKILL, signal.SIGINT):
+            self._ending(member)
         done = self.fleet.signal(role, member, sig)
         if done and role == "agent":
             if sig in (signal.SIGSTOP, signal.SIGTERM, signal.SIGKILL):

@@ -7,7 +7,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
-from alliance_net.messages import BusStats, MissionEvent, WorldTruth
+from alliance_net.messages import AgentCrash, BusStats, MissionEvent, WorldTruth
 from alliance_net.record import Record
 
 
@@ -19,7 +19,10 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
         per_robot[robot][bs] += 1
     events: dict[str, Counter[str]] = defaultdict(Counter)
     truth: WorldTruth | None = None
-    for _e, m in record.messages(MissionEvent, WorldTruth):
+    crashes: list[AgentCrash] = []
+    for _e, m in record.messages(MissionEvent, WorldTruth, AgentCrash):
+        if isinstance(m, AgentCrash):
+            crashes.append(m)
         if isinstance(m, MissionEvent):
             detail = ",".join(f"{k}={v}" for k, v in sorted(m.data.items()) if isinstance(v, str))
             events[m.robot][f"{m.kind}({detail})" if detail else m.kind] += 1
@@ -35,7 +38,15 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
         sets = ", ".join(f"{k} x{v}" for k, v in sorted(per_robot[robot].items())) or "none"
         evs = ", ".join(f"{k} x{v}" for k, v in sorted(events[robot].items())) or "none"
         lines.append(f"  {robot}: activations {sets}; events {evs}")
+    for c in crashes:
+        again = "; started again" if c.restarted else ""
+        lines.append(
+            f"  CRASHED at sim {c.sim_time:.2f} s: agent {c.robot}, {c.cause}{again}: "
+            f"{c.last_line}"
+        )
     for f in faults or []:
+        if f["kind"] == "crash":
+            continue  # (said above, from the record)
         t = float(f["sim_time"])
         line = f"  fault at sim {t:.2f} s: {f['kind']} {f['robot']}"
         if f["kind"] in ("kill", "seize"):

@@ -48,9 +48,14 @@ def execute(
     if bad:
         echo(f"malformed messages dropped: {bad}")
     if show_verdict:
-        echo(format_verdict(scenario.name, verdict.outcomes))
+        echo(format_verdict(scenario.name, verdict.outcomes, verdict))
         if verdict.interrupted:
             echo(f"interrupted ({verdict.stopped}): the verdict covers the run until then")
+        if verdict.crashed and not verdict.crashes_expected:
+            echo(
+                "error: an agent crashed (a bug in its behaviors, or a signal no fault sent): "
+                f"see {out / 'logs'}"
+            )
         if verdict.recorder_died:
             echo(f"{verdict.stopped}: the record ends there")
         echo(f"seed {verdict.seed}; digest {verdict.digest.get('sha256', '')[:16]}")
@@ -84,6 +89,7 @@ def plan_for(
     out: Path | None,
     *,
     restart_recorder: bool = False,
+    restart_crashed: bool = False,
     router: bool | None = None,
     secure: bool = False,
 ) -> Plan:
@@ -100,6 +106,7 @@ def plan_for(
         knowledge=None,  # in the run directory: every run starts from the same knowledge
         seed_knowledge=shipped,
         restart_recorder=restart_recorder,
+        restart_crashed=restart_crashed,
         router=router,
         secure=secure,
     )

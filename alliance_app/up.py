@@ -18,6 +18,7 @@ import contextlib
 import math
 import os
 import shutil
+import signal
 import socket
 import sys
 import time
@@ -38,7 +39,7 @@ from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus, open_when_reachab
 from alliance_net.deployment import Deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import Processes
-from alliance_net.messages import WorldControl
+from alliance_net.messages import AgentCrash, WorldControl
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
@@ -76,6 +77,9 @@ class Plan:
     start_timeout: float = 60.0
     restart_recorder: bool = False
     """Start the recorder again when it dies (the record goes on in the same file)."""
+    restart_crashed: bool = False
+    """Start an agent that crashed again (off: it stays down, and the run ends in an error
+    unless the scenario expects crashes)."""
     formulas: str = "mission"
     """L-ALLIANCE's δ_fast formulas for every agent (see Mission.with_formulas)."""
     router: bool | None = None
@@ -308,6 +312,9 @@ class FleetRun(ProcessFaults):
             "record", *self.session_args("recorder"), "--out", str(self.out)
         )
         self._seized: set[str] = set()
+        self._on_purpose: set[int] = set()
+        self._crashed: set[int] = set()
+        """The process ids of agents already reported as crashed."""
         self.world_expected: list[tuple[str, str]] = []
         """(world fault id, event) of every world directive this fleet sent itself."""
         self._restore: Callable[[], None] = lambda: None
@@ -430,7 +437,36 @@ class FleetRun(ProcessFaults):
             c = self.fleet.child(role, role)
             if c is not None and not c.alive():
                 return f"{role} exited with code {c.returncode}; stopping"
+        self._look_for_crashes()
         return None
+
+    def _look_for_crashes(self) -> None:
+        """An agent that ended with no fault to end it has crashed: say so on the bus (the
+        record, the status line and the verdict have it from there), tell a lockstep world
+        to stop waiting for it, and start it again if the plan says so."""
+        for robot in self.robots:
+            c = self.fleet.child("agent", robot)
+            if c is None or c.alive() or c.pid in self._on_purpose or c.pid in self._crashed:
+                continue
+            self._crashed.add(c.pid)
+            code = c.returncode
+            log = getattr(c, "log", None)
+            lines = log_tail(Path(log.name)) if log is not None else ()
+            crash = AgentCrash(
+                robot=robot,
+                sim_time=self.sim_time,
+                code=code,
+                cause=crash_cause(code, lines),
+                traceback=lines,
+                restarted=self.plan.restart_crashed,
+            )
+            self._control(gone=(robot,))
+            self.bus.publish(self.keys.crashes, crash)
+            self.state.on_crash(crash)
+            self.echo(f"{self.at()} agent {robot} CRASHED ({crash.cause}): {crash.last_line}")
+            self.record_fault("crash", robot=robot, code=code, cause=crash.cause)
+            if self.plan.restart_crashed:
+                self.restart(robot)
 
     def _restart_recorder(self, code: int | None) -> None:
         """The recorder died: start it again, the world paused meanwhile; it appends to the
@@ -447,6 +483,42 @@ class FleetRun(ProcessFaults):
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
         self.echo(f"{self.at()} the recorder exited with code {code}; started it again")
         self.record_fault("recorder_restart", robot="", code=code)
+
+
+EXIT_CRASHED = 70
+"""The exit status of an agent whose behaviors (or the agent itself) raised."""
+TAIL_LINES = 8
+"""How many of a crashed agent's last log lines its crash report keeps."""
+
+
+def log_tail(path: Path, lines: int = TAIL_LINES) -> tuple[str, ...]:
+    """The last lines of a log: from its last traceback on, when it has one."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 16384))
+            text = f.read().decode("utf-8", "replace")
+    except OSError:
+        return ()
+    start = text.rfind("Traceback (most recent call last)")
+    kept = [
+        ln.rstrip()
+        for ln in text[max(0, start) :].splitlines()
+        if ln.strip(" ^~")  # (not the lines that only point at a part of the one above)
+    ]
+    return tuple(kept[-lines:])
+
+
+def crash_cause(code: int | None, lines: tuple[str, ...]) -> str:
+    """What ended an agent, in words, from its exit status and its log's last lines."""
+    if code is not None and code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    if code == EXIT_CRASHED or any(ln.startswith("Traceback") for ln in lines):
+        return "exception"
+    return f"exit status {code}"
 
 
 def mesh_endpoints(members: list[str], tls: bool = False) -> dict[str, str]:

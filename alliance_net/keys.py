@@ -96,6 +96,11 @@ class Keys:
     def world_events(self) -> str:
         return self.key("world/events")
 
+    @property
+    def crashes(self) -> str:
+        """Where the launcher says that an agent crashed."""
+        return self.key("launcher/crash")
+
     def stats(self, role: str, member: str) -> str:
         return self.key(f"stats/{check_chunk(role, 'role')}/{check_chunk(member, 'member id')}")
 
@@ -127,7 +132,7 @@ def key_owner(relative_key: str) -> str | None:
 
     - ``robot/X/...`` and ``stats/agent/X``: X (an agent's member id is its robot's);
     - ``world/...`` (but ``world/control``) and ``clock``: ``world``;
-    - ``stats/ROLE/ID``: ID; ``host/H/status``: H.
+    - ``stats/ROLE/ID``: ID; ``host/H/status``: H; ``launcher/...``: ``launcher``.
     """
     parts = relative_key.split("/")
     head = parts[0]
@@ -137,6 +142,8 @@ def key_owner(relative_key: str) -> str | None:
         return "world"
     if head == "world" and len(parts) >= 2 and relative_key != "world/control":
         return "world"
+    if head == "launcher" and len(parts) >= 2:
+        return "launcher"
     if head == "stats" and len(parts) == 3:
         return parts[2]
     if head == "host" and len(parts) == 3 and parts[2] == "status":

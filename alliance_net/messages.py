@@ -282,6 +282,27 @@ class ProcessControl(Message, tag="ctl", frozen=True, kw_only=True):
     """The run it belongs to: a started process's output goes to ``<out>/<run>/logs``."""
 
 
+class AgentCrash(Message, tag="crash", frozen=True, kw_only=True):
+    """An agent that ended with no fault to end it (an exception, a signal, an exit of its
+    own), as the launcher that started it saw it, on ``launcher/crash``."""
+
+    robot: Id
+    sim_time: Time = 0.0
+    """The fleet's sim time when the launcher saw the agent gone."""
+    code: int | None = None
+    """Its exit status (negative: the signal that ended it)."""
+    cause: str = ""
+    """What ended it, in words: ``exception``, ``signal SIGSEGV``, ``exit status 3``."""
+    traceback: tuple[str, ...] = ()
+    """The last lines of its log (the traceback of an exception)."""
+    restarted: bool = False
+    """Whether the launcher started it again (``--restart-crashed``)."""
+
+    @property
+    def last_line(self) -> str:
+        return self.traceback[-1] if self.traceback else self.cause
+
+
 class HostProcess(msgspec.Struct, frozen=True, array_like=True):
     role: str
     id: str

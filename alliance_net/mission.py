@@ -14,6 +14,13 @@ Each thing is said once:
 - A rate may be written as the waiting time a user thinks in: ``wait_fast = 1.0`` is
   ``delta_fast = θ / 1.0``, ``wait_slow`` is θ/δ_slow, and ``wait_slow_by_type`` and
   ``wait_slow_by_set`` likewise. A set gives one of the two forms, never both.
+- "Never" is ``inf`` (TOML's infinity): a ``wait_slow`` (never take over a task a
+  teammate works on), a ``phi`` (never lose patience with a teammate), a ``psi`` (never
+  give the task up to a teammate) or a ``lambda`` (never give up for want of progress).
+  It stands for :data:`NEVER` sim seconds inside (finite, so every rate stays a number).
+- ``args`` values may be any TOML value: numbers, strings, booleans, lists (a point is
+  ``[x, y]``) and tables. The behaviors that take them say their types
+  (:mod:`robot_agent.arguments`).
 
 This module reads and checks the file; which behaviors and competences exist is the
 robot agent's business (:mod:`robot_agent.mission` checks those names).
@@ -38,6 +45,13 @@ from alliance_net.worlds.spec import WorldSpec, find_world
 
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
 Scalar = str | int | float | bool
+NEVER = 1e9
+"""Sim seconds that stand for "never" (``inf`` in a mission file): about 32 years."""
+
+
+def finite(seconds: float) -> float:
+    """A time of a mission file, ``inf`` ("never") as :data:`NEVER`."""
+    return min(float(seconds), NEVER)
 
 
 class SetFields(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
@@ -52,7 +66,7 @@ class SetFields(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
     phi: Positive | None = None
     psi: Positive | None = None
     lambda_: Positive | None = msgspec.field(default=None, name="lambda")
-    args: dict[str, Scalar] = msgspec.field(default_factory=dict)
+    args: dict[str, Any] = msgspec.field(default_factory=dict)
     slow_by_type: dict[str, Positive] = msgspec.field(default_factory=dict)
     """δ_slow toward teammates of a body type (lower toward a weaker type, say)."""
     wait_slow_by_type: dict[str, Positive] = msgspec.field(default_factory=dict)
@@ -67,7 +81,8 @@ class SetFields(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only
 class SetSpec(SetFields, frozen=True, forbid_unknown_fields=True, kw_only=True):
     name: str
     task: str
-    """May use the robot's arguments: ``move-spill-{side}``."""
+    """May use the robot's arguments (its ``robot_args`` over the type's
+    ``defaults.args``): ``move-spill-{side}``."""
     behavior: str
 
 
@@ -94,7 +109,7 @@ class MissionSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     theta: Positive
     robot_types: dict[str, Any]
     """Body type → :class:`TypeSpec` (decoded one by one, so errors can name the type)."""
-    robot_args: dict[str, dict[str, Scalar]] = msgspec.field(default_factory=dict)
+    robot_args: dict[str, dict[str, Any]] = msgspec.field(default_factory=dict)
     extensions: Extensions = msgspec.field(default_factory=Extensions)
     learning: LearningSpec = msgspec.field(default_factory=LearningSpec)
     open_team: bool = False
@@ -120,7 +135,7 @@ class ResolvedSet(msgspec.Struct, frozen=True):
     phi: float
     psi: float
     lambda_: float
-    args: dict[str, Scalar]
+    args: dict[str, Any]
     slow_by_type: dict[str, float]
     phi_by_type: dict[str, float]
     slow_by_set: dict[str, float]
@@ -141,25 +156,26 @@ def _resolve(t: TypeSpec, s: SetSpec, theta: float, source: str, at: str) -> Res
         if own_rate is not None and own_wait is not None:
             raise ConfigError(source, f"{at}.{wait}", f"either {rate} or {wait}, not both")
         if own_rate is not None:
-            return float(own_rate)
+            return float(own_rate) if wait else finite(own_rate)
         if own_wait is not None:
-            return theta / float(own_wait)
+            return theta / finite(own_wait)
         def_rate, def_wait = getattr(d, rate), getattr(d, wait) if wait else None
         if def_rate is not None:
-            return float(def_rate)
+            return float(def_rate) if wait else finite(def_rate)
         if def_wait is not None:
-            return theta / float(def_wait)
+            return theta / finite(def_wait)
         name = "lambda" if rate == "lambda_" else rate
         alt = f" (or {wait})" if wait else ""
         raise ConfigError(source, f"{at}.{name}", f"a value{alt}, here or in the type's defaults")
 
     def table(rates: str, waits: str | None) -> dict[str, float]:
-        out = {k: float(v) for k, v in getattr(d, rates).items()}
+        value = float if waits else finite  # (a table of φ holds times)
+        out = {k: value(v) for k, v in getattr(d, rates).items()}
         if waits:
-            out.update({k: theta / float(v) for k, v in getattr(d, waits).items()})
-        out.update({k: float(v) for k, v in getattr(s, rates).items()})
+            out.update({k: theta / finite(v) for k, v in getattr(d, waits).items()})
+        out.update({k: value(v) for k, v in getattr(s, rates).items()})
         if waits:
-            out.update({k: theta / float(v) for k, v in getattr(s, waits).items()})
+            out.update({k: theta / finite(v) for k, v in getattr(s, waits).items()})
         return out
 
     return ResolvedSet(
@@ -225,7 +241,8 @@ class Mission:
     def starting_robots(self) -> list[str]:
         return [r.id for r in self.world.robots if not r.spare]
 
-    def args(self, robot: str) -> dict[str, Scalar]:
+    def args(self, robot: str) -> dict[str, Any]:
+        """The robot's own ``robot_args``."""
         return dict(self.spec.robot_args.get(robot, {}))
 
     def type_of(self, robot: str) -> TypeSpec:
@@ -245,13 +262,15 @@ class Mission:
 
     def task_of(self, s: ResolvedSet, robot: str) -> str:
         try:
-            return s.task.format(**self.args(robot))
+            return s.task.format_map({**self.type_of(robot).defaults.args, **self.args(robot)})
         except KeyError as exc:
             raise ConfigError(
                 self.source, f"robot_args.{robot}", f"a value for {exc} (used by task {s.task!r})"
             ) from None
 
     def set_args(self, s: ResolvedSet, robot: str) -> dict[str, Any]:
+        """A set's arguments as one dict, the deprecated untyped form: the robot's id, its
+        ``robot_args``, then the set's own ``args`` over the type's ``defaults.args``."""
         return {"robot": robot, **self.args(robot), **s.args}
 
     def check_robot(self, robot: str, field: str = "robot") -> None:

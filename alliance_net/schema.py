@@ -16,6 +16,7 @@ from alliance_net.keys import key_matches
 from alliance_net.messages import (
     Activity,
     ActuatorCommand,
+    AgentCrash,
     BusStats,
     Clock,
     FaultDirective,
@@ -54,6 +55,7 @@ SCHEMA: tuple[tuple[str, Any], ...] = (
     ("host/*/ctl", ProcessControl),
     ("host/*/status", HostReport),
     ("stats/*/*", BusStats),
+    ("launcher/crash", AgentCrash),
 )
 """(key pattern, the type every message on it has)."""
 

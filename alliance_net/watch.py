@@ -7,7 +7,15 @@ from collections.abc import Collection, Sequence
 
 from alliance_net.bus.base import Bus
 from alliance_net.clock import Clock as WallClock
-from alliance_net.messages import Activity, BusStats, Clock, WorldEvent, WorldState, WorldTruth
+from alliance_net.messages import (
+    Activity,
+    AgentCrash,
+    BusStats,
+    Clock,
+    WorldEvent,
+    WorldState,
+    WorldTruth,
+)
 
 FUTURE_TOLERANCE = 5.0
 """Sim seconds a robot's broadcast may be stamped ahead of the clock this observer has
@@ -37,6 +45,8 @@ class FleetWatch:
         """At that hold: each robot's active task, from its answer to that step."""
         self.member_faults: dict[tuple[str, str], set[str]] = {}
         """The transport faults each member last said it has in force."""
+        self.crashes: list[AgentCrash] = []
+        """Agents that ended with no fault to end them, as the launcher said."""
 
     @property
     def complete(self) -> bool:
@@ -52,6 +62,11 @@ class FleetWatch:
         bus.subscribe(keys.world_events, WorldEvent, lambda _k, e, _s: self.events.append(e))
         bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
         bus.subscribe(keys.key("stats/*/*"), BusStats, lambda _k, s, _s: self.on_stats(s))
+        bus.subscribe(keys.crashes, AgentCrash, lambda _k, c, _s: self.on_crash(c))
+
+    def on_crash(self, c: AgentCrash) -> None:
+        if c not in self.crashes:  # the launcher's own, also delivered to it by the bus
+            self.crashes.append(c)
 
     def on_stats(self, s: BusStats) -> None:
         self.member_faults[(s.role, s.id)] = set(s.faults)
@@ -83,7 +98,12 @@ class FleetWatch:
     def status(self) -> str:
         """One line: sim time, each robot's task (or idle), the mission's progress."""
         robots = []
-        for r, (task, at) in sorted(self.active.items()):
+        crashed = {c.robot for c in self.crashes if not c.restarted}
+        for r in sorted(set(self.active) | crashed):
+            if r in crashed:
+                robots.append(f"{r}: CRASHED")
+                continue
+            task, at = self.active[r]
             age = self.sim_time - at
             doing = "?" if age < -FUTURE_TOLERANCE else task if age < STALE else "idle"
             robots.append(f"{r}: {doing}")

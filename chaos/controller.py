@@ -25,6 +25,7 @@ from typing import Any
 import msgspec
 
 from alliance_net.messages import (
+    AgentCrash,
     FaultDirective,
     HealDirective,
     WorldControl,
@@ -86,19 +87,42 @@ class Verdict:
     rerun: str = ""
     """The command that runs it again with the same seed."""
     digest: dict[str, Any] = field(default_factory=dict)
+    crashed: list[dict[str, Any]] = field(default_factory=list)
+    """Agents that crashed (robot, sim time, cause, the last lines of the traceback)."""
+    crashes_expected: bool = False
+    """The scenario expects crashes: they do not make the run an error."""
+
+    @property
+    def error(self) -> bool:
+        """The run went wrong in a way no expectation judges: an agent crashed (and the
+        scenario did not expect it), or the recorder died."""
+        return self.recorder_died or (bool(self.crashed) and not self.crashes_expected)
+
+    @property
+    def outcome(self) -> str:
+        """``passed``, ``failed``, ``error`` or ``interrupted``."""
+        if self.interrupted:
+            return "interrupted"
+        if self.error:
+            return "error"
+        return "passed" if self.passed else "failed"
 
     @property
     def exit_status(self) -> int:
-        """0 passed, 1 an expectation failed, 3 interrupted, 4 the recorder died."""
+        """0 passed, 1 an expectation failed, 3 interrupted, 4 the recorder died, 5 an agent
+        crashed."""
         if self.interrupted:
             return 3
         if self.recorder_died:
             return 4
+        if self.error:
+            return 5
         return 0 if self.passed else 1
 
     def to_json(self) -> dict[str, Any]:
         return {
             "scenario": self.scenario,
+            "verdict": self.outcome,
             "passed": self.passed,
             "completed": self.completed,
             "interrupted": self.interrupted,
@@ -110,6 +134,7 @@ class Verdict:
             "expectations": [o.__dict__ for o in self.outcomes],
             "injections": self.injections,
             "malformed": self.malformed,
+            "crashed": self.crashed,
             "digest": self.digest,
         }
 
@@ -314,7 +339,7 @@ class Controller:
         sc = self.scenario
         pending = list(sc.faults)
         while True:
-            why = fr.poll(0.05)
+            why = fr.poll(0.05) or self._crash_ends(fr)
             if why:
                 self.echo(why)
                 return why
@@ -335,7 +360,7 @@ class Controller:
         pending = list(sc.faults)
         target = 0.0  # the world starts held at 0
         while True:
-            why = fr.poll(0.05)
+            why = fr.poll(0.05) or self._crash_ends(fr)
             if why:
                 self.echo(why)
                 return why
@@ -357,6 +382,14 @@ class Controller:
             timed = [f.at for f in pending if f.at is not None and f.at > held + 1e-9]
             target = min([held + HOLD_EVERY, sc.duration, *timed])
             fr.bus.publish(fr.keys.world_control, WorldControl(hold_at=target))
+
+    def _crash_ends(self, fr: Fleet) -> str:
+        """Why the run ends now, if an agent crashed and stays down (a crash the scenario
+        does not expect is an error: the run ends there, not at its duration)."""
+        if self.scenario.crashes == "expected":
+            return ""
+        down = [c.robot for c in fr.state.crashes if not c.restarted]
+        return f"agent {', '.join(down)} crashed; stopping" if down else ""
 
     def _ended(self, fr: Fleet, sim_time: float) -> bool:
         """The scenario is over: complete (when it stops there) or at its duration."""
@@ -425,9 +458,14 @@ class Controller:
         }
         interrupted = fr.interrupted
         recorder_died = why.startswith("recorder exited")
+        crashed = [_crash_entry(c) for c in data.crashes or fr.state.crashes]
+        expected = sc.crashes == "expected"
         verdict = Verdict(
             scenario=sc.name,
-            passed=all(o.passed for o in outcomes) and not interrupted and not recorder_died,
+            passed=all(o.passed for o in outcomes)
+            and not interrupted
+            and not recorder_died
+            and (expected or not crashed),
             outcomes=outcomes,
             injections=self.injections,
             malformed=malformed,
@@ -439,9 +477,23 @@ class Controller:
             time_base="sim" if fr.holds else "wall",
             rerun=self.rerun.format(seed=fr.seed),
             digest=decision_digest(record),
+            crashed=crashed,
+            crashes_expected=expected,
         )
         (out / "verdict.json").write_text(json.dumps(verdict.to_json(), indent=2, default=str))
         return verdict
+
+
+def _crash_entry(c: AgentCrash) -> dict[str, Any]:
+    return {
+        "robot": c.robot,
+        "sim_time": c.sim_time,
+        "code": c.code,
+        "cause": c.cause,
+        "last_line": c.last_line,
+        "traceback": list(c.traceback),
+        "restarted": c.restarted,
+    }
 
 
 def _truth_at(fr: Fleet, sim_time: float) -> bool:
@@ -449,8 +501,17 @@ def _truth_at(fr: Fleet, sim_time: float) -> bool:
     return truth is not None and truth.sim_time + 1e-9 >= sim_time
 
 
-def format_verdict(name: str, outcomes: list[Outcome]) -> str:
-    lines = [f"verdict of {name}: {'PASSED' if all(o.passed for o in outcomes) else 'FAILED'}"]
+def format_verdict(name: str, outcomes: list[Outcome], verdict: Verdict | None = None) -> str:
+    word = verdict.outcome if verdict is not None else None
+    if word is None or word == "interrupted":
+        word = "passed" if all(o.passed for o in outcomes) else "failed"
+    lines = [f"verdict of {name}: {word.upper()}"]
+    for c in verdict.crashed if verdict is not None else []:
+        again = " (started again)" if c["restarted"] else ""
+        lines.append(
+            f"  CRASH agent {c['robot']} at sim {c['sim_time']:.2f} s{again}, "
+            f"{c['cause']}: {c['last_line']}"
+        )
     for o in outcomes:
         ev = ", ".join(f"{k}={_fmt(v)}" for k, v in o.evidence.items())
         lines.append(f"  {'pass' if o.passed else 'FAIL'}  {o.name}: {ev}")

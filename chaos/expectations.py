@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from alliance_net.messages import Activity, MotivationTrace, WorldTruth
+from alliance_net.messages import Activity, AgentCrash, MotivationTrace, WorldTruth
 from alliance_net.record import ActiveSpan, Record
 from chaos.scenario import (
     Advances,
@@ -74,6 +74,11 @@ class RunData:
             if isinstance(m, MotivationTrace):
                 self.traces.setdefault(m.robot, []).append((m.trace.now, m.trace.active_task))
         self.record = record
+
+    @functools.cached_property
+    def crashes(self) -> list[AgentCrash]:
+        """Agents that crashed, as the launcher said (in the order it saw them)."""
+        return [m for _e, m in self.record.messages(AgentCrash) if isinstance(m, AgentCrash)]
 
     @functools.cached_property
     def spans(self) -> list[ActiveSpan]:

@@ -284,6 +284,10 @@ class Scenario(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     knowledge: Literal["shipped", "none"] = "shipped"
     """The L-ALLIANCE knowledge the robots start with: what their mission package ships
     (its ``knowledge`` folder, when it has one), or none."""
+    crashes: Literal["error", "expected"] = "error"
+    """What an agent that crashes (an exception, a signal, an exit no fault caused) makes of
+    the run: an ``error`` (the run ends there, verdict error), or ``expected`` (the run goes
+    on, the robot stays down, and the expectations judge what the team did)."""
     faults: list[Fault] = msgspec.field(default_factory=list)
     expect: list[Expect] = msgspec.field(default_factory=list)
 

@@ -50,6 +50,7 @@ from alliance_net.mission import Mission
 from alliance_net.settle import settle
 from alliance_net.stopflag import StopFlag
 from alliance_net.watch import FUTURE_TOLERANCE, WorldPresence
+from robot_agent.arguments import robot_args
 from robot_agent.behavior import (
     BEHAVIORS,
     COMPETENCES,
@@ -57,7 +58,7 @@ from robot_agent.behavior import (
     Command,
     Context,
     Status,
-    blackboard_of,
+    blackboard_for,
 )
 from robot_agent.memory import Memory, load_memory, save_memory
 from robot_agent.radio import PeerRadio, Radio, WorldRadio
@@ -84,17 +85,20 @@ class Agent:
         self.params = mission.robot_params(robot)
         self.core = MotivationCore(self.params)
         t = mission.type_of(robot)
+        classes = {s.name: BEHAVIORS[s.behavior] for s in mission.sets_of(robot)}
+        board = blackboard_for(classes)
+        decoded = robot_args(mission, robot, classes, board)
         self.sets: dict[str, BehaviorSet] = {}
         for s, bs in zip(mission.sets_of(robot), self.params.behavior_sets, strict=True):
-            self.sets[s.name] = BEHAVIORS[s.behavior](s.name, bs.task, mission.set_args(s, robot))
+            self.sets[s.name] = classes[s.name](s.name, bs.task, decoded.sets[s.name])
         for name, bs_ in self.sets.items():  # one stream per robot and set, from the run's seed
             bs_.rng = random.Random(f"{seed}/{robot}/{name}")
-        self.board = blackboard_of(list(self.sets.values()))()
+        self.board = board()
         self.competences = [COMPETENCES[c]({}) for c in t.competences]
         self.body = mission.world.body_type(mission.bodies[robot])
         self.ir_names = [r.name for r in self.body.sensors.ir]  # the order of SensorFrame.ir
         self.schedule = BroadcastSchedule(self.params.rho)
-        self.args = mission.args(robot)
+        self.args = decoded.board
         self.now = 0.0
         self.tick_count = 0
         self.seq = 0
@@ -307,7 +311,7 @@ class Agent:
             for _at, m in due:
                 self.radio.send(m)
 
-    def _context(self, frame: SensorFrame) -> Context:
+    def _context(self, frame: SensorFrame) -> Context[Any]:
         ir = {
             n: frame.ir[i] if i < len(frame.ir) else math.inf for i, n in enumerate(self.ir_names)
         }
@@ -326,7 +330,7 @@ class Agent:
             events=events,
         )
 
-    def _believe(self, ctx: Context) -> None:
+    def _believe(self, ctx: Context[Any]) -> None:
         """Stage *beliefs* (the mission's blackboard): started on the first tick, updated
         once a tick before any feedback."""
         if self.tick_count == 1:
@@ -334,7 +338,7 @@ class Agent:
             self._recall(ctx)
         self.board.update(ctx)
 
-    def _sense(self, ctx: Context) -> dict[str, bool]:
+    def _sense(self, ctx: Context[Any]) -> dict[str, bool]:
         """Stage *feedback*: every behavior set's sensory feedback; a set whose feedback
         went off has seen its task done."""
         feedback = {name: bool(s.applicable(ctx)) for name, s in self.sets.items()}
@@ -344,7 +348,7 @@ class Agent:
         self._feedback = feedback
         return feedback
 
-    def _motivate(self, ctx: Context, feedback: dict[str, bool]) -> TickTrace:
+    def _motivate(self, ctx: Context[Any], feedback: dict[str, bool]) -> TickTrace:
         """Stage *motivation*: the core's tick, and the sets it ends and starts."""
         trace = self.core.tick(self.now, feedback)
         if trace.deactivated is not None:
@@ -358,7 +362,7 @@ class Agent:
             self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
         return trace
 
-    def _behave(self, ctx: Context, trace: TickTrace) -> tuple[TickTrace, Command, tuple[str, ...]]:
+    def _behave(self, ctx: Context[Any], trace: TickTrace) -> tuple[TickTrace, Command, tuple[str, ...]]:
         """Stage *behavior*: the active set's step; a set that says done or failed ends in
         this tick. Returns the trace, the command and the competences it suppresses."""
         active = self.sets.get(trace.active) if trace.active else None
@@ -375,7 +379,7 @@ class Agent:
                 self._completed(active.task)
         return trace, step.command, active.suppresses
 
-    def _adjust(self, ctx: Context, command: Command, suppressed: tuple[str, ...]) -> Command:
+    def _adjust(self, ctx: Context[Any], command: Command, suppressed: tuple[str, ...]) -> Command:
         """Stage *command*: the always-on competences the active set does not suppress."""
         for c in self.competences:
             if c.registry_name not in suppressed:
@@ -416,7 +420,7 @@ class Agent:
         )
         self.bus.publish(self.bus.keys.cmd(self.robot), self._answer_sent)
 
-    def _recall(self, ctx: Context) -> None:
+    def _recall(self, ctx: Context[Any]) -> None:
         if self.memory_path is None:
             return
         memory = load_memory(self.memory_path, self.bus.keys.fleet, self.robot, self.now)

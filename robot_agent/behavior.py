@@ -40,7 +40,7 @@ import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 from alliance_net.messages import SensorFrame
 from alliance_net.worlds.bodies import BodyType, IrRay
@@ -57,6 +57,10 @@ class Command:
     @staticmethod
     def stop() -> Command:
         return Command()
+
+    def with_gripper(self, gripper: str) -> Command:
+        """The same wheel speeds with the gripper told ``open``, ``close`` or ``hold``."""
+        return Command(self.left, self.right, gripper)
 
     @staticmethod
     def drive(v: float, omega: float, track: float) -> Command:
@@ -94,6 +98,9 @@ class Step:
 class Blackboard:
     """What a robot's behavior sets share: a mission subclasses it with typed fields.
 
+    ``Args`` (optional): a msgspec Struct of the arguments it reads, which ``ctx.args``
+    then holds (decoded from the type's ``defaults.args`` and the robot's ``robot_args``).
+
     ``start`` runs on the robot's first tick (when its first frame has come: the pose is
     known); ``update`` runs at the start of every tick after that one.
 
@@ -104,23 +111,31 @@ class Blackboard:
     ``start``. Nothing is kept from one run to the next.
     """
 
-    def start(self, ctx: Context) -> None:
+    Args: ClassVar[type[Any] | None] = None
+
+    def start(self, ctx: Context[Any]) -> None:
         """Initial beliefs (from the robot's arguments and first frame)."""
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Any]) -> None:
         """Beliefs from this tick's sensors and teammates' events."""
 
     def remember(self) -> dict[str, Any] | None:
         """What the robot keeps across a restart of its agent (default: nothing)."""
         return None
 
-    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+    def recall(self, memory: dict[str, Any], ctx: Context[Any]) -> None:
         """Beliefs from what an earlier start of this robot's agent remembered."""
 
 
+BoardT = TypeVar("BoardT", bound=Blackboard)
+
+
 @dataclass
-class Context:
-    """What a behavior sees at one tick. Only its own robot's sensors and messages."""
+class Context(Generic[BoardT]):
+    """What a behavior sees at one tick. Only its own robot's sensors and messages.
+
+    Generic in the mission's blackboard: a behavior that takes ``ctx: Context[Site]`` has
+    ``ctx.board`` typed as a ``Site`` (a bare ``Context`` leaves it ``Any``)."""
 
     robot: str
     now: float
@@ -129,10 +144,12 @@ class Context:
     """IR readings by ray name (as the body type names its rays); inf: nothing seen or the
     sensor is dead."""
     body: BodyType
-    board: Any
+    board: BoardT
     """The mission's :class:`Blackboard` (typed by the mission's own subclass)."""
-    args: Mapping[str, Any]
-    """The mission's arguments for this robot."""
+    args: Any
+    """The robot's arguments: the blackboard's ``Args`` Struct, decoded from the type's
+    ``defaults.args`` and the robot's ``robot_args`` (a dict of both when the blackboard
+    declares no ``Args``)."""
     emit: Callable[[str, dict[str, Any]], None]
     """Broadcast a mission event (kind, data) to the team."""
     heard: Callable[[str, float], list[str]]
@@ -169,33 +186,38 @@ def forward_rays(body: BodyType, side: str) -> tuple[IrRay, ...]:
 
 
 class BehaviorSet:
-    """Base of every behavior set (see the module's docstring for the contract)."""
+    """Base of every behavior set (see the module's docstring for the contract).
+
+    ``Args``: a msgspec Struct of the set's arguments; ``self.args`` is then one, decoded
+    from the mission file before any process starts (see :mod:`robot_agent.arguments`).
+    A set without ``Args`` gets a dict (deprecated)."""
 
     registry_name: ClassVar[str] = ""
+    Args: ClassVar[type[Any] | None] = None
     suppresses: tuple[str, ...] = ()
     """Competences switched off while this set is active (read every tick: a set may
     change it between phases)."""
     blackboard: ClassVar[type[Blackboard]] = Blackboard
     """The mission's blackboard class, which the agent makes one of per robot."""
 
-    def __init__(self, name: str, task: str, args: Mapping[str, Any]) -> None:
+    def __init__(self, name: str, task: str, args: Any) -> None:
         self.name = name
         self.task = task
-        self.args = dict(args)
+        self.args: Any = dict(args) if isinstance(args, Mapping) else args
         self.rng = random.Random(name)
         """The set's random numbers: the agent seeds it from the run's seed, the robot and
         the set, so one seed replays a run."""
 
-    def applicable(self, ctx: Context) -> bool:
+    def applicable(self, ctx: Context[Any]) -> bool:
         raise NotImplementedError
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Any]) -> None:
         """Called once when the set becomes active."""
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Any]) -> Step:
         return Step.running(Command.stop())
 
-    def deactivate(self, ctx: Context, reason: str) -> None:
+    def deactivate(self, ctx: Context[Any], reason: str) -> None:
         """Called once when the set stops being active (also after DONE or FAILED)."""
 
 
@@ -205,9 +227,9 @@ class Competence:
     registry_name: ClassVar[str] = ""
 
     def __init__(self, args: Mapping[str, Any]) -> None:
-        self.args = dict(args)
+        self.args: Any = dict(args)
 
-    def adjust(self, ctx: Context, command: Command) -> Command:
+    def adjust(self, ctx: Context[Any], command: Command) -> Command:
         return command
 
 
@@ -245,14 +267,19 @@ def competence(name: str) -> Callable[[C], C]:
 def blackboard_of(sets: list[BehaviorSet]) -> type[Blackboard]:
     """The one blackboard class a robot's sets share: the most derived of theirs, which
     must be a subclass of every other."""
+    return blackboard_for({s.name: type(s) for s in sets})
+
+
+def blackboard_for(classes: Mapping[str, type[BehaviorSet]]) -> type[Blackboard]:
+    """:func:`blackboard_of` for the sets' classes (set name → class)."""
     best: type[Blackboard] = Blackboard
-    for s in sets:
-        b = s.blackboard
+    for name, cls in classes.items():
+        b = cls.blackboard
         if issubclass(b, best):
             best = b
         elif not issubclass(best, b):
             raise ValueError(
-                f"behavior set {s.name!r} shares a {b.__name__}, the others a {best.__name__}"
+                f"behavior set {name!r} shares a {b.__name__}, the others a {best.__name__}"
             )
     return best
 
@@ -280,7 +307,7 @@ class AvoidObstacles(Competence):
         self.last = -math.inf
         """The sim time of the last tick at which it turned."""
 
-    def adjust(self, ctx: Context, command: Command) -> Command:
+    def adjust(self, ctx: Context[Any], command: Command) -> Command:
         if command.left + command.right <= 0.02:
             return command  # not moving forward
         near = float(self.args.get("near", 0.15))
@@ -313,13 +340,13 @@ class Wander(BehaviorSet):
         self.turn_every = float(args.get("turn_every", 5.0))
         self.started = 0.0
 
-    def applicable(self, ctx: Context) -> bool:
+    def applicable(self, ctx: Context[Any]) -> bool:
         return ctx.now < self.until
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Any]) -> None:
         self.started = ctx.now
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Any]) -> Step:
         phase = (ctx.now - self.started) % self.turn_every
         if phase < 1.0:
             return Step.running(ctx.drive(0.0, 0.8))

@@ -11,13 +11,15 @@ from __future__ import annotations
 from alliance_net.errors import ConfigError
 from alliance_net.mission import Mission, load_mission_file, type_field
 from alliance_net.missions import import_all
-from robot_agent.behavior import BEHAVIORS, COMPETENCES
+from robot_agent.arguments import robot_args
+from robot_agent.behavior import BEHAVIORS, COMPETENCES, blackboard_for
 
 __all__ = ["Mission", "check_names", "load_mission"]
 
 
 def check_names(mission: Mission) -> Mission:
-    """Every behavior and competence the mission names must be registered."""
+    """Every behavior and competence the mission names must be registered, and every
+    robot's arguments must decode into the types its behaviors declare."""
     source = mission.source
     for tname, t in mission.types.items():
         where = type_field(tname)
@@ -35,6 +37,13 @@ def check_names(mission: Mission) -> Mission:
                     f"{where}.competences[{i}]",
                     f"one of the registered competences {sorted(COMPETENCES)}, not {c!r}",
                 )
+    for robot in mission.robots:
+        classes = {s.name: BEHAVIORS[s.behavior] for s in mission.sets_of(robot)}
+        try:
+            board = blackboard_for(classes)
+        except ValueError as exc:
+            raise ConfigError(source, type_field(mission.bodies[robot]), str(exc)) from None
+        robot_args(mission, robot, classes, board)
     return mission
 
 

@@ -4,6 +4,7 @@ share (angles, the pose, steering to a point, turning to a heading, following a 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from robot_agent.behavior import Command, Context
 
@@ -62,13 +63,13 @@ def wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def pose_of(ctx: Context) -> tuple[float, float, float] | None:
+def pose_of(ctx: Context[Any]) -> tuple[float, float, float] | None:
     """The robot's (x, y, heading) from its frame; None when it has no position fix."""
     p = ctx.frame.pose
     return None if p is None else (p.x, p.y, p.heading)
 
 
-def steer(ctx: Context, target: tuple[float, float], speed: float) -> Command:
+def steer(ctx: Context[Any], target: tuple[float, float], speed: float) -> Command:
     """Turn toward ``target`` and drive to it (turning in place when far off course)."""
     pose = pose_of(ctx)
     if pose is None:
@@ -80,7 +81,7 @@ def steer(ctx: Context, target: tuple[float, float], speed: float) -> Command:
     return ctx.drive(speed, max(-1.5, min(1.5, 2.5 * err)))
 
 
-def turn_to(ctx: Context, heading: float) -> tuple[Command, bool]:
+def turn_to(ctx: Context[Any], heading: float) -> tuple[Command, bool]:
     """Turn in place to a heading; (command, whether it is there)."""
     pose = pose_of(ctx)
     if pose is None:
@@ -117,7 +118,7 @@ class Navigator:
 
     def go(
         self,
-        ctx: Context,
+        ctx: Context[Any],
         target: tuple[float, float],
         speed: float,
         keep_clear: tuple[tuple[float, float], ...] = (),
@@ -154,7 +155,7 @@ class Navigator:
             return ctx.drive(0.0, self.turn)
         return steer(ctx, target, speed)
 
-    def _stuck(self, ctx: Context, here: tuple[float, float]) -> bool:
+    def _stuck(self, ctx: Context[Any], here: tuple[float, float]) -> bool:
         return self.headway.stuck(ctx.now, here)
 
 

@@ -1,49 +1,22 @@
 """Missions are plug-ins: a package this repository has never heard of, installed onto a
-temporary path with its own entry point, is listed and runs like a shipped one.
-
-The package (tests/plugin_mission/toy_mission) is copied to a temporary directory beside a
-``.dist-info`` that declares its ``alliance.missions`` entry point, which is how pip lays
-out an installed distribution; every process of the fleet finds it through PYTHONPATH.
+temporary path with its own entry point, is listed and runs like a shipped one; so does
+one written against the API before typed arguments (tests/plugin_site.py installs them).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from tests.fleet_helpers import assert_no_fleet_process_left, fleet_name
-
-HERE = Path(__file__).parent / "plugin_mission"
+from tests.plugin_site import alliance, install
 
 
 @pytest.fixture
 def site(tmp_path: Path) -> Path:
-    root = tmp_path / "site"
-    shutil.copytree(HERE / "toy_mission", root / "toy_mission")
-    info = root / "toy_mission-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: toy-mission\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[alliance.missions]\ntoy_goal = toy_mission:MISSION\n")
-    return root
-
-
-def alliance(site: Path, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return subprocess.run(
-        [sys.executable, "-m", "alliance_app", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-        env=env,
-    )
+    return install(tmp_path / "site")
 
 
 def test_an_installed_mission_is_listed_with_its_robot_types_and_scenarios(site: Path) -> None:

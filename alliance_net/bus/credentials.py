@@ -185,6 +185,7 @@ def fleet_acl(fleet: str, robots: Iterable[str], daemons: Iterable[str] = ()) ->
             f"{p}/chaos/**",
             f"{p}/world/control",
             f"{p}/host/*/ctl",
+            f"{p}/launcher/**",
             f"{p}/stats/launcher/**",
         ],
         "chaos": [f"{p}/chaos/**", f"{p}/world/control", f"{p}/host/*/ctl", f"{p}/stats/chaos/**"],

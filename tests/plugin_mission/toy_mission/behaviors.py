@@ -1,41 +1,53 @@
-"""The toy mission's one behavior set, written against the framework's contract only."""
+"""The toy mission's one behavior set, written against the framework's contract only
+(docs/writing-a-mission.md walks through it)."""
 
 from __future__ import annotations
 
 import math
 
+import msgspec
+
 from robot_agent.behavior import BehaviorSet, Blackboard, Context, Step, behavior
+from robot_agent.navigation import pose_of, steer
 
 
 class Seen(Blackboard):
+    """What the robot believes: whether it has arrived."""
+
     def __init__(self) -> None:
         self.arrived = False
         self.ticks = 0
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Seen]) -> None:
         self.ticks += 1
+
+
+class GoToArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The set's arguments, as the mission file gives them."""
+
+    goal: tuple[float, float]
+    """Where to go (x, y metres)."""
+    speed: float = 0.3
+    """Forward speed (m/s)."""
+    near: float = 0.15
+    """How close counts as there (m)."""
 
 
 @behavior("toy-go-to")
 class GoTo(BehaviorSet):
+    Args = GoToArgs
+    args: GoToArgs
     blackboard = Seen
 
-    def __init__(self, name: str, task: str, args: dict[str, object]) -> None:
-        super().__init__(name, task, args)
-        self.x = float(str(args["x"]))
-        self.y = float(str(args["y"]))
-
-    def applicable(self, ctx: Context) -> bool:
+    def applicable(self, ctx: Context[Seen]) -> bool:
         return not ctx.board.arrived
 
-    def step(self, ctx: Context) -> Step:
-        pose = ctx.frame.pose
+    def step(self, ctx: Context[Seen]) -> Step:
+        pose = pose_of(ctx)
         if pose is None:
             return Step.failed()
-        dx, dy = self.x - pose.x, self.y - pose.y
-        if math.hypot(dx, dy) < 0.15:
+        x, y = self.args.goal
+        if math.hypot(x - pose[0], y - pose[1]) < self.args.near:
             ctx.board.arrived = True
             return Step.done()
-        err = (math.atan2(dy, dx) - pose.heading + math.pi) % (2 * math.pi) - math.pi
-        v = 0.3 if abs(err) < 0.4 else 0.0
-        return Step.running(ctx.drive(v, max(-1.5, min(1.5, 3.0 * err))))
+        return Step.running(steer(ctx, (x, y), self.args.speed))
