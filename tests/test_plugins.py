@@ -74,3 +74,39 @@ def test_an_installed_mission_runs_with_alliance_up_and_its_scenario_passes(
         assert "verdict of toy_nofault: PASSED" in run.stdout
     finally:
         assert_no_fleet_process_left(scenario_out)
+
+
+def test_a_misspelled_argument_is_refused_before_anything_starts(
+    site: Path, tmp_path: Path
+) -> None:
+    text = (site / "toy_mission" / "mission.toml").read_text()
+    bad = tmp_path / "misspelled.toml"
+    bad.write_text(text.replace("goal = [3.0, 1.5]", "goal = [3.0, 1.5], sped = 0.2"))
+    out = tmp_path / "never"
+    run = alliance(site, "up", str(bad), "--time-scale", "0", "--out", str(out))
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert (
+        f"{bad}: robot_types.Nomad.behavior_sets[0].args.sped: an argument of behavior 'toy-go-to'"
+        in run.stderr
+    )
+    assert "one of ['goal', 'near', 'speed']" in run.stderr
+    assert not out.exists()  # refused before any process (or run directory) was made
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(text.replace("goal = [3.0, 1.5]", 'goal = "the corner"'))
+    run = alliance(site, "up", str(wrong), "--time-scale", "0", "--out", str(out))
+    assert run.returncode == 2
+    assert "behavior_sets[0].args.goal: Expected `array`, got `str`" in run.stderr
+
+
+@pytest.mark.slow
+def test_a_plugin_written_before_typed_arguments_still_passes(site: Path, tmp_path: Path) -> None:
+    out = tmp_path / "legacy"
+    run = alliance(site, "chaos", "legacy_nofault", "--out", str(out), "--no-report")
+    try:
+        assert run.returncode == 0, run.stdout + run.stderr
+        assert "verdict of legacy_nofault: PASSED" in run.stdout
+    finally:
+        assert_no_fleet_process_left(out)
+    # at most a warning, which says what to change
+    assert "ArgsDeprecationWarning: behavior 'legacy-go-to'" in run.stderr
+    assert "declare them as a msgspec Struct" in run.stderr
