@@ -4,7 +4,7 @@ router (``alliance host DEPLOYMENT --name H`` on every host, ``alliance up DEPLO
 A deployment is a TOML file::
 
     fleet = "lab"
-    mission = "patrol"          # an installed mission, or a mission file on every host
+    mission = "my_mission"      # an installed mission, or a mission file on every host
     out = "/srv/alliance/lab"   # each host's run directory (relative: to where it runs)
     secure = false              # true: mutual TLS and access control, credentials in `keys`
     keys = "lab-keys"           # the credentials folder on every host (alliance keys init)

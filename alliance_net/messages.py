@@ -42,7 +42,7 @@ class Activity(Message, tag="activity", frozen=True, kw_only=True):
 
 
 class MissionEvent(Message, tag="event", frozen=True, kw_only=True):
-    """A mission-level message from a robot: "baton ready at dock 2", "spill delivered"."""
+    """A mission-level message from a robot: "ready at station 2", "load delivered"."""
 
     robot: Id
     kind: Id
@@ -355,8 +355,8 @@ class WorldFaultSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     - ``add_body``: a body ``robot`` of ``body_type`` appears at ``position``/``heading``
       (a spare robot of the world file when ``body_type`` is empty);
     - ``add_object``: an object ``object`` appears at ``position``, of the kind, size and
-      mass of the object ``like`` (a spill grows);
-    - ``remove_object``: the object ``object`` leaves the world (a spill shrinks).
+      mass of the object ``like`` (a pile grows);
+    - ``remove_object``: the object ``object`` leaves the world (a pile shrinks).
 
     ``robot`` is required by every kind but the two object kinds, which take none.
     """

@@ -82,7 +82,7 @@ class SetSpec(SetFields, frozen=True, forbid_unknown_fields=True, kw_only=True):
     name: str
     task: str
     """May use the robot's arguments (its ``robot_args`` over the type's
-    ``defaults.args``): ``move-spill-{side}``."""
+    ``defaults.args``): ``clean-{side}``."""
     behavior: str
 
 

@@ -46,6 +46,10 @@ class MissionPackage:
     modules: tuple[str, ...] = ()
     """Modules imported before its mission runs: they register its behavior sets and
     competences."""
+    world_parts: tuple[str, ...] = ()
+    """Modules that register the package's own world parts (objective kinds and features,
+    :mod:`alliance_net.worlds.parts`), imported in every process before a world file is
+    read; they import nothing above ``alliance_net``."""
     checks: str = ""
     """The module of its scenario checks (``predicate`` expectations name a function in it)."""
     status_keys: tuple[str, ...] = ()
@@ -137,6 +141,15 @@ def import_all() -> None:
     that a mission file may use those of any installed mission."""
     for pkg in installed().values():
         pkg.import_modules()
+
+
+def import_world_parts() -> None:
+    """Register every world part: the generic objective kinds, then each installed
+    mission's own (its ``world_parts``), before a world file is decoded."""
+    importlib.import_module("alliance_net.worlds.objectives")
+    for pkg in installed().values():
+        for m in pkg.world_parts:
+            importlib.import_module(m)
 
 
 def shipped(kind: Kind) -> dict[str, Path]:

@@ -41,7 +41,7 @@ class Strict(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=Tr
 class Activated(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """A robot activates a behavior set of ``task``: the named robot, or (``robot``
     empty) whichever robot does first; a fault that names no robot then acts on that
-    one ("hold whoever takes boundary-patrol")."""
+    one ("hold whoever takes the watch")."""
 
     robot: str = ""
     task: str

@@ -14,8 +14,8 @@ A behavior set (and a blackboard) may declare its arguments as a msgspec Struct,
 
 What a set gets is merged from the mission file in this order, a later one winning: the
 type's ``defaults.args``, the robot's ``robot_args``, the set's own ``args`` (a set's own
-value is the most particular: in box pushing, ``end`` in ``robot_args`` is the end a robot
-starts at, and in a set's ``args`` the end that set pushes). The blackboard's arguments
+value is the most particular: a shipped mission's ``end`` in ``robot_args`` is where a
+robot starts, and in a set's ``args`` the end that set works at). The blackboard's arguments
 (``ctx.args``) are the type's ``defaults.args`` under the robot's ``robot_args``. Each
 Struct takes the keys that are its fields, so one robot's arguments can feed several
 sets; a key that no part of the robot takes (no set's, not the blackboard's, not a task

@@ -297,7 +297,7 @@ class AvoidObstacles(Competence):
     Once it turns one way it keeps turning that way, tick after tick, until nothing is
     close ahead on either side. Choosing afresh each tick, a robot that faces a corner or
     a teammate squarely, near on both sides, turned left and right on alternate ticks as
-    the noise of its IRs went, and stayed where it was: a patrol wanderer stood in a corner
+    the noise of its IRs went, and stayed where it was: a wandering robot stood in a corner
     of the room that way for 72 s, until ψ gave its task up."""
 
     def __init__(self, args: Mapping[str, Any]) -> None:

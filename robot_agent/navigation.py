@@ -98,8 +98,8 @@ class Navigator:
     With something close ahead it veers away for ``detour`` s before heading for the point
     again, so that steering and obstacle avoidance do not undo each other; a detour begun
     soon after the last one veers the same way, so that the robot goes round a cluster
-    (a spill, a pile at the goal) instead of bouncing between its sides. Points to keep
-    clear of (the other spill) are passed on the room's side, by a waypoint ``around`` m
+    (a pile of objects, a crowd at the goal) instead of bouncing between its sides. Points to keep
+    clear of (another pile) are passed on the room's side, by a waypoint ``around`` m
     beyond them."""
 
     def __init__(

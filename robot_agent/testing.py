@@ -68,7 +68,9 @@ def _pose(p: PoseLike) -> Pose | None:
     return Pose(float(p[0]), float(p[1]), float(p[2]))
 
 
-def _body(body: str | BodyType) -> BodyType:
+def _body(body: str | BodyType | None) -> BodyType:
+    if body is None:
+        return next(iter(BUILTIN_BODY_TYPES.values()))  # the catalog's first
     return BUILTIN_BODY_TYPES[body] if isinstance(body, str) else body
 
 
@@ -90,7 +92,7 @@ def context(
     beam: bool = False,
     gripper: str = "open",
     zones: tuple[str, ...] = (),
-    body: str | BodyType = "R-2",
+    body: str | BodyType | None = None,
     args: Any = None,
     events: Iterable[tuple[float, str, str, dict[str, Any]]] = (),
     emitted: list[tuple[str, dict[str, Any]]] | None = None,
@@ -99,6 +101,7 @@ def context(
     """The context a behavior set sees at one tick, with ``board`` started (at ``tick`` 1)
     and updated on it, as the agent does before any feedback is asked.
 
+    ``body`` is a body type or a built-in one's name (default: the catalog's first);
     ``ir`` gives ranges by ray name (the body's other rays read inf: nothing seen);
     ``events`` are teammates' mission events (sim time sent, robot, kind, data);
     what the behavior emits is appended to ``emitted``; ``heard(task, within)`` answers

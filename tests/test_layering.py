@@ -69,28 +69,42 @@ def test_the_checker_sees_an_arrow_upward(tmp_path: Path) -> None:
     assert [m for _n, m in imports(bad)] == ["alliance_app.cli", "chaos.scenario"]
 
 
-# -- nothing of box pushing outside its package ------------------------------------------
+# -- no mission's words outside the mission packages -------------------------------------
 
 MISSION_WORDS = re.compile(
-    r"(?<![A-Za-z0-9])((?i:box(es)?|push\w*|genghis\w*)|r2|R-2)(?![A-Za-z0-9])"
+    r"(?<![A-Za-z0-9])("
+    r"(?i:box(es)?|push\w*|genghis\w*)|r2|R-2"  # box pushing
+    r"|(?i:batons?|docks?|docking|dispens\w*|bays?)"  # baton passing
+    r"|(?i:spills?|spilled)"  # hazardous waste
+    r"|(?i:patrol\w*)"  # patrol
+    r")(?![A-Za-z0-9])"
 )
-"""The box pushing mission's vocabulary: box, push (pushed, pushing, push_force...), the R-2
-(``R-2``, and ``r2`` as in r2-left) and Genghis-II. ``_`` and ``-`` separate words here, so
-``push_box`` and ``create_box`` count while ``heappush`` and ``inbox`` do not. ALLIANCE's
-reading R2 (ALLIANCE.md section 4) is another word."""
+"""The shipped missions' vocabulary: box pushing's box, push (pushed, pushing,
+push_force...), the R-2 (``R-2``, and ``r2`` as in r2-left) and Genghis-II; baton
+passing's baton, dock, dispenser and bay; hazardous waste's spill; patrol. ``_``
+and ``-`` separate words here, so ``push_box`` and ``create_box`` count while ``heappush``,
+``inbox`` and ``bayesian`` do not. ALLIANCE's reading R2 (ALLIANCE.md section 4) is another
+word."""
 
 LEGACY = re.compile(r"#\s*legacy spelling, still accepted")
 """A line that maps a world file's old spelling onto the new one (so that world files of
 earlier versions still load) is the one place the old word may stand."""
 
+GENERIC_SUFFIXES = (".py",)
+"""The code (the built-in body catalog names robots, not missions: R-2 and Genghis-II)."""
 
-def test_nothing_of_box_pushing_is_outside_its_package() -> None:
+
+def test_no_missions_words_are_outside_the_mission_packages() -> None:
+    """The world, the agent, the controller and the application know no mission: every
+    mission's words live in its own package (objectives and features register by kind)."""
     found = []
     for package in PROJECT:
-        for path in sources(package):
+        if package == "missions":
+            continue
+        for path in sorted((ROOT / package).rglob("*")):
+            if path.suffix not in GENERIC_SUFFIXES or not path.is_file():
+                continue
             rel = path.relative_to(ROOT)
-            if str(rel).startswith("missions/"):
-                continue  # the mission packages (hazardous waste has R-2s too)
             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
                 if MISSION_WORDS.search(line) and not LEGACY.search(line):
                     found.append(f"{rel}:{n}: {line.strip()}")
@@ -99,7 +113,9 @@ def test_nothing_of_box_pushing_is_outside_its_package() -> None:
 
 def test_the_vocabulary_pattern_catches_what_it_should() -> None:
     hits = ["push_box", "r2-left", "R-2", "Genghis-II", "a box", "pushed", "moment_for_box"]
+    hits += ["baton-1", "[[dispensers]]", "dock 2", "bay-1", "a spill", "patrol-a"]
     misses = ["heappush", "inbox", "outbox", "r20", "checkbox", "reading R2 (a reset)"]
+    misses += ["bayesian", "docker", "spillover_x"]
     assert all(MISSION_WORDS.search(h) for h in hits)
     assert not any(MISSION_WORDS.search(m) for m in misses)
 

@@ -480,12 +480,13 @@ def test_a_report_objective_is_met_by_a_report_from_inside_its_zone_only() -> No
         objectives=[{"kind": "report", "name": "report", "zone": "desk", "event": "report"}],
     )
     assert not w.truth().complete and w.truth().progress["report.reported"] == 0.0
-    assert w.hear_report("r1", "report", 1.0) is None  # r1 stands at (1, 2): outside
-    assert w.hear_report("nobody", "report", 1.0) is None
+    assert w.hear_event("r1", "report", 1.0) is None  # r1 stands at (1, 2): outside
+    assert w.hear_event("nobody", "report", 1.0) is None
     drive(w, 10.0, r1=(0.2, 0.2))  # 2 m along +x: into the zone
-    assert w.hear_report("r1", "done", 11.0) is None  # another kind of event
+    assert w.hear_event("r1", "done", 11.0) is None  # another kind of event
     assert not w.truth().complete
-    assert w.hear_report("r1", "report", 11.0) == "report"
+    assert w.hear_event("r1", "report", 11.0) == "report report"
+    assert w.hear_event("r1", "report", 12.0) is None  # met once
     assert w.truth().complete and w.truth().progress["report.progress"] == 1.0
 
 

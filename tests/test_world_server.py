@@ -31,6 +31,7 @@ from alliance_net.messages import (
 )
 from alliance_net.testing.fake_clock import FakeClock
 from alliance_net.waiting import wait_until
+from alliance_net.worlds import objectives
 from alliance_net.worlds.spec import find_world
 from world_server.server import WorldServer
 
@@ -319,9 +320,11 @@ def test_the_world_judges_the_events_of_a_step_at_the_next_in_the_order_sent() -
     f1 = _frame_to(server, "r1", 0.5)
     _answer(server, f1, MissionEvent(robot="r1", kind="report", seq=1, sim_time=0.5))
     _answer(server, f0, MissionEvent(robot="r0", kind="report", seq=1, sim_time=0.3))
-    assert not server.world._reported  # judged at the next step, not when heard
+    report = server.world.parts[0]
+    assert isinstance(report, objectives._Report) and report.spec.name == "report"
+    assert report.reported is None  # judged at the next step, not when heard
     server._apply_events()
-    assert server.world._reported["report"] == (0.3, "r0")
+    assert report.reported == (0.3, "r0")
 
 
 def test_the_barrier_waits_for_every_live_robots_answer_and_sends_a_frame_again() -> None:

@@ -13,8 +13,9 @@ robots keep up, and a run is a function of its inputs (see docs/lockstep.md):
 - **The radio.** Each answer to a frame carries what its robot broadcast while answering
   (``ActuatorCommand.outbox``); the world's :class:`~alliance_net.radio.Radio` applies the
   transport faults per receiver and delivers each broadcast in the receiver's next frame
-  (``SensorFrame.inbox``). A world with report objectives or dispensers judges the
-  robots' mission events from the answers too, at the next step, in the order sent.
+  (``SensorFrame.inbox``). A world with parts that act on the robots' mission
+  events (a report objective, a mission's feature) judges them from the answers too, at
+  the next step, in the order sent.
 - **The barrier.** After sending a step's frames the world waits until every live robot
   has answered its latest frame (a live robot: in the world, its agent on the bus, not
   declared gone by the chaos controller, answered once). A frame not answered within
@@ -105,8 +106,8 @@ class WorldServer:
         """What a join frame made again (after a world fault) brings over from the first."""
         self._task: dict[str, str] = {}
         self._gone: set[str] = set()
-        self.hears_events = bool(self.world.reports or self.world.dispensers)
-        """The world acts on the robots' mission events (reports, asks at a dispenser)."""
+        self.hears_events = self.world.hears_events
+        """Some part of the world acts on the robots' mission events."""
         self._events_due: list[tuple[float, str, int, MissionEvent]] = []
         """Mission events heard and not applied yet, with their stamps (sent sim time, robot,
         number): applied at the next step, in that order."""
@@ -120,8 +121,8 @@ class WorldServer:
         if self.lockstep:
             bus.subscribe(keys.chaos, TransportDirective, self._on_transport, faults=False)
         elif self.hears_events:
-            # the referee of a report objective and the people at a dispenser hear every
-            # robot's mission events, whatever the faults do to the robots' radio
+            # the world's referees (a report objective) and people (a mission's feature)
+            # hear every robot's mission events, whatever the faults do to the radio
             bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_event, faults=False)
         bus.watch_members()
         self.paused = False

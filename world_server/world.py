@@ -35,12 +35,13 @@ from alliance_net.messages import (
     WorldTruth,
 )
 from alliance_net.worlds.bodies import BodyType
+from alliance_net.worlds.parts import ObjectivePart, Part
 from alliance_net.worlds.spec import RobotSpec, WorldObject, WorldSpec
 from world_server.raycast import make_caster
 
 CAT_STATIC, CAT_OBJECT, CAT_ROBOT = 1, 2, 4
 CAT_GRIP, CAT_RAY = 8, 16
-"""What the gripper's and the IRs' queries are (a baton carried high is seen by grippers,
+"""What the gripper's and the IRs' queries are (an object carried high is seen by grippers,
 not by IRs, and touches nothing)."""
 BUMP_SECTORS = ("front", "left", "rear", "right")
 
@@ -70,11 +71,20 @@ class ObjectBody:
     holders: list[str] = field(default_factory=list)
     """The robots whose grippers hold it, first grasp first (two during a hand-over)."""
     loose_since: float = 0.0
-    """Sim time since when nobody holds it (for a dispenser's return of dropped objects)."""
+    """Sim time since when nobody holds it (for a feature that takes dropped objects back)."""
 
     @property
     def held_by(self) -> str | None:
         return self.holders[0] if self.holders else None
+
+    @property
+    def position(self) -> tuple[float, float]:
+        p = self.body.position if not self.spec.static else self.spec.position
+        return (p[0], p[1])
+
+    @property
+    def angle(self) -> float:
+        return float(self.body.angle) if not self.spec.static else math.radians(self.spec.heading)
 
 
 @dataclass
@@ -129,7 +139,9 @@ class RobotBody:
 
 
 class World:
-    """One arena, stepped at a fixed physics step."""
+    """One arena, stepped at a fixed physics step; it runs the world's parts (objectives
+    and features: :mod:`alliance_net.worlds.parts`) and is the
+    :class:`~alliance_net.worlds.parts.WorldView` they act through."""
 
     def __init__(self, spec: WorldSpec, seed: int | None = None) -> None:
         self.spec = spec
@@ -147,28 +159,19 @@ class World:
         self.objects: dict[str, ObjectBody] = {}
         self._groups = 0
         self._faults: dict[str, tuple[WorldFault, object]] = {}
-        self._visited: dict[str, set[tuple[int, int]]] = {}
         self._zones = {z.name: z for z in spec.zones}
-        self._coverage = [ob for ob in spec.objectives if ob.kind == "coverage"]
-        self._travel = [ob for ob in spec.objectives if ob.kind == "travel"]
-        self._travelled: dict[str, float] = {ob.name: 0.0 for ob in self._travel}
-        self._last_pos: dict[str, tuple[float, float]] = {}
-        self.reports = [ob for ob in spec.objectives if ob.kind == "report"]
-        self._reported: dict[str, tuple[float, str]] = {}
-        """Report objective → (sim time, robot) of the first report that met it."""
-        self.dispensers = list(spec.dispensers)
-        self._pending: list[list[WorldObject]] = [[] for _ in self.dispensers]
-        """Per dispenser, the objects it has still to hand out, next first."""
-        self._asks: list[tuple[float, str, int]] = []
-        """(due sim time, robot, dispenser) of the asks heard and not yet answered."""
-        self._next_return = 0.0
-        self.handed: list[tuple[float, str, str]] = []
-        """(sim time, robot, object) of every object a dispenser handed out."""
+        self.offstage: list[WorldObject] = [o for o in spec.objects if o.pending]
+        """Objects not in the world (see :class:`~alliance_net.worlds.parts.WorldView`)."""
+        self.parts: list[Part] = [p.part() for p in spec.parts()]
+        """The objectives' parts (in the file's order), then the features'."""
+        self.objective_parts = [
+            (ob, part) for ob, part in zip(spec.objectives, self.parts, strict=False)
+        ]
+        self.hears_events = any(p.hears_events for p in self.parts)
+        """Some part acts on the robots' mission events (a report, an ask)."""
         self._build_static()
         for o in spec.objects:
-            if o.pending:
-                self._pending[self._dispenser_of(o)].append(o)
-            else:
+            if not o.pending:
                 self._add_object(o)
         for r in spec.robots:
             if not r.spare:
@@ -368,15 +371,8 @@ class World:
         self.space.step(self.dt)
         self.sim_time = round(self.sim_time + self.dt, 9)
         self.steps += 1
-        if self._coverage:
-            self._track_coverage()
-        if self._travel:
-            self._track_travel()
-        if self._asks:
-            self._answer_asks()
-        if self.dispensers and self.sim_time >= self._next_return:
-            self._return_dropped()
-            self._next_return = self.sim_time + 0.5
+        for part in self.parts:
+            part.step(self)
 
     # -- gripper ---------------------------------------------------------------------------
 
@@ -527,195 +523,64 @@ class World:
         ]
         return WorldState(sim_time=self.sim_time, bodies=tuple(bodies))
 
-    def _track_coverage(self) -> None:
-        for ob in self._coverage:
-            cells = self._visited.setdefault(ob.name, set())
-            for r in self.robots.values():
-                p = r.body.position
-                if ob.zone:
-                    z = self._zones[ob.zone]
-                    if not _in_rect(p, z.center, z.size):
-                        continue
-                cells.add((int(p.x // ob.cell), int(p.y // ob.cell)))
+    # -- what the world's parts see and do (WorldView) -----------------------------------
 
-    def _track_travel(self) -> None:
-        """Add each robot's step to every travel objective whose zone holds both ends of
-        it (a body that just joined or came back starts afresh)."""
-        now: dict[str, tuple[float, float]] = {}
-        for rid, r in self.robots.items():
-            p = (r.body.position.x, r.body.position.y)
-            now[rid] = p
-            last = self._last_pos.get(rid)
-            if last is None:
-                continue
-            step = math.dist(last, p)
-            for ob in self._travel:
-                if not ob.zone or all(self._in_zone(q, ob.zone) for q in (last, p)):
-                    self._travelled[ob.name] += step
-        self._last_pos = now
+    def robot_positions(self) -> list[tuple[str, tuple[float, float]]]:
+        return [(rid, (r.body.position.x, r.body.position.y)) for rid, r in self.robots.items()]
 
-    def _in_zone(self, p: tuple[float, float], zone: str) -> bool:
+    def robot_position(self, robot: str) -> tuple[float, float] | None:
+        r = self.robots.get(robot)
+        return None if r is None else (r.body.position.x, r.body.position.y)
+
+    def in_zone(self, p: tuple[float, float] | pymunk.Vec2d, zone: str) -> bool:
         z = self._zones[zone]
         return _in_rect(p, z.center, z.size)
 
-    def hear_report(self, robot: str, kind: str, sim_time: float) -> str | None:
-        """A robot broadcast a mission event of ``kind`` (sent at ``sim_time``): the first
-        that meets a report objective (the robot in its zone) completes it. Returns the
-        objective met, if any."""
-        r = self.robots.get(robot)
-        if r is None:
-            return None
-        p = (r.body.position.x, r.body.position.y)
-        for ob in self.reports:
-            if ob.name in self._reported or ob.event != kind:
-                continue
-            if self._in_zone(p, ob.zone):
-                self._reported[ob.name] = (sim_time, robot)
-                return ob.name
-        return None
+    def object_views(self) -> list[ObjectBody]:
+        return list(self.objects.values())
+
+    def gripper_free(self, robot: str) -> bool:
+        r = self.robots[robot]
+        return not r.gripper_closed and r.held is None and self._in_gripper(r) is None
+
+    def put_in_gripper(self, robot: str, obj: WorldObject) -> None:
+        r = self.robots[robot]
+        at = self._grip_point(r)
+        heading = math.degrees(r.body.angle)
+        self._add_object(msgspec.structs.replace(obj, position=(at.x, at.y), heading=heading))
+
+    def take_out(self, name: str) -> WorldObject:
+        o = self.objects[name]
+        for r in self.robots.values():
+            if r.held is o:
+                self._release(r)
+        where = msgspec.structs.replace(o.spec, position=o.position, heading=math.degrees(o.angle))
+        self._remove_object(name)
+        return where
 
     def hear_event(self, robot: str, kind: str, sim_time: float) -> str | None:
-        """A robot's mission event, as the referees and the people of the world hear it:
-        a report (see :meth:`hear_report`) or an ask of a dispenser, answered ``delay``
-        later. Returns what it met or started, for the log."""
-        met = self.hear_report(robot, kind, sim_time)
-        if met is not None:
-            return f"report {met}"
-        r = self.robots.get(robot)
-        if r is None:
-            return None
-        for i, d in enumerate(self.dispensers):
-            if d.event == kind and self._pending[i] and self._in_zone(r.body.position, d.zone):
-                if not any(a[1] == robot and a[2] == i for a in self._asks):
-                    # answered ``delay`` after the ask as the robot stamped it, not as it was
-                    # heard: the world hears an event a step or two late, and how late
-                    # depends on the machine (an ask heard later than that is answered at
-                    # once)
-                    self._asks.append((sim_time + d.delay, robot, i))
-                return f"ask at {d.zone}"
+        """A robot's mission event (sent at ``sim_time``), as the referees and the people of
+        the world hear it: the first part that acts on it says what it met or started."""
+        for part in self.parts:
+            if part.hears_events:
+                met = part.hear(self, robot, kind, sim_time)
+                if met is not None:
+                    return met
         return None
-
-    def _dispenser_of(self, o: WorldObject) -> int:
-        for i, d in enumerate(self.dispensers):
-            if o.kind == d.objects or o.name.startswith(d.objects):
-                return i
-        raise ValueError(f"no dispenser hands out {o.name!r}")  # the spec check forbids it
-
-    def _answer_asks(self) -> None:
-        due = [a for a in self._asks if a[0] <= self.sim_time + 1e-9]
-        if not due:
-            return
-        self._asks = [a for a in self._asks if a not in due]
-        for _, robot, i in due:
-            r = self.robots.get(robot)
-            d = self.dispensers[i]
-            if r is None or not self._pending[i] or not self._in_zone(r.body.position, d.zone):
-                continue
-            if r.gripper_closed or r.held is not None or self._in_gripper(r) is not None:
-                continue
-            spec = self._pending[i].pop(0)
-            at = self._grip_point(r)
-            self._add_object(
-                msgspec.structs.replace(
-                    spec,
-                    pending=False,
-                    position=(at.x, at.y),
-                    heading=math.degrees(r.body.angle),
-                )
-            )
-            self.handed.append((self.sim_time, robot, spec.name))
-
-    def _return_dropped(self) -> None:
-        """Objects dropped on the way (a robot died holding one, a hand-over failed) that
-        have lain loose long enough go back to their dispenser, to be handed out again."""
-        goals = [ob.zone for ob in self.spec.objectives if ob.kind == "deliver"]
-        for i, d in enumerate(self.dispensers):
-            if d.return_after <= 0:
-                continue
-            for o in list(self.objects.values()):
-                if o.holders or o.spec.static:
-                    continue
-                if not (o.spec.kind == d.objects or o.spec.name.startswith(d.objects)):
-                    continue
-                p = o.body.position
-                if self._in_zone(p, d.zone) or any(self._in_zone(p, z) for z in goals):
-                    continue
-                if self.sim_time - o.loose_since >= d.return_after:
-                    self._remove_object(o.spec.name)
-                    self._pending[i].insert(0, msgspec.structs.replace(o.spec, pending=True))
 
     def truth(self) -> WorldTruth:
         progress: dict[str, float] = {}
         done: list[bool] = []
-        for ob in self.spec.objectives:
-            n = len(done)
-            if ob.kind == "displace":
-                o = self.objects[ob.object]
-                norm = math.hypot(*ob.direction)
-                ux, uy = ob.direction[0] / norm, ob.direction[1] / norm
-                dx = o.body.position.x - o.start[0]
-                dy = o.body.position.y - o.start[1]
-                disp = dx * ux + dy * uy
-                err = math.degrees(_wrap(o.body.angle - o.start_angle))
-                progress[f"{ob.name}.displacement"] = disp
-                progress[f"{ob.name}.heading_error"] = err
-                progress[f"{ob.name}.x"] = o.body.position.x
-                progress[f"{ob.name}.y"] = o.body.position.y
-                frac = disp / ob.distance if ob.distance > 0 else 1.0
-                progress[f"{ob.name}.progress"] = frac
-                done.append(disp >= ob.distance and abs(err) <= ob.max_heading_error)
-            elif ob.kind == "deliver":
-                z = self._zones[ob.zone]
-                mine = [
-                    o
-                    for o in self.objects.values()
-                    if o.spec.kind == ob.objects or o.spec.name.startswith(ob.objects)
-                ]
-                waiting = sum(
-                    1
-                    for q in self._pending
-                    for o in q
-                    if o.kind == ob.objects or o.name.startswith(ob.objects)
-                )
-                inside = sum(
-                    1
-                    for o in mine
-                    if _in_rect(o.body.position, z.center, z.size) and o.held_by is None
-                )
-                total = len(mine) + waiting
-                progress[f"{ob.name}.delivered"] = float(inside)
-                progress[f"{ob.name}.total"] = float(total)
-                progress[f"{ob.name}.progress"] = inside / total if total else 1.0
-                done.append(inside == total)
-            elif ob.kind == "travel":
-                far = self._travelled[ob.name]
-                progress[f"{ob.name}.distance"] = far
-                progress[f"{ob.name}.progress"] = min(1.0, far / ob.distance)
-                done.append(far >= ob.distance)
-            elif ob.kind == "report":
-                reported = ob.name in self._reported
-                progress[f"{ob.name}.reported"] = float(reported)
-                progress[f"{ob.name}.progress"] = float(reported)
-                done.append(reported)
-            else:
-                total = self._coverage_cells(ob.zone, ob.cell)
-                seen = len(self._visited.get(ob.name, ()))
-                frac = min(1.0, seen / total) if total else 1.0
-                progress[f"{ob.name}.progress"] = frac
-                done.append(frac >= ob.fraction)
-            if not ob.required:
-                del done[n:]  # a measure only
+        for ob, part in self.objective_parts:
+            assert isinstance(part, ObjectivePart)
+            values, met = part.truth(self)
+            for k, v in values.items():
+                progress[f"{ob.name}.{k}"] = v
+            if ob.required:  # (else a measure only)
+                done.append(met)
         return WorldTruth(
             sim_time=self.sim_time, progress=progress, complete=bool(done) and all(done)
         )
-
-    def _coverage_cells(self, zone: str, cell: float) -> int:
-        if zone:
-            z = self._zones[zone]
-            w, h = z.size
-        else:
-            w, h = self.spec.arena.width, self.spec.arena.height
-        return max(1, math.ceil(w / cell)) * max(1, math.ceil(h / cell))
 
     # -- world faults ---------------------------------------------------------------------
 

@@ -1,7 +1,7 @@
 """A whole fleet on this machine: N agent processes, the world and the recorder.
 
 The mission is generated: N robots of the first built-in body type in a square arena,
-four patrol tasks that every
+four roaming tasks that every
 robot can do (a ``wander`` behavior set each), so the decision cores, the broadcasts and
 the world's sensors all work as in a mission. The fleet runs through ``alliance up``, at
 time scale 1 (the world keeps real time if it can) or in lockstep (time scale 0: as fast
@@ -29,7 +29,7 @@ from alliance_net.messages import Clock
 from alliance_net.record import Record
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 
-TASKS = ("patrol-a", "patrol-b", "patrol-c", "patrol-d")
+TASKS = ("roam-a", "roam-b", "roam-c", "roam-d")
 BODY = next(iter(BUILTIN_BODY_TYPES))
 """The robots' body: the first of the built-in catalog (alliance_net/worlds/bodies.toml)."""
 
@@ -56,7 +56,7 @@ def write_mission(directory: Path, robots: int) -> Path:
     lines += [
         "[[objectives]]",
         'kind = "coverage"',
-        'name = "patrol"',
+        'name = "roamed"',
         "cell = 0.5",
         "fraction = 1.0",
     ]

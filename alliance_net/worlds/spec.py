@@ -1,18 +1,20 @@
 """The description of a mission's world, as a TOML file, decoded and validated.
 
 Lengths are metres, angles degrees, masses kilograms, forces newtons, rates hertz. A
-world names its arena, barriers (walls inside the arena, with openings), zones,
-objects, robots with their body types, and the objectives whose progress is the
-mission's ground truth. :func:`load_world` reports every problem as a
-:class:`~alliance_net.errors.ConfigError` naming the file, the field and what was
-expected.
+world names its arena, barriers (walls inside the arena, with openings), zones (free
+names and kinds), objects, robots with their body types, the objectives whose progress
+is the mission's ground truth, and any features a mission registered (a top-level table
+each). Objective kinds and features are parts registered by kind
+(:mod:`alliance_net.worlds.parts`): this module knows none of them by name.
+:func:`load_world` reports every problem as a :class:`~alliance_net.errors.ConfigError`
+naming the file, the field and what was expected.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import msgspec
 
@@ -52,10 +54,11 @@ class Barrier(Strict, frozen=True, forbid_unknown_fields=True):
 
 class Zone(Strict, frozen=True, forbid_unknown_fields=True):
     name: Name
-    kind: Literal["start", "goal", "entrance", "report", "bay", "dock", "area"]
     center: Vec
     size: Vec
     """Width and height of the rectangle (axis-aligned)."""
+    kind: Name = "area"
+    """What the zone is, in the mission's words (free: the viewers colour zones by kind)."""
 
 
 class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
@@ -77,26 +80,10 @@ class WorldObject(Strict, frozen=True, forbid_unknown_fields=True):
     static: bool = False
     handover: bool = False
     """Two grippers may hold it at once (a hand-over from one robot to another), and
-    while held it is carried high, clear of barriers, bodies and other objects (a
-    baton)."""
+    while held it is carried high, clear of barriers, bodies and other objects."""
     pending: bool = False
-    """Not in the world at the start: a dispenser hands it out (``position`` is unused)."""
-
-
-class Dispenser(Strict, frozen=True, forbid_unknown_fields=True):
-    """Someone at a zone (the human at the start of a relay) who hands the next pending
-    object to a robot that asks: a robot standing in ``zone`` with its gripper open and
-    empty broadcasts a mission event of kind ``event``, and ``delay`` sim seconds later,
-    if it is still there, the object is put between its gripper's fingers. An object that
-    lies dropped outside the zone and outside every deliver zone for ``return_after`` sim
-    seconds is picked up and handed out again (0: never)."""
-
-    zone: str
-    objects: str
-    """The object kind or name prefix handed out, in the order the objects are listed."""
-    event: str = "ask"
-    delay: NonNegative = 1.0
-    return_after: NonNegative = 0.0
+    """Not in the world at the start: a feature of the world brings it in later
+    (``position`` is unused)."""
 
 
 class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
@@ -109,35 +96,6 @@ class RobotSpec(Strict, frozen=True, forbid_unknown_fields=True):
     """Sensors dead from the start, such as ``ir:side`` (all side IRs)."""
     spare: bool = False
     """Not placed at the start: a body the chaos controller can add later."""
-
-
-class Objective(Strict, frozen=True, forbid_unknown_fields=True):
-    kind: Literal["displace", "deliver", "coverage", "travel", "report"]
-    """displace: move one object a distance along a direction, keeping its heading;
-    deliver: bring objects into a zone; coverage: visit a fraction of a zone's cells;
-    travel: the robots drive a distance, in all, inside a zone; report: a robot standing
-    in a zone broadcasts a mission event of kind ``event`` (the world hears it as a
-    referee would, whatever the transport faults do to the robots' radio)."""
-    name: Name = "objective"
-    required: bool = True
-    """Whether the mission is complete only once this objective is met (false: a measure
-    of progress only, drawn and recorded)."""
-    object: str = ""
-    """displace: the object."""
-    direction: Vec = (1.0, 0.0)
-    distance: NonNegative = 0.0
-    """displace: how far along ``direction`` the object must go; travel: how far the
-    robots must drive inside the zone."""
-    max_heading_error: NonNegative = 180.0
-    objects: str = ""
-    """deliver: the object kind (``spill``, ``baton``) or a name prefix."""
-    zone: str = ""
-    """deliver: where to; coverage, travel: which zone (empty: the whole arena); report:
-    where the reporting robot must stand."""
-    event: str = ""
-    """report: the kind of the mission event that is the report."""
-    cell: Positive = 0.5
-    fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 1.0
 
 
 class Physics(Strict, frozen=True, forbid_unknown_fields=True):
@@ -167,8 +125,11 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
     barriers: list[Barrier] = msgspec.field(default_factory=list)
     zones: list[Zone] = msgspec.field(default_factory=list)
     objects: list[WorldObject] = msgspec.field(default_factory=list)
-    objectives: list[Objective] = msgspec.field(default_factory=list)
-    dispensers: list[Dispenser] = msgspec.field(default_factory=list)
+    objectives: list[Any] = msgspec.field(default_factory=list)
+    """Each an :class:`~alliance_net.worlds.parts.ObjectiveSpec` of a registered kind."""
+    features: dict[str, list[Any]] = msgspec.field(default_factory=dict)
+    """Feature name → its entries (each a registered feature's Struct); in a world file,
+    a top-level table named by the feature (``[[hand_outs]]``, say)."""
     body_types: dict[str, BodyType] = msgspec.field(default_factory=dict)
     physics: Physics = msgspec.field(default_factory=Physics)
     radio: RadioSpec = msgspec.field(default_factory=RadioSpec)
@@ -179,14 +140,12 @@ class WorldSpec(Strict, frozen=True, forbid_unknown_fields=True):
 
     def truth_keys(self) -> set[str]:
         """Every ground-truth key the world reports for its objectives."""
-        per_kind = {
-            "displace": ("displacement", "heading_error", "x", "y", "progress"),
-            "deliver": ("delivered", "total", "progress"),
-            "coverage": ("progress",),
-            "travel": ("distance", "progress"),
-            "report": ("reported", "progress"),
-        }
-        return {f"{ob.name}.{k}" for ob in self.objectives for k in per_kind[ob.kind]}
+        return {f"{ob.name}.{k}" for ob in self.objectives for k in ob.keys}
+
+    def parts(self) -> list[Any]:
+        """Every objective, then every feature entry (in the file's order): what the
+        world server runs, each made by its spec's ``part()``."""
+        return [*self.objectives, *(e for entries in self.features.values() for e in entries)]
 
     def robot(self, robot_id: str) -> RobotSpec:
         for r in self.robots:
@@ -222,12 +181,91 @@ def _upgrade(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+OLD_OBJECTIVE_FIELDS = frozenset(
+    {"object", "direction", "distance", "max_heading_error", "objects", "zone", "event"}
+    | {"cell", "fraction"}
+)
+"""The fields objectives shared when one struct held every kind: a world file of an earlier
+version may give one its kind does not use, which is ignored (with a warning)."""
+
+
+def _objective(raw: Any, at: str, source: str) -> Any:
+    from alliance_net.worlds.parts import OBJECTIVES
+
+    if not isinstance(raw, dict) or not isinstance(raw.get("kind"), str):
+        raise ConfigError(source, f"{at}.kind", f"one of the objective kinds {sorted(OBJECTIVES)}")
+    kind = raw["kind"]
+    cls = OBJECTIVES.get(kind)
+    if cls is None:
+        raise ConfigError(
+            source, f"{at}.kind", f"one of the objective kinds {sorted(OBJECTIVES)}, not {kind!r}"
+        )
+    own = {f.encode_name for f in msgspec.structs.fields(cls)}
+    unused = sorted(k for k in raw if k not in own and k in OLD_OBJECTIVE_FIELDS)
+    if unused:
+        import warnings
+
+        warnings.warn(
+            f"{source}: {at}: {', '.join(unused)} mean nothing to a {kind} objective (ignored)",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+    try:
+        kept = {k: v for k, v in raw.items() if k not in unused}
+        return msgspec.convert(kept, cls)
+    except msgspec.ValidationError as exc:
+        err = field_error(source, exc)
+        inner = "" if err.field == "$" else f".{err.field}"
+        raise ConfigError(source, f"{at}{inner}", err.expected) from None
+
+
+def _feature(name: str, raw: Any, source: str) -> list[Any]:
+    from alliance_net.worlds.parts import FEATURES
+
+    cls = FEATURES[name]
+    if not isinstance(raw, list):
+        raise ConfigError(source, name, f"a list of {name} (an array of tables: [[{name}]])")
+    out = []
+    for i, entry in enumerate(raw):
+        try:
+            out.append(msgspec.convert(entry, cls))
+        except msgspec.ValidationError as exc:
+            err = field_error(source, exc)
+            inner = "" if err.field == "$" else f".{err.field}"
+            raise ConfigError(source, f"{name}[{i}]{inner}", err.expected) from None
+    return out
+
+
 def world_from_data(data: dict[str, Any], source: str) -> WorldSpec:
-    data = _upgrade(data)
+    from alliance_net.missions import import_world_parts
+    from alliance_net.worlds.parts import FEATURES
+
+    import_world_parts()
+    data = dict(_upgrade(data))
+    tables = dict(data.pop("features", None) or {})
+    for name in list(data):
+        if name in FEATURES:
+            tables[name] = data.pop(name)
+    raw_objectives = data.pop("objectives", [])
+    if not isinstance(raw_objectives, list):
+        raise ConfigError(source, "objectives", "a list of objectives ([[objectives]])")
+    unknown = sorted(set(tables) - set(FEATURES))
+    if unknown:
+        raise ConfigError(
+            source, unknown[0], f"one of the registered world features {sorted(FEATURES)}"
+        )
     try:
         spec = msgspec.convert(data, WorldSpec)
     except msgspec.ValidationError as exc:
-        raise field_error(source, exc) from None
+        err = field_error(source, exc)
+        if err.expected.startswith("no such field") and FEATURES:
+            err = ConfigError(
+                source, err.field, f"{err.expected}; the registered features: {sorted(FEATURES)}"
+            )
+        raise err from None
+    objectives = [_objective(o, f"objectives[{i}]", source) for i, o in enumerate(raw_objectives)]
+    features = {name: _feature(name, raw, source) for name, raw in tables.items()}
+    spec = msgspec.structs.replace(spec, objectives=objectives, features=features)
     _check(spec, source)
     return spec
 
@@ -265,8 +303,6 @@ def _check(w: WorldSpec, source: str) -> None:
         if o.name in names:
             fail(f"objects[{i}].name", f"a unique name (duplicate {o.name!r})")
         names.add(o.name)
-        if o.pending and not o.graspable:
-            fail(f"objects[{i}].graspable", "true for a pending object (a dispenser hands it)")
         if not inside(o.position):
             fail(
                 f"objects[{i}].position",
@@ -284,18 +320,13 @@ def _check(w: WorldSpec, source: str) -> None:
                     f"barriers[{i}].openings[{j}]",
                     f"an opening within the barrier's {length:.2f} m",
                 )
-    for i, d in enumerate(w.dispensers):
-        if d.zone not in seen:
-            fail(f"dispensers[{i}].zone", f"one of the zones {sorted(seen)}")
-        if not any(
-            o.pending and (o.kind == d.objects or o.name.startswith(d.objects)) for o in w.objects
-        ):
-            fail(f"dispensers[{i}].objects", "an object kind or name prefix of pending objects")
+    parts = [(f"objectives[{i}]", ob) for i, ob in enumerate(w.objectives)]
+    parts += [(f"{n}[{i}]", e) for n, es in w.features.items() for i, e in enumerate(es)]
+    for at, part in parts:
+        part.check(w, lambda field, expected, at=at: fail(f"{at}.{field}", expected))
     for i, o in enumerate(w.objects):
-        if o.pending and not any(
-            o.kind == d.objects or o.name.startswith(d.objects) for d in w.dispensers
-        ):
-            fail(f"objects[{i}].pending", "an object some dispenser hands out (see dispensers)")
+        if o.pending and not any(part.brings(o) for _at, part in parts):
+            fail(f"objects[{i}].pending", "an object some feature of the world brings in")
     ids: set[str] = set()
     for name, bt in w.body_types.items():
         if name != bt.name:
@@ -318,24 +349,3 @@ def _check(w: WorldSpec, source: str) -> None:
                 fail(
                     f"robots[{i}].disabled_sensors[{j}]", f"a sensor of {r.body} {sorted(sensors)}"
                 )
-    for i, ob in enumerate(w.objectives):
-        at = f"objectives[{i}]"
-        if ob.kind == "displace":
-            if ob.object not in names:
-                fail(f"{at}.object", f"the name of one of the objects {sorted(names)}")
-            if math.hypot(*ob.direction) == 0:
-                fail(f"{at}.direction", "a non-zero vector")
-        if ob.kind == "deliver":
-            if ob.zone not in seen:
-                fail(f"{at}.zone", f"one of the zones {sorted(seen)}")
-            if not any(o.kind == ob.objects or o.name.startswith(ob.objects) for o in w.objects):
-                fail(f"{at}.objects", "an object kind or name prefix that matches some object")
-        if ob.kind in ("coverage", "travel") and ob.zone and ob.zone not in seen:
-            fail(f"{at}.zone", f"one of the zones {sorted(seen)} (or empty for the arena)")
-        if ob.kind == "travel" and ob.distance <= 0:
-            fail(f"{at}.distance", "a distance above 0 m")
-        if ob.kind == "report":
-            if ob.zone not in seen:
-                fail(f"{at}.zone", f"one of the zones {sorted(seen)}")
-            if not ob.event:
-                fail(f"{at}.event", "the kind of the mission event that reports")

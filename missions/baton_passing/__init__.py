@@ -8,7 +8,8 @@ next: the message language of seed 002 (``D dock height``, ``G dock``, ``R dock`
 its baton round the barrier instead; a robot beyond the number of bays moves into a bay
 nobody has announced for a while. The package ships the mission file, its worlds (three
 robots and a spare; two robots), the behavior sets (:mod:`.behaviors`), the scenario
-checks (:mod:`.checks`) and three experiments as scenarios.
+checks (:mod:`.checks`), the world feature that hands batons out (:mod:`.world_parts`)
+and three experiments as scenarios.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ MISSION = MissionPackage(
     description="a relay of robots hands batons over barriers from the start to a bin (seed 002)",
     worlds={"baton_passing": "world.toml", "baton_pair": "world_pair.toml"},
     modules=("missions.baton_passing.behaviors",),
+    world_parts=("missions.baton_passing.world_parts",),
     checks="missions.baton_passing.checks",
     status_keys=("bin.delivered", "bin.total"),
     default_scenario="baton_relay",
