@@ -362,7 +362,9 @@ class Agent:
             self.learner.started(self.robot, self.sets[trace.activated].task, self.now)
         return trace
 
-    def _behave(self, ctx: Context[Any], trace: TickTrace) -> tuple[TickTrace, Command, tuple[str, ...]]:
+    def _behave(
+        self, ctx: Context[Any], trace: TickTrace
+    ) -> tuple[TickTrace, Command, tuple[str, ...]]:
         """Stage *behavior*: the active set's step; a set that says done or failed ends in
         this tick. Returns the trace, the command and the competences it suppresses."""
         active = self.sets.get(trace.active) if trace.active else None
