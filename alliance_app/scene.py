@@ -153,7 +153,7 @@ class Scene:
         for f in self.faults:
             label = f"{f.get('kind')} {f.get('robot', '')}".strip()
             out.append((float(f.get("sim_time", 0.0)), label))
-        holder: dict[str, str] = {}  # task → robot that last had it active
+        holder: dict[str, tuple[str, float]] = {}  # task → (robot, since) that last had it
         for t, robot, new in sorted(
             (t, robot, s) for robot, ch in self.active.items() for t, s in ch if s is not None
         ):
@@ -161,12 +161,19 @@ class Scene:
             if task is None:
                 continue
             before = holder.get(task)
-            if before is not None and before != robot:
+            # two robots that take a task up within a second of each other tie (the tie
+            # break settles it): neither takes it over from the other
+            if before is not None and before[0] != robot and t - before[1] >= TIE:
                 out.append((t, f"{robot} takes over {task}"))
-            holder[task] = robot
+            if before is None or before[0] != robot:
+                holder[task] = (robot, t)
         out.append((self.end, "end"))
         out.sort(key=lambda m: m[0])
         return out
+
+
+TIE = 1.0
+"""Sim seconds within which two robots that activate sets of one task tie (no takeover)."""
 
 
 class SceneBuilder:

@@ -13,8 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgspec
+
 from alliance_net.messages import Activity, AgentCrash, MotivationTrace, WorldTruth
 from alliance_net.record import ActiveSpan, Record
+from alliance_net.worlds.spec import WorldSpec, Zone, world_from_data
 from chaos.scenario import (
     Advances,
     Expect,
@@ -74,6 +77,23 @@ class RunData:
             if isinstance(m, MotivationTrace):
                 self.traces.setdefault(m.robot, []).append((m.trace.now, m.trace.active_task))
         self.record = record
+
+    @functools.cached_property
+    def world(self) -> WorldSpec | None:
+        """The world the run was in (its zones, objects, objectives: a check need not repeat
+        their coordinates), from the run directory's ``world.json``; None without one."""
+        path = self.record.directory / "world.json"
+        if not path.is_file():
+            return None
+        return world_from_data(msgspec.json.decode(path.read_bytes()), str(path))
+
+    def zone(self, name: str) -> Zone:
+        """One zone of the run's world, by name."""
+        world = self.world
+        for z in world.zones if world is not None else ():
+            if z.name == name:
+                return z
+        raise KeyError(f"no zone {name!r} in the run's world")
 
     @functools.cached_property
     def crashes(self) -> list[AgentCrash]:
@@ -306,7 +326,7 @@ def _no_duplicate(e: NoDuplicate, d: RunData) -> Outcome:
             runs[-1][1] = t
         else:
             runs.append([t, t])
-    worst = (0.0, "", "", "", 0.0)
+    worst: tuple[float, str, str, str, float] | None = None
     items = list(spans.items())
     for i, ((ra, ta), a_runs) in enumerate(items):
         for (rb, tb), b_runs in items[i + 1 :]:
@@ -315,8 +335,11 @@ def _no_duplicate(e: NoDuplicate, d: RunData) -> Outcome:
             for a0, a1 in a_runs:
                 for b0, b1 in b_runs:
                     overlap = min(a1, b1) - max(a0, b0)
-                    if overlap > worst[0]:
+                    if overlap > 0 and (worst is None or overlap > worst[0]):
                         worst = (overlap, ta, ra, rb, max(a0, b0))
+    if worst is None:  # nobody worked on a task another robot worked on at the same time
+        evidence: dict[str, Any] = {"longest_overlap": 0.0, "overlaps": "none"}
+        return Outcome(e.title, e.kind, True, {**evidence, "allowed": e.longer_than})
     return Outcome(
         e.title,
         e.kind,

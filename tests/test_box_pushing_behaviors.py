@@ -1,19 +1,38 @@
 """The box pushing behavior sets' sensory feedback, tick by tick, from hand-made contexts.
 
-Each context is made as the agent makes it: the mission's blackboard (:class:`Beliefs`)
-starts on the first tick and updates once a tick, before any feedback is asked.
+Each context is made as the agent makes it, by the authors' harness
+(:func:`robot_agent.testing.context`): the mission's blackboard (:class:`Beliefs`) starts
+on the first tick and updates once a tick, before any feedback is asked. No process, no
+bus.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from alliance_net.messages import Pose, SensorFrame
-from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
-from missions.box_pushing.behaviors import Beliefs, GenghisPush, GoHome, R2Push
-from robot_agent.behavior import Context, Status
+import msgspec
+import pytest
+
+import missions.box_pushing
+from alliance_net.errors import ConfigError
+from alliance_net.messages import Pose
+from missions.box_pushing.behaviors import (
+    Beliefs,
+    BeliefsArgs,
+    GenghisPush,
+    GoHome,
+    GoHomeArgs,
+    PushArgs,
+    R2Push,
+    R2PushArgs,
+)
+from robot_agent.arguments import RobotArgs, robot_args
+from robot_agent.behavior import BEHAVIORS, Context, Status, blackboard_for
+from robot_agent.mission import Mission, load_mission
+from robot_agent.testing import context
 
 
 def tick(
@@ -21,39 +40,35 @@ def tick(
     now: float,
     tick: int,
     *,
-    args: dict[str, Any],
+    args: BeliefsArgs,
     pose: Pose,
     ir: dict[str, float] | None = None,
     events: list[Any] | None = None,
     body: str = "R-2",
     bump: tuple[bool, ...] = (),
-) -> Context:
-    frame = SensorFrame(robot="r", seq=tick, sim_time=now, pose=pose, bump=bump)
-    c = Context(
-        robot="r",
+) -> Context[Beliefs]:
+    """The context of one tick, made by the authors' harness (robot_agent.testing)."""
+    return context(
+        board,
         now=now,
-        frame=frame,
-        ir=ir or {},
-        body=BUILTIN_BODY_TYPES[body],
-        board=board,
-        args=args,
-        emit=lambda _k, _d: None,
-        heard=lambda _t, _w: [],
         tick=tick,
-        events=events or [],
+        args=args,
+        pose=pose,
+        ir=ir,
+        events=events or (),
+        body=body,
+        bump=bump,
     )
-    if tick == 1:
-        board.start(c)
-    board.update(c)
-    return c
 
 
-def genghis(board: Beliefs, now: float, n: int, events: list[Any] | None = None) -> Context:
+def genghis(
+    board: Beliefs, now: float, n: int, events: list[Any] | None = None
+) -> Context[Beliefs]:
     return tick(
         board,
         now,
         n,
-        args={"end": "right"},
+        args=BeliefsArgs(end="right"),
         pose=Pose(1.6, 2.0, 0.0),
         ir={"whisker:left": 0.02, "whisker:right": 0.02},
         events=events,
@@ -64,15 +79,19 @@ def genghis(board: Beliefs, now: float, n: int, events: list[Any] | None = None)
 
 def test_r2_sets_follow_the_last_pushed_end() -> None:
     board = Beliefs()
-    left = R2Push("push-left", "push-left", {"end": "left"})
-    right = R2Push("push-right", "push-right", {"end": "right"})
-    at = {"args": {"end": "left"}, "pose": Pose(1.6, 3.0, 0.0)}
-    c = tick(board, 0.0, 1, **at)  # type: ignore[arg-type]
+    left = R2Push("push-left", "push-left", R2PushArgs(end="left"))
+    right = R2Push("push-right", "push-right", R2PushArgs(end="right"))
+    args, pose = BeliefsArgs(end="left"), Pose(1.6, 3.0, 0.0)
+    c = tick(board, 0.0, 1, args=args, pose=pose)
     assert (left.applicable(c), right.applicable(c)) == (True, False)  # "right was just pushed"
-    c = tick(board, 1.0, 2, events=[(1.0, "r2-right", "pushed", {"end": "left"})], **at)  # type: ignore[arg-type]
+    c = tick(
+        board, 1.0, 2, events=[(1.0, "r2-right", "pushed", {"end": "left"})], args=args, pose=pose
+    )
     assert (left.applicable(c), right.applicable(c)) == (False, True)
     # a late copy of an older push changes nothing
-    c = tick(board, 1.1, 3, events=[(0.5, "r2-right", "pushed", {"end": "right"})], **at)  # type: ignore[arg-type]
+    c = tick(
+        board, 1.1, 3, events=[(0.5, "r2-right", "pushed", {"end": "right"})], args=args, pose=pose
+    )
     assert (left.applicable(c), right.applicable(c)) == (False, True)
 
 
@@ -80,8 +99,8 @@ def test_feedback_does_not_change_the_beliefs() -> None:
     """applicable() is the sensory feedback and nothing else: asking it twice, or not at
     all, leaves the blackboard as the update left it."""
     board = Beliefs()
-    left = R2Push("push-left", "push-left", {"end": "left"})
-    c = tick(board, 0.0, 1, args={"end": "left"}, pose=Pose(1.6, 3.0, 0.0))
+    left = R2Push("push-left", "push-left", R2PushArgs(end="left"))
+    c = tick(board, 0.0, 1, args=BeliefsArgs(end="left"), pose=Pose(1.6, 3.0, 0.0))
     before = dict(vars(board))
     for _ in range(3):
         left.applicable(c)
@@ -90,8 +109,8 @@ def test_feedback_does_not_change_the_beliefs() -> None:
 
 def test_genghis_pushes_while_a_teammate_pushes_the_other_end_and_goes_home_when_alone() -> None:
     board = Beliefs()
-    push = GenghisPush("push", "push-right", {"end": "right", "push_time": 4.0})
-    home = GoHome("go-home", "go-home", {"lonely_after": 20.0})
+    push = GenghisPush("push", "push-right", PushArgs(end="right", push_time=4.0))
+    home = GoHome("go-home", "go-home", GoHomeArgs(lonely_after=20.0))
     c = genghis(board, 0.0, 1)
     assert (push.applicable(c), home.applicable(c)) == (True, False)
     # Genghis-II pushes its end; at t = 10 a teammate pushes the left end: push again
@@ -110,7 +129,7 @@ def test_genghis_pushes_while_a_teammate_pushes_the_other_end_and_goes_home_when
 
 def test_a_push_says_done_when_it_ends_and_its_set_ends_in_that_tick() -> None:
     board = Beliefs()
-    push = GenghisPush("push", "push-right", {"end": "right", "push_time": 1.0})
+    push = GenghisPush("push", "push-right", PushArgs(end="right", push_time=1.0))
     c = genghis(board, 0.0, 1)
     push.activate(c)
     statuses = [push.step(genghis(board, 0.1 * n, n)).status for n in range(2, 16)]
@@ -121,8 +140,8 @@ def test_a_push_says_done_when_it_ends_and_its_set_ends_in_that_tick() -> None:
     assert board.last_pushed == "right" and board.pushes == 1
 
 
-def _at(board: Beliefs, now: float, x: float, y: float, n: int) -> Context:
-    return tick(board, now, n, args={"end": "left", "push_heading": 0.0}, pose=Pose(x, y, 0.0))
+def _at(board: Beliefs, now: float, x: float, y: float, n: int) -> Context[Beliefs]:
+    return tick(board, now, n, args=BeliefsArgs(end="left", push_heading=0.0), pose=Pose(x, y, 0.0))
 
 
 def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot() -> None:
@@ -130,8 +149,8 @@ def test_the_here_and_far_sets_of_an_end_do_not_flicker_at_the_edge_of_its_spot(
     been at the spot, the push-here set stays applicable and the push-far set does not (each
     flip would zero both motivations). Coming from outside it needs to be clearly in."""
     board = Beliefs()
-    here = R2Push("push-left", "push-left", {"end": "left", "where": "here", "slack": 0.22})
-    far = R2Push("push-left-far", "push-left", {"end": "left", "where": "far", "slack": 0.22})
+    here = R2Push("push-left", "push-left", R2PushArgs(end="left", where="here", slack=0.22))
+    far = R2Push("push-left-far", "push-left", R2PushArgs(end="left", where="far", slack=0.22))
     # the start: at the left end's spot, the right end "just pushed", so left is needed
     c = _at(board, 0.0, 2.3, 3.0, 1)
     assert (here.applicable(c), far.applicable(c)) == (True, False)
@@ -164,9 +183,9 @@ def test_a_robot_idle_at_the_edge_of_its_spot_stays_there_through_its_positionin
     import random
 
     board = Beliefs()
-    args = {"end": "left", "where": "here"}
+    args = R2PushArgs(end="left", where="here")
     here = R2Push("push-left", "push-left", args)
-    far = R2Push("push-left-far", "push-left", {**args, "where": "far"})
+    far = R2Push("push-left-far", "push-left", msgspec.structs.replace(args, where="far"))
     c = _at(board, 0.0, 2.3, 3.0, 1)  # the start: at the spot
     assert (here.applicable(c), far.applicable(c)) == (True, False)
     rng = random.Random(7)
@@ -180,7 +199,7 @@ def test_a_robot_idle_at_the_edge_of_its_spot_stays_there_through_its_positionin
     # from elsewhere: far, however often the noise puts it inside for a tick
     board = Beliefs()
     here = R2Push("push-left", "push-left", args)
-    far = R2Push("push-left-far", "push-left", {**args, "where": "far"})
+    far = R2Push("push-left-far", "push-left", msgspec.structs.replace(args, where="far"))
     c = _at(board, 0.0, 2.3, 3.0, 1)  # the start fixes the spot
     c = _at(board, 0.1, 2.3, 3.0 - 1.0, 2)  # then it is elsewhere
     assert (here.applicable(c), far.applicable(c)) == (False, True)
@@ -200,8 +219,8 @@ def test_a_robot_restarted_at_the_other_end_learns_which_end_it_is_at_from_a_tea
     teammate's push tells it which one it stands at: the end nearer the report, or the
     other one."""
     board = Beliefs()
-    left_far = R2Push("push-left-far", "push-left", {"end": "left", "where": "far"})
-    args = {"end": "left", "push_heading": 0.0}
+    left_far = R2Push("push-left-far", "push-left", R2PushArgs(end="left", where="far"))
+    args = BeliefsArgs(end="left", push_heading=0.0)
     at_right_end = Pose(2.0, 2.05, 0.0)
     c = tick(board, 30.0, 1, args=args, pose=at_right_end, ir=FINGERS)
     assert board.touch is not None and board.start_pose is None and board.at is None
@@ -218,7 +237,7 @@ def standing_at(end: str, pose: Pose) -> tuple[Beliefs, Callable[[float, str, fl
     """A robot's beliefs after its first tick at the start, facing into ``end``; and a
     function that makes it hear a teammate's push of an end at a time."""
     board = Beliefs()
-    args = {"end": end, "push_heading": 0.0}
+    args = BeliefsArgs(end=end, push_heading=0.0)
     tick(board, 0.0, 1, args=args, pose=pose)
     ticks = itertools.count(2)
 
@@ -260,8 +279,8 @@ def test_a_push_against_something_that_does_not_give_tells_no_position() -> None
     which end it pushed but not where, and the robot forgets that place."""
     sent: list[dict[str, Any]] = []
     board = Beliefs()
-    push = R2Push("push-left", "push-left", {"end": "left", "push_jitter": 0.0})
-    args = {"end": "left", "push_heading": 0.0}
+    push = R2Push("push-left", "push-left", R2PushArgs(end="left", push_jitter=0.0))
+    args = BeliefsArgs(end="left", push_heading=0.0)
     wall = Pose(7.7, 2.95, 0.0)
     c = tick(board, 0.0, 1, args=args, pose=wall, ir=FINGERS)
     c.emit = lambda kind, data: sent.append(data)
@@ -275,3 +294,47 @@ def test_a_push_against_something_that_does_not_give_tells_no_position() -> None
         push.step(c)
     assert sent == [{"end": "left"}]
     assert "left" not in board.ends
+
+
+def _decoded(mission: Mission, robot: str) -> RobotArgs:
+    classes = {s.name: BEHAVIORS[s.behavior] for s in mission.sets_of(robot)}
+    return robot_args(mission, robot, classes, blackboard_for(classes))
+
+
+def test_the_shipped_mission_decodes_into_the_behaviors_args() -> None:
+    """Each set's arguments: the type's defaults, under the robot's, under the set's own
+    (an R-2's ``end`` in robot_args is where it starts; a set's own is the end it pushes)."""
+    mission = load_mission("box_pushing")
+    left = _decoded(mission, "r2-left")
+    assert left.board == BeliefsArgs(end="left", box_length=1.2, push_heading=0.0)
+    far = left.sets["push-right-far"]
+    assert far == R2PushArgs(end="right", where="far", push_time=2.0, push_speed=0.125)
+    assert isinstance(far.push_time, float)  # an int in the file would be a float too
+    assert R2Push("push-right-far", "push-right", far).lane == 0.7
+    assert R2Push("push-left", "push-left", left.sets["push-left"]).lane == 0.4
+    assert R2Push("x", "push-left", R2PushArgs(end="left", lane=0.55)).lane == 0.55
+    genghis = _decoded(mission, "genghis")
+    assert genghis.board == BeliefsArgs(end="right", push_heading=0.0)
+    assert genghis.sets["push"] == PushArgs(end="right", push_time=5.0, push_speed=0.04, min_give=0)
+    assert genghis.sets["go-home"] == GoHomeArgs(lonely_after=20.0, speed=0.05)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("box_length = 1.2 }", "box_lenght = 1.2 }", 'robot_types."R-2".defaults.args.box_lenght'),
+        ('where = "far" }', 'where = "farther" }', 'robot_types."R-2".behavior_sets[2].args.where'),
+        ("push_time = 5.0,", 'push_time = "5",', 'robot_types."Genghis-II".behavior_sets[0].args'),
+        ('end = "right"\npush_heading', 'end = "right"\npush_headin', "robot_args.r2-right"),
+    ],
+)
+def test_a_wrong_argument_in_the_mission_file_is_refused_with_its_field(
+    tmp_path: Path, old: str, new: str, field: str
+) -> None:
+    text = (Path(missions.box_pushing.__file__).parent / "mission.toml").read_text()
+    assert old in text
+    path = tmp_path / "mission.toml"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        load_mission(str(path))
+    assert field in str(err.value)
