@@ -15,7 +15,9 @@ while: it walks away from the box.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
+
+import msgspec
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
 from robot_agent.navigation import wrap as _wrap
@@ -29,8 +31,23 @@ def other(end: str) -> str:
     return RIGHT if end == LEFT else LEFT
 
 
+class BeliefsArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """What the blackboard reads of a robot's arguments (its type's ``defaults.args`` under
+    its ``robot_args``)."""
+
+    end: str = LEFT
+    """The end of the box the robot starts at, facing into it (``left`` or ``right``)."""
+    box_length: float = 1.2
+    """The length of the box (m): its pushing spots are 0.3 m less apart."""
+    push_heading: float | None = None
+    """The direction across the room (degrees, counter-clockwise from +x). None: the heading
+    the robot faces at the start (0 for a robot started again mid-mission)."""
+
+
 class Beliefs(Blackboard):
     """What an R-2 (or Genghis-II) believes about the box, shared by its behavior sets."""
+
+    Args = BeliefsArgs
 
     def __init__(self) -> None:
         self.last_pushed = LEFT
@@ -57,28 +74,30 @@ class Beliefs(Blackboard):
         """How far apart the pushing spots of the two ends are (m): from the robot's
         ``box_length`` argument (1.2 m if it has none), used to judge reports of ends."""
 
-    def start(self, ctx: Context) -> None:
-        start = str(ctx.args.get("end", LEFT))
+    def start(self, ctx: Context[Beliefs]) -> None:
+        args: BeliefsArgs = ctx.args
+        start = args.end
         self.last_pushed = other(start)  # "thinks the opposite end has just been pushed"
         self.at = start
         self.last_opposite_push = ctx.now
         pose = ctx.frame.pose
         self.started = ctx.now
-        self.span = float(ctx.args.get("box_length", 1.2)) - 0.3
+        self.span = args.box_length - 0.3
         if ctx.now > LATE_START:
             # Started again mid-mission, wherever its body was left: it knows no end. If its
             # own sensors say it faces across the room with the box against its fingers, an
             # end is here, but which one it cannot tell alone (it may have crossed before it
             # stopped): the first teammate's push that it hears tells it (see _heard_end).
             # Until then it claims no end.
-            self.push_heading = math.radians(float(ctx.args.get("push_heading", 0.0)))
+            heading = 0.0 if args.push_heading is None else args.push_heading
+            self.push_heading = math.radians(heading)
             self.at = None
             facing = pose is not None and abs(_wrap(pose.heading - self.push_heading)) < 0.35
             if facing and pose is not None and _touching(ctx):
                 self.touch = (pose.x, pose.y)
             return
-        if "push_heading" in ctx.args:  # the direction across the room, degrees
-            self.push_heading = math.radians(float(ctx.args["push_heading"]))
+        if args.push_heading is not None:  # the direction across the room, degrees
+            self.push_heading = math.radians(args.push_heading)
         else:  # or the one it faces at the start (one noisy reading)
             self.push_heading = pose.heading if pose is not None else 0.0
         # "an implicit assumption ... that at the beginning of the mission, the R-2 is facing
@@ -87,7 +106,7 @@ class Beliefs(Blackboard):
             self.learn(start, (pose.x, pose.y), ctx.now)
         self.start_pose = None if pose is None else (start, pose.x, pose.y)
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Beliefs]) -> None:
         """Teammates' ``pushed`` events: which end was pushed last, and where it is."""
         for t, _robot, kind, data in ctx.events:
             if kind == "pushed" and data.get("end") in (LEFT, RIGHT):
@@ -145,7 +164,7 @@ class Beliefs(Blackboard):
         self.ends[end] = p
         self.ends_at[end] = now
 
-    def _heard_end(self, ctx: Context, end: str, p: tuple[float, float]) -> None:
+    def _heard_end(self, ctx: Context[Beliefs], end: str, p: tuple[float, float]) -> None:
         if self.touch is not None and self.start_pose is None:
             # the end it found itself against at its start is the one nearer this report
             _d, side = self.split(p)
@@ -172,7 +191,7 @@ class Beliefs(Blackboard):
             "ends_at": dict(self.ends_at),
         }
 
-    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+    def recall(self, memory: dict[str, Any], ctx: Context[Beliefs]) -> None:
         """Started again mid-mission: what it knew before it stopped.
 
         Where each end's pushing spot lies along the box is its own earlier measure and
@@ -198,79 +217,90 @@ class Beliefs(Blackboard):
         self.at = None
 
 
-def _touching(ctx: Context) -> bool:
+def _touching(ctx: Context[Beliefs]) -> bool:
     fingers = [v for k, v in ctx.ir.items() if k.startswith(("finger", "whisker"))]
     bumped = bool(ctx.frame.bump) and ctx.frame.bump[0]
     return bumped or any(v < 0.04 for v in fingers)
 
 
+class PushArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of a push at one end (``genghis-push``; ``r2-push`` adds its own)."""
+
+    end: str
+    """The end this set pushes (``left`` or ``right``)."""
+    push_time: float = 2.0
+    """How long a push drives into the box (s)."""
+    push_jitter: float = 0.1
+    """The spread of a push's length, a fraction of ``push_time`` either way. Real pushes
+    never last exactly as long; the spread lets teammates fall out of step after the
+    simultaneous first push, as the paper's robots did."""
+    push_speed: float = 0.1
+    """Forward speed while pushing (m/s)."""
+    min_give: float = 0.03
+    """A push that moved the robot less than this (m) pushed something that did not give."""
+
+
 class _Push(BehaviorSet):
     """Push a little at one end: drive into the box for ``push_time`` seconds."""
 
+    Args = PushArgs
+    args: PushArgs
     suppresses = ("avoid-obstacles",)
     blackboard = Beliefs
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+    def __init__(self, name: str, task: str, args: PushArgs) -> None:
         super().__init__(name, task, args)
         self.finished = False
-        self.end = str(args["end"])
-        self.push_time = float(args.get("push_time", 2.0))
-        # Real pushes never last exactly as long; the spread lets teammates fall out of step
-        # after the simultaneous first push, as the paper's robots did.
-        self.jitter = float(args.get("push_jitter", 0.1))
-        self.this_push = self.push_time
-        self.push_speed = float(args.get("push_speed", 0.1))
-        self.min_give = float(args.get("min_give", 0.03))
-        """A push that moved the robot less than this (m) pushed something that did not give."""
+        self.this_push = self.args.push_time
         self.phase = "push"
         self.phase_start = 0.0
         self.mark: tuple[float, float] = (0.0, 0.0)
         self.touched = False
 
-    def applicable(self, ctx: Context) -> bool:
-        b: Beliefs = ctx.board
-        return b.last_pushed == other(self.end)
+    def applicable(self, ctx: Context[Beliefs]) -> bool:
+        b = ctx.board
+        return b.last_pushed == other(self.args.end)
 
-    def _enter(self, ctx: Context, phase: str) -> None:
+    def _enter(self, ctx: Context[Beliefs], phase: str) -> None:
         pose = ctx.frame.pose
         if phase == "push":
             self.touched = False
-            spread = 1.0 + self.rng.uniform(-self.jitter, self.jitter)
-            self.this_push = self.push_time * spread * self._push_scale(ctx)
+            spread = 1.0 + self.rng.uniform(-self.args.push_jitter, self.args.push_jitter)
+            self.this_push = self.args.push_time * spread * self._push_scale(ctx)
         self.phase = phase
         self.phase_start = ctx.now
         if pose is not None:
             self.mark = (pose.x, pose.y)
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Beliefs]) -> Step:
         command = self._command(ctx)
         if self.finished:  # a push is one trial of the task: done when it ends
             self.finished = False
             return Step.done(command)
         return Step.running(command)
 
-    def _command(self, ctx: Context) -> Command:
+    def _command(self, ctx: Context[Beliefs]) -> Command:
         raise NotImplementedError
 
-    def _push_scale(self, ctx: Context) -> float:
+    def _push_scale(self, ctx: Context[Beliefs]) -> float:
         """How much longer (or shorter) than ``push_time`` this push lasts: 1 here."""
         return 1.0
 
-    def _moved(self, ctx: Context) -> float:
+    def _moved(self, ctx: Context[Beliefs]) -> float:
         pose = ctx.frame.pose
         return 0.0 if pose is None else math.dist(self.mark, (pose.x, pose.y))
 
-    def _push(self, ctx: Context) -> Command:
+    def _push(self, ctx: Context[Beliefs]) -> Command:
         if _touching(ctx):
             self.touched = True
         if ctx.now - self.phase_start < self.this_push:
-            return ctx.drive(self.push_speed)
-        b: Beliefs = ctx.board
-        b.last_pushed = self.end
+            return ctx.drive(self.args.push_speed)
+        b = ctx.board
+        b.last_pushed = self.args.end
         b.last_pushed_at = ctx.now
         b.pushes += 1
         self.finished = True  # the push is done: step() says so, and the set ends
-        data: dict[str, Any] = {"end": self.end}
+        data: dict[str, Any] = {"end": self.args.end}
         pose = ctx.frame.pose
         if pose is not None and self.touched:
             # Where it stands against the box at the end of its push: the end's place now.
@@ -278,14 +308,50 @@ class _Push(BehaviorSet):
             # one against something that did not give (a wall), or one where the box cannot
             # be (a teammate's body, most often).
             here = (pose.x, pose.y)
-            if self._moved(ctx) < self.min_give:
-                b.ends.pop(self.end, None)  # that was no end of the box: forget it
-            elif b.plausible(self.end, here, ctx.now):
-                b.learn(self.end, here, ctx.now)
+            if self._moved(ctx) < self.args.min_give:
+                b.ends.pop(self.args.end, None)  # that was no end of the box: forget it
+            elif b.plausible(self.args.end, here, ctx.now):
+                b.learn(self.args.end, here, ctx.now)
                 data["x"], data["y"] = here
         ctx.emit("pushed", data)
         self._enter(ctx, "done")
         return Command.stop()
+
+
+class R2PushArgs(PushArgs, kw_only=True, frozen=True):
+    """The arguments of an R-2's push at one end (with those of any push)."""
+
+    speed: float = 0.15
+    """Forward speed closing in on the box (m/s)."""
+    travel_speed: float = 0.28
+    """Forward speed along the lane behind the box (m/s)."""
+    box_length: float = 1.2
+    """The length of the box (m)."""
+    lane: float | None = None
+    """How far behind the box the lane to this end runs (m). None: 0.4 m to the left end,
+    0.7 m to the right end."""
+    standoff: float = 0.4
+    """How far behind this end's spot the route ends (m)."""
+    reach: float = 1.0
+    """How far it walks in looking for the box before it gives up (m)."""
+    first_reach: float = 3.0
+    """``reach`` for a robot that has not pushed yet (m)."""
+    slack: float = 0.22
+    """How far to either side of this end's spot counts as at it (m)."""
+    margin: float = 0.08
+    """The hysteresis of :meth:`R2Push._near` (m)."""
+    settle: float = 1.0
+    """Seconds a new answer of :meth:`R2Push._near` must hold before it is taken."""
+    align_gain: float = 3.0
+    """How much longer a push at the end that lags lasts, per metre of lag."""
+    usual_lag: float = 0.13
+    """The lag steady alternation leaves (m)."""
+    blind_after: float = 20.0
+    """How long a robot started mid-mission knowing no end waits to hear of one (s)."""
+    where: Literal["any", "here", "far"] = "any"
+    """When the set applies: at this end's spot (``here``), away from it (``far``), or both."""
+    stuck_after: float = 4.0
+    """Seconds with no progress toward the route's next point before it goes round."""
 
 
 @behavior("r2-push")
@@ -305,30 +371,17 @@ class R2Push(_Push):
     end, starts with the journey from where the robot stands.
     """
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+    Args = R2PushArgs
+    args: R2PushArgs
+
+    def __init__(self, name: str, task: str, args: R2PushArgs) -> None:
         super().__init__(name, task, args)
-        self.speed = float(args.get("speed", 0.15))  # closing in on the box
-        self.travel_speed = float(args.get("travel_speed", 0.28))  # along the lane
-        self.box_length = float(args.get("box_length", 1.2))
-        default_lane = 0.4 if self.end == LEFT else 0.7
-        self.lane = float(args.get("lane", default_lane))
-        self.standoff = float(args.get("standoff", 0.4))
-        self.reach = float(args.get("reach", 1.0))
-        self.first_reach = float(args.get("first_reach", 3.0))
-        self.slack = float(args.get("slack", 0.22))
-        self.margin = float(args.get("margin", 0.08))
-        self.settle = float(args.get("settle", 1.0))
-        """Seconds a new answer of :meth:`_near` must hold before it is taken."""
-        self.align_gain = float(args.get("align_gain", 3.0))  # per metre of lag
-        self.usual_lag = float(args.get("usual_lag", 0.13))
-        self.blind_after = float(args.get("blind_after", 20.0))
-        self.where = str(args.get("where", "any"))
-        if self.where not in ("any", "here", "far"):
-            raise ValueError(f"where: expected 'any', 'here' or 'far', not {self.where!r}")
+        default_lane = 0.4 if self.args.end == LEFT else 0.7
+        self.lane = default_lane if self.args.lane is None else self.args.lane
+        """How far behind the box its lane runs (m)."""
         self.active = False
         self.blocked_since: float | None = None
         self.route: list[tuple[float, float]] = []
-        self.stuck_after = float(args.get("stuck_after", 4.0))
         self.best_dist, self.best_at = math.inf, 0.0  # progress toward the route's next point
         self.retried = False
         self.lost_since: float | None = None
@@ -337,23 +390,23 @@ class R2Push(_Push):
         self._near_other_since: float | None = None
         """Since when the position has said the other answer than :meth:`_near`'s."""
 
-    def applicable(self, ctx: Context) -> bool:
+    def applicable(self, ctx: Context[Beliefs]) -> bool:
         near = self._near(ctx)  # every tick, so that its hysteresis sees every frame
         if not super().applicable(ctx):
             return False
-        b: Beliefs = ctx.board
-        if not b.known() and ctx.now - b.started < self.blind_after:
+        b = ctx.board
+        if not b.known() and ctx.now - b.started < self.args.blind_after:
             # started mid-mission knowing no end: it waits to hear of one (a teammate's
             # push) before it goes looking, rather than drive off across the room
             return False
-        if self.where == "any" or self.active:
+        if self.args.where == "any" or self.active:
             return True
-        return near == (self.where == "here")
+        return near == (self.args.where == "here")
 
-    def deactivate(self, ctx: Context, reason: str) -> None:
+    def deactivate(self, ctx: Context[Beliefs], reason: str) -> None:
         self.active = False
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Beliefs]) -> None:
         self.active = True
         self.retried = False
         self.lost_since = None
@@ -369,12 +422,12 @@ class R2Push(_Push):
 
     # -- geometry -------------------------------------------------------------------------
 
-    def _axes(self, ctx: Context) -> tuple[tuple[float, float], tuple[float, float]]:
+    def _axes(self, ctx: Context[Beliefs]) -> tuple[tuple[float, float], tuple[float, float]]:
         """The push direction and the direction from the right end to the left end."""
-        board: Beliefs = ctx.board
+        board = ctx.board
         return board.axes()
 
-    def _end_position(self, ctx: Context) -> tuple[float, float] | None:
+    def _end_position(self, ctx: Context[Beliefs]) -> tuple[float, float] | None:
         """Where an R-2 stands to push this end.
 
         Across the room (along the push direction): where the last push at this end ended,
@@ -384,30 +437,31 @@ class R2Push(_Push):
         """
         ends = ctx.board.ends
         lateral = self._lateral(ctx)
-        known = ends.get(self.end, ends.get(other(self.end)))
-        if known is None or self.end not in lateral:
+        known = ends.get(self.args.end, ends.get(other(self.args.end)))
+        if known is None or self.args.end not in lateral:
             return None
         (hx, hy), (ax, ay) = self._axes(ctx)
         depth = known[0] * hx + known[1] * hy
-        side = lateral[self.end]
+        side = lateral[self.args.end]
         return (depth * hx + side * ax, depth * hy + side * ay)
 
-    def _lateral(self, ctx: Context) -> dict[str, float]:
+    def _lateral(self, ctx: Context[Beliefs]) -> dict[str, float]:
         """Each end's pushing spot along the box, from the end the robot started at."""
         start = ctx.board.start_pose
         if start is None:  # started mid-mission: from the last touch of an end it knows of
             known = [(e, p) for e, p in ctx.board.ends.items()]
             if not known:
                 return {}
-            end, (x, y) = known[0] if len(known) == 1 else (self.end, ctx.board.ends[self.end])
+            mine = self.args.end
+            end, (x, y) = known[0] if len(known) == 1 else (mine, ctx.board.ends[mine])
         else:
             end, x, y = start
         _h, (ax, ay) = self._axes(ctx)
         side = x * ax + y * ay  # + toward the left end
-        span = self.box_length - 0.3
+        span = self.args.box_length - 0.3
         return {end: side, other(end): side - span if end == LEFT else side + span}
 
-    def _push_scale(self, ctx: Context) -> float:
+    def _push_scale(self, ctx: Context[Beliefs]) -> float:
         """Push longer at the end that lags, shorter at the end that leads.
 
         The lag is how far this end (where the robot touches the box now) is behind the
@@ -416,14 +470,14 @@ class R2Push(_Push):
         Without it, small differences between pushes add up and the box turns.
         """
         pose = ctx.frame.pose
-        mate = ctx.board.ends.get(other(self.end))
-        if pose is None or mate is None or self.align_gain <= 0.0:
+        mate = ctx.board.ends.get(other(self.args.end))
+        if pose is None or mate is None or self.args.align_gain <= 0.0:
             return 1.0
         (hx, hy), _along = self._axes(ctx)
         lag = float((mate[0] - pose.x) * hx + (mate[1] - pose.y) * hy)
-        return max(0.5, min(1.6, 1.0 + self.align_gain * (lag - self.usual_lag)))
+        return max(0.5, min(1.6, 1.0 + self.args.align_gain * (lag - self.args.usual_lag)))
 
-    def _near(self, ctx: Context) -> bool:
+    def _near(self, ctx: Context[Beliefs]) -> bool:
         """Whether the robot stands at this end's pushing spot (or just behind it), so it
         can push there without crossing to it.
 
@@ -439,7 +493,7 @@ class R2Push(_Push):
         at seed 201). Each set keeps its own last answer (the here and far sets of an end
         see the same frames, so they answer alike); computed once a tick.
         """
-        b: Beliefs = ctx.board
+        b = ctx.board
         seen = self._near_seen
         if seen is not None and seen[0] == ctx.tick:
             return seen[1]
@@ -447,17 +501,17 @@ class R2Push(_Push):
         was = following and seen is not None and seen[1]  # near a tick ago
         pose, spot = ctx.frame.pose, self._end_position(ctx)
         if pose is None or spot is None:
-            near = b.at == self.end
+            near = b.at == self.args.end
         else:
             (hx, hy), (ax, ay) = self._axes(ctx)
             sideways = (pose.x - spot[0]) * ax + (pose.y - spot[1]) * ay
             behind = (spot[0] - pose.x) * hx + (spot[1] - pose.y) * hy
-            m = self.margin if was else 0.0
-            near = abs(sideways) < self.slack + m and -0.4 - m < behind < 0.9 + m
+            m = self.args.margin if was else 0.0
+            near = abs(sideways) < self.args.slack + m and -0.4 - m < behind < 0.9 + m
         if following and seen is not None and near != seen[1]:
             if self._near_other_since is None:
                 self._near_other_since = ctx.now
-            if ctx.now - self._near_other_since < self.settle - 1e-9:
+            if ctx.now - self._near_other_since < self.args.settle - 1e-9:
                 near = seen[1]  # not for long enough yet
             else:
                 self._near_other_since = None
@@ -466,9 +520,9 @@ class R2Push(_Push):
         self._near_seen = (ctx.tick, near)
         return near
 
-    def _plan(self, ctx: Context) -> None:
+    def _plan(self, ctx: Context[Beliefs]) -> None:
         """The route from where the robot stands to a point behind this end."""
-        b: Beliefs = ctx.board
+        b = ctx.board
         b.at = None
         pose = ctx.frame.pose
         target = self._end_position(ctx)
@@ -490,14 +544,14 @@ class R2Push(_Push):
         if here[0] * hx + here[1] * hy > lane:
             route.append(on_lane(here))
         route.append(on_lane(target))
-        route.append((target[0] - self.standoff * hx, target[1] - self.standoff * hy))
+        route.append((target[0] - self.args.standoff * hx, target[1] - self.args.standoff * hy))
         self.route = route
         self.best_dist, self.best_at = math.inf, ctx.now
         self._enter(ctx, "route")
 
     # -- motion ---------------------------------------------------------------------------
 
-    def _turn_to(self, ctx: Context, target: float, then: str) -> Command:
+    def _turn_to(self, ctx: Context[Beliefs], target: float, then: str) -> Command:
         pose = ctx.frame.pose
         if pose is None or ctx.now - self.phase_start > 8.0:
             self._enter(ctx, then)
@@ -508,7 +562,7 @@ class R2Push(_Push):
             return Command.stop()
         return ctx.drive(0.0, max(-1.2, min(1.2, 2.5 * err)))
 
-    def _follow_route(self, ctx: Context) -> Command:
+    def _follow_route(self, ctx: Context[Beliefs]) -> Command:
         pose = ctx.frame.pose
         if pose is None or not self.route:
             self.route = []
@@ -533,7 +587,7 @@ class R2Push(_Push):
             sign = -1.0
         if dist < self.best_dist - 0.02:
             self.best_dist, self.best_at = dist, ctx.now
-        elif ctx.now - self.best_at > self.stuck_after:
+        elif ctx.now - self.best_at > self.args.stuck_after:
             # no closer for a while (held by a teammate it cannot see, behind it or beside
             # it): near enough is enough, else it goes round
             # (it cannot see behind it: backing up, it goes on to the next point from here)
@@ -545,7 +599,7 @@ class R2Push(_Push):
             else:
                 self._detour(ctx)
             return Command.stop()
-        v = min(self.travel_speed, 0.05 + dist) if abs(err) < 0.3 else 0.0
+        v = min(self.args.travel_speed, 0.05 + dist) if abs(err) < 0.3 else 0.0
         ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
         if sign > 0 and v > 0 and ahead < 0.2:
             if len(self.route) == 1:
@@ -556,14 +610,14 @@ class R2Push(_Push):
             # for the right end goes round behind it; the other waits a little, then too
             if self.blocked_since is None:
                 self.blocked_since = ctx.now
-            if self.end == RIGHT or ctx.now - self.blocked_since > 4.0:
+            if self.args.end == RIGHT or ctx.now - self.blocked_since > 4.0:
                 self._detour(ctx)
                 self.blocked_since = None
             return Command.stop()
         self.blocked_since = None
         return ctx.drive(sign * v, max(-1.2, min(1.2, 2.5 * err)))
 
-    def _detour(self, ctx: Context) -> None:
+    def _detour(self, ctx: Context[Beliefs]) -> None:
         """Move the rest of the route (but its last point) 0.4 m further from the box."""
         pose = ctx.frame.pose
         if pose is None:
@@ -575,32 +629,33 @@ class R2Push(_Push):
         self.route = [(pose.x - d * hx, pose.y - d * hy), *moved, last]
         self.best_dist, self.best_at = math.inf, ctx.now
 
-    def _command(self, ctx: Context) -> Command:
-        b: Beliefs = ctx.board
+    def _command(self, ctx: Context[Beliefs]) -> Command:
+        b = ctx.board
         if self.phase == "route":
             return self._follow_route(ctx)
         if self.phase == "turn-in":
             return self._turn_to(ctx, b.push_heading, "approach")
         if self.phase == "approach":
             if _touching(ctx):
-                b.at = self.end
+                b.at = self.args.end
                 self.lost_since = None
                 self._enter(ctx, "push")
                 return Command.stop()
             # a robot that has not pushed yet (just started, or started again somewhere
             # behind the box) walks on until it finds the box
             first = not b.pushes
-            reach, patience = (self.first_reach, 30.0) if first else (self.reach, 12.0)
+            reach, patience = (self.args.first_reach, 30.0) if first else (self.args.reach, 12.0)
             if self._moved(ctx) > reach or ctx.now - self.phase_start > patience:
                 if not self.retried and self._end_position(ctx) is not None:
                     self.retried = True  # no box where it should be: go round again, once
                     self._plan(ctx)
                     return Command.stop()
-                b.at = self.end  # push where it is; the push ends at once without contact
+                b.at = self.args.end  # push where it is; the push ends at once without contact
                 self._enter(ctx, "push")
                 return Command.stop()
             ahead = min(ctx.ir.get("front:left", math.inf), ctx.ir.get("front:right", math.inf))
-            v = self.travel_speed if ahead > 0.3 else self.speed  # slow once it sees the box
+            # slow once it sees the box
+            v = self.args.travel_speed if ahead > 0.3 else self.args.speed
             return self._square(ctx, ctx.drive(v))
         if self.phase == "push":
             if not _touching(ctx):
@@ -614,7 +669,7 @@ class R2Push(_Push):
             return self._square(ctx, cmd) if self.phase == "push" else cmd
         return Command.stop()
 
-    def _square(self, ctx: Context, cmd: Command) -> Command:
+    def _square(self, ctx: Context[Beliefs], cmd: Command) -> Command:
         """Keep both gripper fingers on the box: push square to its face."""
         left = ctx.ir.get("finger:left", math.inf)
         right = ctx.ir.get("finger:right", math.inf)
@@ -634,40 +689,49 @@ class R2Push(_Push):
 class GenghisPush(_Push):
     """Genghis-II pushes only at its own end, when a teammate pushes the other one."""
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Beliefs]) -> None:
         self._enter(ctx, "push" if _touching(ctx) else "approach")
 
-    def _command(self, ctx: Context) -> Command:
+    def _command(self, ctx: Context[Beliefs]) -> Command:
         if self.phase == "approach":
             # walk into the box first (it may have moved since the last push)
             if _touching(ctx) or self._moved(ctx) > 1.0 or ctx.now - self.phase_start > 30.0:
                 self._enter(ctx, "push")
                 return Command.stop()
-            return ctx.drive(self.push_speed)
+            return ctx.drive(self.args.push_speed)
         return self._push(ctx) if self.phase == "push" else Command.stop()
+
+
+class GoHomeArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of Genghis-II's ``go-home``."""
+
+    lonely_after: float = 20.0
+    """Seconds with no push at the opposite end after which it goes home."""
+    speed: float = 0.05
+    """How fast it backs away from the box (m/s)."""
 
 
 @behavior("go-home")
 class GoHome(BehaviorSet):
     """Walk away from the box when nobody pushes the opposite end."""
 
+    Args = GoHomeArgs
+    args: GoHomeArgs
     blackboard = Beliefs
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
+    def __init__(self, name: str, task: str, args: GoHomeArgs) -> None:
         super().__init__(name, task, args)
-        self.lonely_after = float(args.get("lonely_after", 20.0))
-        self.speed = float(args.get("speed", 0.05))
         self.started = 0.0
 
-    def applicable(self, ctx: Context) -> bool:
-        b: Beliefs = ctx.board
-        return ctx.now - b.last_opposite_push > self.lonely_after
+    def applicable(self, ctx: Context[Beliefs]) -> bool:
+        b = ctx.board
+        return ctx.now - b.last_opposite_push > self.args.lonely_after
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Beliefs]) -> None:
         self.started = ctx.now
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Beliefs]) -> Step:
         # Back away from the box (it cannot turn round safely next to it), then stay.
         if ctx.now - self.started < 40.0:
-            return Step.running(ctx.drive(-self.speed))
+            return Step.running(ctx.drive(-self.args.speed))
         return Step.running(Command.stop())
