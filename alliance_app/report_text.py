@@ -41,8 +41,7 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
     for c in crashes:
         again = "; started again" if c.restarted else ""
         lines.append(
-            f"  CRASHED at sim {c.sim_time:.2f} s: agent {c.robot}, {c.cause}{again}: "
-            f"{c.last_line}"
+            f"  CRASHED at sim {c.sim_time:.2f} s: agent {c.robot}, {c.cause}{again}: {c.last_line}"
         )
     for f in faults or []:
         if f["kind"] == "crash":
