@@ -25,7 +25,7 @@ import msgspec
 
 from alliance_net.codec import Decoder
 from alliance_net.keys import Keys
-from alliance_net.messages import BusStats, Message, MissionEvent, MotivationTrace
+from alliance_net.messages import AgentCrash, BusStats, Message, MissionEvent, MotivationTrace
 from alliance_net.schema import carried_on
 
 RECORD_FILE = "record.bin"
@@ -256,7 +256,14 @@ class Record:
                 open_[m.robot] = (t.activated, t.active_task, t.now)
         for robot, (name, task, t0) in open_.items():
             out.append(ActiveSpan(robot, name, task, t0, last.get(robot, t0), "running"))
-        return sorted(out, key=lambda s: (s.start, s.robot))
+        return _crashed(sorted(out, key=lambda s: (s.start, s.robot)), self._crashes())
+
+    def _crashes(self) -> list[tuple[str, float]]:
+        return [
+            (m.robot, m.sim_time)
+            for _e, m in self.messages(AgentCrash)
+            if isinstance(m, AgentCrash)
+        ]
 
     def membership(self) -> Iterator[tuple[float, str, str, str]]:
         """(time, "join"/"leave", role, id)."""
@@ -267,6 +274,19 @@ class Record:
                 except ValueError:
                     continue
                 yield e.t, e.kind, role, member
+
+
+def _crashed(spans: list[ActiveSpan], crashes: list[tuple[str, float]]) -> list[ActiveSpan]:
+    """A span whose agent crashed while it ran (the last of its robot's to start before
+    the crash, ended as ``stopped`` or still ``running``) ended by the crash."""
+    out = list(spans)
+    for robot, at in crashes:
+        before = [i for i, s in enumerate(out) if s.robot == robot and s.start <= at]
+        if before and out[before[-1]].reason in ("stopped", "running"):
+            i = before[-1]
+            s = out[i]
+            out[i] = ActiveSpan(s.robot, s.behavior_set, s.task, s.start, s.end, "crashed")
+    return out
 
 
 @dataclass(frozen=True)
@@ -281,7 +301,7 @@ class ActiveSpan:
     reason: str
     """Why it ended: done, failed, feedback, acquiesce_psi, tie_break, ... (running: it was
     active when the record ends; stopped: its agent stopped, killed, and the next one
-    activated a set with no end of this one heard)."""
+    activated a set with no end of this one heard; crashed: its agent crashed)."""
 
     @property
     def length(self) -> float:

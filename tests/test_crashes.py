@@ -84,6 +84,13 @@ def test_a_behavior_that_raises_ends_the_run_in_an_error_at_once(
     assert "CRASHED at sim" in summary and "agent scout, exception" in summary
     [recorded] = [m for _e, m in Record(out).messages(AgentCrash)]
     assert isinstance(recorded, AgentCrash) and recorded.traceback[-1] == crash["last_line"]
+    # why the robot's activation ended, as alliance log --spans shows it
+    spans = alliance(site, "log", str(out), "--spans")
+    assert spans.returncode == 0, spans.stderr
+    header, *rows = spans.stdout.splitlines()
+    assert header.split()[:3] == ["robot", "behavior", "set"] and header.endswith("ended by")
+    assert len(rows) == 1 and rows[0].split()[:3] == ["scout", "wander", "wander"]
+    assert rows[0].split()[-1] == "crashed" and float(rows[0].split()[3]) < 10.0
 
 
 @pytest.mark.slow
