@@ -30,6 +30,7 @@ from missions.hazardous_waste.behaviors import (
     Bounds,
     MoveSpill,
     Site,
+    SiteArgs,
 )
 from missions.hazardous_waste.checks import best_plan, one_robot_per_spill, only_reporting
 from robot_agent.behavior import Context
@@ -99,7 +100,7 @@ def _sees(
     ir: dict[str, float],
     bump: bool = False,
     at: tuple[float, float] = (3.2, 1.0),
-) -> Context:
+) -> Context[Site]:
     """Tick ``n`` of an R-2 standing at ``at``, facing +x (by default, toward the right
     spill)."""
     frame = SensorFrame(
@@ -116,7 +117,7 @@ def _sees(
         ir=ir,
         body=BUILTIN_BODY_TYPES["R-2"],
         board=board,
-        args={},
+        args=SiteArgs(),
         emit=lambda _k, _d: None,
         heard=lambda _t, _w: [],
         tick=n,

@@ -29,8 +29,12 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Literal, TypeVar
 
+import msgspec
+
+from robot_agent.arguments import fields_of
 from robot_agent.behavior import (
     BehaviorSet,
     Blackboard,
@@ -94,6 +98,77 @@ DROP_BOX = (0.55, 0.3)
 as the robot computed it: the middle of the goal site, where objects set down earlier do
 not stand in the way of the next."""
 
+S = TypeVar("S", bound=msgspec.Struct)
+
+
+def _typed(struct: type[S], args: S | Mapping[str, Any]) -> S:
+    """``args`` as ``struct``: as the agent passes them (decoded from the mission file), or
+    a dict, as a set built by hand was given its arguments before they were typed (the
+    keys ``struct`` takes are decoded, a number may be written as a string; the others are
+    left alone)."""
+    if isinstance(args, struct):
+        return args
+    if isinstance(args, Mapping):
+        keys = fields_of(struct)
+        return msgspec.convert({k: v for k, v in args.items() if k in keys}, struct, strict=False)
+    raise TypeError(f"expected {struct.__name__} or a dict of arguments, not {args!r}")
+
+
+# -- arguments (a mission file's ``args``: the type's defaults.args < robot_args < a set's own)
+
+
+class SiteArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The blackboard's arguments (``ctx.args``)."""
+
+    recheck: float = 150.0
+    """Sim seconds a sweep that found a site empty (the robot's own or a teammate's) is
+    believed: move-spill for that site is not applicable meanwhile."""
+
+
+class FindLocationsArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of both ways of finding the locations."""
+
+    speed: float = 0.2
+    """Forward speed (m/s)."""
+    max_time: float = 240.0
+    """Sim seconds after which the set fails (the room not measured)."""
+
+
+class FindLocationsMethodicalArgs(FindLocationsArgs, kw_only=True, frozen=True):
+    gap: float = 0.15
+    """How far from the wall its side IRs keep the robot (m)."""
+
+
+class FindLocationsWanderArgs(FindLocationsArgs, kw_only=True, frozen=True):
+    leg: float = 25.0
+    """Sim seconds each of the four directions is wandered."""
+
+
+class MoveSpillArgs(msgspec.Struct, kw_only=True, frozen=True):
+    site: Literal["left", "right"] = "left"
+    """The spill this set moves."""
+    speed: float = 0.2
+    """Forward speed (m/s) on the way to the site and to the goal (a sweep goes slower)."""
+    site_width: float = 1.2
+    """The width (x) of the area swept at the site (m)."""
+    site_depth: float = 1.0
+    """The depth (y) of the area swept at the site (m)."""
+
+
+class ReportProgressArgs(msgspec.Struct, kw_only=True, frozen=True):
+    report_lead: float = 60.0
+    """Sim seconds after the team's last report at which another falls due (the set is
+    applicable)."""
+    report_time: float = 4.0
+    """Sim seconds the robot stands at the entrance before it sends its report."""
+    speed: float = 0.2
+    """Forward speed (m/s) on the way to the entrance."""
+    report_interval: float | None = None
+    """The interval (s) at which the team owes a report, as the mission file states it
+    (mission.toml gives it in the type's defaults). No behavior reads it: ``report_lead``
+    is what the set acts on, chosen so that a robot reaches the entrance within the
+    interval; the scenarios' checks take their own ``interval``."""
+
 
 class Bounds(Extent):
     """The extremes of a robot's positions while it measures the room."""
@@ -134,6 +209,8 @@ def _fits_the_entrance(places: dict[str, float], home: tuple[float, float]) -> b
 class Site(Blackboard):
     """What a robot believes about the spills, the goal and the team's progress."""
 
+    Args = SiteArgs
+
     def __init__(self) -> None:
         self.home: tuple[float, float] = (0.0, 0.0)
         """Where the robot started: the entrance, from which progress is reported."""
@@ -160,12 +237,12 @@ class Site(Blackboard):
         """Where teammates that fell silent while carrying an object of each site were
         last heard: the object lies there (a seized robot lets go of what it holds)."""
 
-    def start(self, ctx: Context) -> None:
+    def start(self, ctx: Context[Site]) -> None:
         pose = _pose(ctx)
         if pose is not None:
             self.home = (pose[0], pose[1])
         self.last_report = ctx.now
-        self.recheck = float(ctx.args.get("recheck", 150.0))
+        self.recheck = _typed(SiteArgs, ctx.args).recheck
 
     def known(self) -> bool:
         return "goal" in self.places
@@ -187,7 +264,7 @@ class Site(Blackboard):
         at = self.empty_at.get(site)
         return at is not None and now - at < self.recheck
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Site]) -> None:
         for t, robot, kind, data in ctx.events:
             site = str(data.get("site", ""))
             if kind == "locations":
@@ -208,7 +285,7 @@ class Site(Blackboard):
         self._silent_carriers(ctx)
         self.check_places(ctx.now)
 
-    def _silent_carriers(self, ctx: Context) -> None:
+    def _silent_carriers(self, ctx: Context[Site]) -> None:
         """A teammate heard carrying an object that has since fell silent on its task
         dropped the object where it was last heard."""
         for robot, (site, x, y, t) in list(self.carried.items()):
@@ -254,7 +331,7 @@ class Site(Blackboard):
             "home": list(self.home),
         }
 
-    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+    def recall(self, memory: dict[str, Any], ctx: Context[Site]) -> None:
         places = memory.get("places")
         if isinstance(places, dict):
             self.learn_places(places, str(memory.get("found_by", "")))
@@ -287,7 +364,7 @@ class AvoidObstaclesAhead(Competence):
         self.until = -math.inf
         self.way = 1.0
 
-    def adjust(self, ctx: Context, command: Command) -> Command:
+    def adjust(self, ctx: Context[Any], command: Command) -> Command:
         if command.left + command.right <= 0.02:
             return command
         if any(ctx.frame.bump[:1]):
@@ -306,25 +383,25 @@ class AvoidObstaclesAhead(Competence):
 
 
 class FindLocations(BehaviorSet):
+    Args = FindLocationsArgs
+    args: FindLocationsArgs
     blackboard = Site
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.speed = float(args.get("speed", 0.2))
-        self.max_time = float(args.get("max_time", 240.0))
+    def __init__(self, name: str, task: str, args: FindLocationsArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(FindLocationsArgs, args))
         self.bounds = Bounds()
         self.began = 0.0
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Site = ctx.board
+    def applicable(self, ctx: Context[Site]) -> bool:
+        board = ctx.board
         return not board.known()
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Site]) -> None:
         self.bounds = Bounds()
         self.began = ctx.now
 
-    def _finish(self, ctx: Context) -> Step:
-        board: Site = ctx.board
+    def _finish(self, ctx: Context[Site]) -> Step:
+        board = ctx.board
         places = self.bounds.locations()
         if not _fits_the_entrance(places, board.home):
             return Step.failed()  # a room measured wrong: not reported to the team
@@ -332,16 +409,16 @@ class FindLocations(BehaviorSet):
         ctx.emit("locations", {**places, "by": self.name})
         return Step.done()
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Site]) -> Step:
         """Fail after ``max_time``; without a pose, stand still; else :meth:`measure`."""
-        if ctx.now - self.began > self.max_time:
+        if ctx.now - self.began > self.args.max_time:
             return Step.failed()
         pose = _pose(ctx)
         if pose is None:
             return Step.running(Command.stop())
         return self.measure(ctx, pose)
 
-    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+    def measure(self, ctx: Context[Site], pose: tuple[float, float, float]) -> Step:
         """One tick of measuring the room, at ``pose``."""
         raise NotImplementedError
 
@@ -352,9 +429,13 @@ class FindLocationsMethodical(FindLocations):
     the wall on the left (side IRs) all round the room, back to where the wall was found,
     tracking the extremes of its positions."""
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.gap = float(args.get("gap", 0.15))
+    Args = FindLocationsMethodicalArgs
+    args: FindLocationsMethodicalArgs
+
+    def __init__(
+        self, name: str, task: str, args: FindLocationsMethodicalArgs | Mapping[str, Any]
+    ) -> None:
+        super().__init__(name, task, _typed(FindLocationsMethodicalArgs, args))
         self.phase = "to-wall"
         self.found: tuple[float, float] | None = None
         self.travelled = 0.0
@@ -363,7 +444,7 @@ class FindLocationsMethodical(FindLocations):
         the wall on the left is a full turn clockwise, -2π)."""
         self.last: tuple[float, float, float] | None = None
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Site]) -> None:
         super().activate(ctx)
         self.phase = "to-wall"
         self.found = None
@@ -371,7 +452,7 @@ class FindLocationsMethodical(FindLocations):
         self.turned = 0.0
         self.last = None
 
-    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+    def measure(self, ctx: Context[Site], pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
         ahead = min(ctx.ahead("left"), ctx.ahead("right"))
         if self.phase == "to-wall":
@@ -383,7 +464,7 @@ class FindLocationsMethodical(FindLocations):
                 self.phase = "follow"
                 self.found = (x, y)
                 return Step.running(Command.stop())
-            return Step.running(ctx.drive(self.speed, _wrap(-math.pi / 2 - h)))
+            return Step.running(ctx.drive(self.args.speed, _wrap(-math.pi / 2 - h)))
         self.bounds.see(x, y)
         if self.last is not None:
             self.travelled += math.dist(self.last[:2], (x, y))
@@ -403,8 +484,8 @@ class FindLocationsMethodical(FindLocations):
             return Step.running(ctx.drive(0.12, 0.9))  # lost the wall: arc toward it
         side = min(front, rear)
         skew = (front - rear) if not (math.isinf(front) or math.isinf(rear)) else 0.0
-        omega = 3.0 * (side - self.gap) + 4.0 * skew
-        return Step.running(ctx.drive(self.speed, max(-1.2, min(1.2, omega))))
+        omega = 3.0 * (side - self.args.gap) + 4.0 * skew
+        return Step.running(ctx.drive(self.args.speed, max(-1.2, min(1.2, omega))))
 
 
 @behavior("find-locations-wander")
@@ -412,23 +493,26 @@ class FindLocationsWander(FindLocations):
     """Wander west, north, east and south, ``leg`` sim seconds each (obstacle avoidance
     on), tracking the extremes; needs no side IRs, and is less reliable."""
 
+    Args = FindLocationsWanderArgs
+    args: FindLocationsWanderArgs
     HEADINGS = (math.pi, math.pi / 2, 0.0, -math.pi / 2)
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.leg = float(args.get("leg", 25.0))
+    def __init__(
+        self, name: str, task: str, args: FindLocationsWanderArgs | Mapping[str, Any]
+    ) -> None:
+        super().__init__(name, task, _typed(FindLocationsWanderArgs, args))
         self.index = 0
         self.leg_began: float | None = None
         self.turn_began: float | None = None
         self.veer = 0.0
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Site]) -> None:
         super().activate(ctx)
         self.index = 0
         self.leg_began = None
         self.turn_began = None
 
-    def measure(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+    def measure(self, ctx: Context[Site], pose: tuple[float, float, float]) -> Step:
         self.bounds.see(pose[0], pose[1])
         heading = self.HEADINGS[self.index]
         if self.leg_began is None:
@@ -440,7 +524,7 @@ class FindLocationsWander(FindLocations):
             self.leg_began = ctx.now  # (a robot wedged in a corner sets off as it is)
             self.turn_began = None
             self.veer = 0.0
-        if ctx.now - self.leg_began >= self.leg:
+        if ctx.now - self.leg_began >= self.args.leg:
             self.index += 1
             self.leg_began = None
             if self.index == len(self.HEADINGS):
@@ -454,7 +538,7 @@ class FindLocationsWander(FindLocations):
                 self.veer = -1.0 if left < right else 1.0
             return Step.running(ctx.drive(0.1, 0.9 * self.veer))
         err = _wrap(heading - pose[2])
-        return Step.running(ctx.drive(self.speed, max(-1.0, min(1.0, 2.0 * err))))
+        return Step.running(ctx.drive(self.args.speed, max(-1.0, min(1.0, 2.0 * err))))
 
 
 # -- move-spill ------------------------------------------------------------------------------
@@ -464,16 +548,17 @@ class FindLocationsWander(FindLocations):
 class MoveSpill(BehaviorSet):
     """Carry one object of the spill at ``site`` (left/right) to the goal."""
 
+    Args = MoveSpillArgs
+    args: MoveSpillArgs
     blackboard = Site
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.site = str(args.get("site", "left"))
-        if self.site not in SITES:
+    def __init__(self, name: str, task: str, args: MoveSpillArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(MoveSpillArgs, args))
+        self.site: str = self.args.site
+        if self.site not in SITES:  # (a MoveSpillArgs built by hand is not checked)
             raise ValueError(f"move-spill: site must be one of {SITES}, not {self.site!r}")
         self.other = SITES[1 - SITES.index(self.site)]
-        self.speed = float(args.get("speed", 0.2))
-        self.half = (float(args.get("site_width", 1.2)) / 2, float(args.get("site_depth", 1.0)) / 2)
+        self.half = (self.args.site_width / 2, self.args.site_depth / 2)
         self.phase = "go"
         self.lanes: list[tuple[float, float]] | None = None
         """The sweep's lane points still to go to (None: not laid out yet)."""
@@ -500,8 +585,8 @@ class MoveSpill(BehaviorSet):
         self.carrying = False
         """This set's robot holds an object of this site."""
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Site = ctx.board
+    def applicable(self, ctx: Context[Site]) -> bool:
+        board = ctx.board
         if ctx.frame.beam and ctx.frame.gripper == "closed":
             # holding an object: this set's (being grasped or carried) or the other site's
             return self.carrying or self.phase == "grasp"
@@ -512,15 +597,15 @@ class MoveSpill(BehaviorSet):
             return False
         return board.delivery_tick.get(self.site) != ctx.tick
 
-    def _enter(self, ctx: Context, phase: str) -> None:
+    def _enter(self, ctx: Context[Site], phase: str) -> None:
         self.phase = phase
         self.since = ctx.now
         self.pressed_at = None
         self.lane_since = ctx.now
         self.suppresses = ("avoid-obstacles-ahead",) if phase in ("approach", "grasp") else ()
 
-    def activate(self, ctx: Context) -> None:
-        board: Site = ctx.board
+    def activate(self, ctx: Context[Site]) -> None:
+        board = ctx.board
         self.lanes = None  # laid out where the sweep begins
         self.looking = list(board.dropped[self.site])
         self.scan_until = None
@@ -530,17 +615,17 @@ class MoveSpill(BehaviorSet):
         self.target = None
         self._enter(ctx, "carry" if self.carrying else "go")
 
-    def deactivate(self, ctx: Context, reason: str) -> None:
+    def deactivate(self, ctx: Context[Site], reason: str) -> None:
         self.suppresses = ()
         self.phase = "go"
 
-    def _lay_lanes(self, ctx: Context, at: tuple[float, float]) -> list[tuple[float, float]]:
+    def _lay_lanes(self, ctx: Context[Site], at: tuple[float, float]) -> list[tuple[float, float]]:
         """The sweep's lane points: the site's rows, and one beyond it on the room's side,
         where objects that robots passing by have shoved end up. A robot that comes from the
         goal (after a delivery) is on that side: it begins with the row beyond and works
         toward the entrance; from the entrance, the other way. Each row is swept from the
         end nearer the robot, then to and fro."""
-        board: Site = ctx.board
+        board = ctx.board
         cx, cy = board.places[self.site]
         hx, hy = self.half
         rows = [cy - hy * 0.7, cy, cy + hy * 0.7, cy + hy * 1.4]
@@ -557,9 +642,9 @@ class MoveSpill(BehaviorSet):
         """Whether ``p`` is by a point given up on less than REJECT_TIME ago."""
         return any(math.dist(p, r) <= 0.25 and now - at < REJECT_TIME for r, at in self.rejected)
 
-    def _plausible(self, ctx: Context, p: tuple[float, float]) -> bool:
+    def _plausible(self, ctx: Context[Site], p: tuple[float, float]) -> bool:
         """A spill object, not a wall, a crate far off or one just given up on."""
-        board: Site = ctx.board
+        board = ctx.board
         cx, cy = board.places[self.site]
         if any(math.dist(p, d) < LOOK_AROUND for d in self.looking):
             return not self.rejects(p, ctx.now)
@@ -573,7 +658,7 @@ class MoveSpill(BehaviorSet):
                 return False  # the wall itself (an object shoved against it is taken)
         return not self.rejects(p, ctx.now)
 
-    def _spot(self, ctx: Context) -> tuple[float, float] | None:
+    def _spot(self, ctx: Context[Site]) -> tuple[float, float] | None:
         """The nearest plausible spill object the front or finger IRs see.
 
         Two rays that both see something, at points further apart than a spill object is
@@ -599,7 +684,7 @@ class MoveSpill(BehaviorSet):
         best = min((hit for hit in hits if self._plausible(ctx, hit[1])), default=None)
         return None if best is None else best[1]
 
-    def _at_fingers(self, ctx: Context) -> tuple[float, float] | None:
+    def _at_fingers(self, ctx: Context[Site]) -> tuple[float, float] | None:
         """Where the object the finger IRs see lies (the nearer finger's hit, an object's
         half-width on), or None when they see nothing."""
         pose = _pose(ctx)
@@ -622,7 +707,7 @@ class MoveSpill(BehaviorSet):
             y + ahead * math.sin(h) + oy * math.cos(h),
         )
 
-    def _home(self, ctx: Context, target: tuple[float, float]) -> Command:
+    def _home(self, ctx: Context[Site], target: tuple[float, float]) -> Command:
         """Zero in on an object: face it (turning in place), then creep at it with the
         gripper's axis on it (the finger IRs, once they see it, say which way it lies)."""
         pose = _pose(ctx)
@@ -639,8 +724,8 @@ class MoveSpill(BehaviorSet):
             return ctx.drive(0.0, math.copysign(0.8, err))
         return ctx.drive(0.06, 2.0 * err)
 
-    def step(self, ctx: Context) -> Step:
-        board: Site = ctx.board
+    def step(self, ctx: Context[Site]) -> Step:
+        board = ctx.board
         pose = _pose(ctx)
         if pose is None:
             return Step.running(Command.stop())
@@ -655,7 +740,7 @@ class MoveSpill(BehaviorSet):
             elif self.looking:
                 d = self.looking[0]
                 if math.dist((x, y), d) >= 0.3:
-                    return Step.running(self.nav.go(ctx, d, self.speed))
+                    return Step.running(self.nav.go(ctx, d, self.args.speed))
                 if self.scan_until is None:
                     self.scan_until = ctx.now + SCAN_TIME  # look all round from there
                 if ctx.now < self.scan_until:
@@ -670,7 +755,7 @@ class MoveSpill(BehaviorSet):
             elif self.recalled:
                 d = min(self.recalled, key=lambda p: math.dist(p, (x, y)))
                 if math.dist((x, y), d) >= 0.3 and ctx.now - self.lane_since <= LANE_TIME:
-                    return Step.running(self.nav.go(ctx, d, self.speed))
+                    return Step.running(self.nav.go(ctx, d, self.args.speed))
                 self.recalled.remove(d)  # not seen on the way there (gone), or out of reach
                 self.lane_since = ctx.now
                 if d in board.seen[self.site]:
@@ -680,7 +765,7 @@ class MoveSpill(BehaviorSet):
                 self._enter(ctx, "sweep")
             else:
                 other = board.places[self.other]
-                return Step.running(self.nav.go(ctx, (cx, cy), self.speed, (other,)))
+                return Step.running(self.nav.go(ctx, (cx, cy), self.args.speed, (other,)))
         if self.phase == "sweep":
             spot = self._spot(ctx)  # (go found none)
             if self.lanes is None:
@@ -773,7 +858,7 @@ class MoveSpill(BehaviorSet):
             # earlier do not stand in front of the next
             lane = ((board.total_delivered() % 5) - 2) * 0.2
             aim = (gx + lane, gy - GRIP_REACH)
-            return Step.running(self.nav.go(ctx, aim, self.speed, (board.places[self.other],)))
+            return Step.running(self.nav.go(ctx, aim, self.args.speed, (board.places[self.other],)))
         if self.phase == "release":
             if ctx.frame.gripper == "closed":
                 return Step.running(Command(gripper="open"))
@@ -795,25 +880,23 @@ class MoveSpill(BehaviorSet):
 class ReportProgress(BehaviorSet):
     """Go to the entrance and report what the team has done."""
 
+    Args = ReportProgressArgs
+    args: ReportProgressArgs
     blackboard = Site
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.lead = float(args.get("report_lead", 60.0))
-        self.report_time = float(args.get("report_time", 4.0))
-        self.speed = float(args.get("speed", 0.2))
+    def __init__(self, name: str, task: str, args: ReportProgressArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(ReportProgressArgs, args))
         self.arrived: float | None = None
         self.nav = Navigator()
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Site = ctx.board
-        return ctx.now - board.last_report >= self.lead
+    def applicable(self, ctx: Context[Site]) -> bool:
+        return ctx.now - ctx.board.last_report >= self.args.report_lead
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Site]) -> None:
         self.arrived = None
 
-    def step(self, ctx: Context) -> Step:
-        board: Site = ctx.board
+    def step(self, ctx: Context[Site]) -> Step:
+        board = ctx.board
         pose = _pose(ctx)
         if pose is None:
             return Step.running(Command.stop())
@@ -821,8 +904,8 @@ class ReportProgress(BehaviorSet):
             if math.dist((pose[0], pose[1]), board.home) < 0.25:
                 self.arrived = ctx.now
             else:
-                return Step.running(self.nav.go(ctx, board.home, self.speed))
-        if ctx.now - self.arrived < self.report_time:
+                return Step.running(self.nav.go(ctx, board.home, self.args.speed))
+        if ctx.now - self.arrived < self.args.report_time:
             return Step.running(Command.stop())
         board.last_report = ctx.now
         ctx.emit(
