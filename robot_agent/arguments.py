@@ -86,7 +86,24 @@ def _decode(
         err = field_error(source, exc)
         key = err.field.split(".", 1)[0].split("[", 1)[0]
         prefix = where.get(key, where[""])
-        raise ConfigError(source, f"{prefix}.{err.field}", err.expected) from None
+        expected = err.expected
+        if expected.startswith("Invalid enum value"):
+            allowed = _literal_values(args, key)
+            if allowed:
+                expected = f"one of {allowed}, not {values.get(key)!r}"
+        raise ConfigError(source, f"{prefix}.{err.field}", expected) from None
+
+
+def _literal_values(args: type[msgspec.Struct], name: str) -> list[Any]:
+    """The values a Literal field of ``args`` allows (empty: not a Literal)."""
+    import typing
+
+    for f in msgspec.structs.fields(args):
+        if f.encode_name == name:
+            hint = typing.get_type_hints(args).get(f.name)
+            if typing.get_origin(hint) is typing.Literal:
+                return list(typing.get_args(hint))
+    return []
 
 
 _warned: set[type] = set()

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import msgspec
 import pytest
@@ -41,7 +41,7 @@ class SweepArgs(msgspec.Struct, kw_only=True, frozen=True):
 
 class BoardArgs(msgspec.Struct, kw_only=True, frozen=True):
     recheck: float = 150.0
-    side: str = "left"
+    side: Literal["left", "right"] = "left"
 
 
 class Board(Blackboard):
@@ -160,7 +160,13 @@ def test_a_sets_own_value_wins_over_the_robots_and_the_defaults(tmp_path: Path) 
         ),
         (
             SWEEP,
-            "[robot_args.a]\nrecheck = \"soon\"",
+            '[robot_args.a]\nside = "middle"',
+            "robot_args.a.side",
+            "one of ['left', 'right'], not 'middle'",
+        ),
+        (
+            SWEEP,
+            '[robot_args.a]\nrecheck = "soon"',
             "robot_args.a.recheck",
             "Expected `float`, got `str`",
         ),
