@@ -14,6 +14,7 @@ from alliance_net.errors import ConfigError
 from alliance_net.messages import ActuatorCommand, MissionEvent, WorldFault
 from alliance_net.worlds.spec import world_from_data
 from missions.baton_passing.behaviors import Layout
+from missions.baton_passing.world_parts import HandOut
 from world_server.world import World
 
 
@@ -51,6 +52,11 @@ def two_nomads(**extra: Any) -> World:
     return World(world_from_data(data, "<test>"))
 
 
+def handed(w: World) -> list[tuple[float, str, str]]:
+    """(sim time, robot, object) of every baton the world's dispenser handed out."""
+    return next(p for p in w.parts if isinstance(p, HandOut)).handed
+
+
 def run(w: World, seconds: float, **cmds: ActuatorCommand) -> None:
     end = w.sim_time + seconds
     while w.sim_time < end - 1e-9:
@@ -71,7 +77,7 @@ def test_the_dispenser_hands_a_baton_to_a_robot_that_asks_from_the_start_zone() 
     run(w, 0.9, a=cmd("a"))
     assert "baton-1" not in w.objects  # handed over a delay after the ask
     run(w, 0.2, a=cmd("a"))
-    assert "baton-1" in w.objects and w.handed[0][1:] == ("a", "baton-1")
+    assert "baton-1" in w.objects and handed(w)[0][1:] == ("a", "baton-1")
     assert w.frame("a").beam  # between its fingers
     assert w.hear_event("a", "ask", w.sim_time) is None  # nothing left to hand out
 
@@ -87,7 +93,7 @@ def test_an_ask_heard_late_is_answered_a_delay_after_it_was_made() -> None:
     late.hear_event("a", "ask", 0.0)  # heard two steps after it was sent
     for w in (on_time, late):
         run(w, 1.1 - w.sim_time, a=cmd("a"))
-    assert on_time.handed == late.handed and on_time.handed
+    assert handed(on_time) == handed(late) and handed(on_time)
 
 
 def test_a_baton_held_over_a_fence_is_taken_by_the_robot_on_the_other_side() -> None:

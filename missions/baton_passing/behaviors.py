@@ -32,7 +32,10 @@ side, up to ``TRIES`` times.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypeAlias
+
+import msgspec
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
 from robot_agent.navigation import Navigator, pose_of, steer, turn_to, wrap
@@ -60,13 +63,29 @@ YIELD = 8.0
 """Sim seconds a robot that gave way at an opening waits aside before it tries again."""
 
 
-def _floats(value: Any) -> list[float]:
+Numbers: TypeAlias = float | str | tuple[float, ...]
+"""A list of numbers as a mission file gives it: a TOML list (``[3.0, 6.0]``), or as
+before typed arguments, a string of comma-separated numbers (``"3.0,6.0"``) or one
+number."""
+
+
+def _floats(value: Numbers) -> list[float]:
+    """The numbers of a :data:`Numbers` value (a ValueError if a part is not a number)."""
     if isinstance(value, (int, float)):
         return [float(value)]
-    return [float(v) for v in str(value).split(",") if v.strip()]
+    if isinstance(value, str):
+        return [float(v) for v in value.split(",") if v.strip()]
+    return [float(v) for v in value]
 
 
-def _unmapped_ahead(ctx: Context, layout: Layout) -> float:
+def _convert(args: Mapping[str, Any], struct: type[msgspec.Struct]) -> Any:
+    """``args`` (a plain dict, as the constructors took before typed arguments) as
+    ``struct``: keys it has no field for are ignored, and numbers given as strings read as
+    ``float()`` read them."""
+    return msgspec.convert(dict(args), struct, strict=False)
+
+
+def _unmapped_ahead(ctx: Context[Relay], layout: Layout) -> float:
     """The nearest thing within 25° of the heading that the map does not explain (a robot,
     not a wall or a fence): an IR reading 15 cm or more short of where the map says its ray
     meets a wall."""
@@ -88,22 +107,67 @@ def _unmapped_ahead(ctx: Context, layout: Layout) -> float:
     return near
 
 
+class LayoutArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The map as the mission file gives it (the :class:`Relay` blackboard's ``Args``: the
+    robot type's ``defaults.args`` under the robot's ``robot_args``)."""
+
+    barriers: Numbers = (3.0, 6.0)
+    """The x (m) of each barrier, a vertical fence across the room, from the start's side."""
+    openings: Numbers = (3.55, 3.55)
+    """The y (m) of the centre of each barrier's opening (one per barrier)."""
+    docks: Numbers = (1.5, 1.5)
+    """The y (m) of each barrier's docking station (one per barrier)."""
+    fence: float = 0.05
+    """How thick a barrier is (m)."""
+    opening_width: float = 0.9
+    """How wide an opening is (m)."""
+    start_x: float = 0.6
+    start_y: float = 1.5
+    """Where the human hands out batons (m)."""
+    bin_x: float = 8.5
+    bin_y: float = 1.5
+    """The bin (m)."""
+    room_x1: float = 9.0
+    room_y1: float = 4.0
+    """The far corner of the room (m; the near one is the origin)."""
+
+    def __post_init__(self) -> None:
+        # checked when the mission is loaded, not when a robot first draws its map
+        counts: list[int] = []
+        for name in ("barriers", "openings", "docks"):
+            value = getattr(self, name)
+            try:
+                counts.append(len(_floats(value)))
+            except ValueError:
+                raise ValueError(
+                    f"{name}: numbers (a list, or separated by commas), not {value!r}"
+                ) from None
+        if len(set(counts)) > 1:
+            raise ValueError(
+                "barriers, openings and docks must name as many barriers "
+                f"(they name {counts[0]}, {counts[1]} and {counts[2]})"
+            )
+
+
 class Layout:
     """The map every robot is given: the barriers (vertical fences at x), each with an
     opening at one end (centred at y) and a dock (at y), the start and the bin."""
 
-    def __init__(self, args: dict[str, Any]) -> None:
-        self.barriers = _floats(args.get("barriers", "3.0,6.0"))
+    def __init__(self, args: LayoutArgs | Mapping[str, Any]) -> None:
+        """``args``: the map's arguments (a plain dict is read as a :class:`LayoutArgs`,
+        its missing keys at their defaults)."""
+        a: LayoutArgs = _convert(args, LayoutArgs) if isinstance(args, Mapping) else args
+        self.barriers = _floats(a.barriers)
         n = len(self.barriers)
-        self.openings = _floats(args.get("openings", "3.55,3.55"))
-        self.docks = _floats(args.get("docks", "1.5,1.5"))
+        self.openings = _floats(a.openings)
+        self.docks = _floats(a.docks)
         if len(self.openings) != n or len(self.docks) != n:
             raise ValueError("barriers, openings and docks must name as many barriers")
-        self.fence = float(args.get("fence", 0.05))
-        self.start = (float(args.get("start_x", 0.6)), float(args.get("start_y", 1.5)))
-        self.bin = (float(args.get("bin_x", 8.5)), float(args.get("bin_y", 1.5)))
-        self.opening = float(args.get("opening_width", 0.9))
-        self.room = (float(args.get("room_x1", 9.0)), float(args.get("room_y1", 4.0)))
+        self.fence = a.fence
+        self.start = (a.start_x, a.start_y)
+        self.bin = (a.bin_x, a.bin_y)
+        self.opening = a.opening_width
+        self.room = (a.room_x1, a.room_y1)
 
     def wall_distance(self, p: tuple[float, float], angle: float) -> float:
         """How far from ``p`` a ray at ``angle`` meets the room's walls or a barrier (not in
@@ -173,8 +237,10 @@ class Relay(Blackboard):
     """What a robot knows of the relay: who announced which bay when, and the latest
     D, G and R heard at each dock (teammates' messages only)."""
 
+    Args = LayoutArgs
+
     def __init__(self) -> None:
-        self.layout = Layout({})
+        self.layout = Layout(LayoutArgs())
         self.started = 0.0
         self.announced: dict[int, tuple[float, str]] = {}
         """Bay → (sim time, robot) of the latest A heard."""
@@ -184,11 +250,11 @@ class Relay(Blackboard):
         self.releases: dict[int, tuple[float, str]] = {}
         self.binned: list[tuple[float, str, str]] = []
 
-    def start(self, ctx: Context) -> None:
-        self.layout = Layout(dict(ctx.args))
+    def start(self, ctx: Context[Relay]) -> None:
+        self.layout = Layout(ctx.args)
         self.started = ctx.now
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Relay]) -> None:
         for t, robot, kind, data in ctx.events:
             if kind == "A":
                 bay = int(data.get("bay", 0))
@@ -226,22 +292,54 @@ class Relay(Blackboard):
         return offer
 
 
+class RelayBayArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of ``relay-bay`` (the type's ``defaults.args`` < the robot's
+    ``robot_args`` < the set's own ``args``). Times are sim seconds."""
+
+    bay: int = 1
+    """The bay this set operates (1: the start's)."""
+    speed: float = 0.4
+    """Travel speed (m/s)."""
+    announce: float = 2.0
+    """How often the robot operating the bay repeats its A."""
+    recent: float = 6.0
+    """An A older than this does not count (no taker: go round)."""
+    offer_every: float = 1.5
+    """How often a giver repeats its D until it hears G."""
+    grasp_timeout: float = 30.0
+    """A giver with no G by then carries the baton round itself."""
+    release_timeout: float = 10.0
+    """A taker with no R by then backs off anyway."""
+    spare_after: float = 30.0
+    """How long a bay must have gone unannounced before a spare takes it up."""
+    near: float = 0.15
+    """Not read by this set, nor by anything: meant for avoid-obstacles (its IR distance,
+    m), but the agent starts competences with no arguments, so avoid-obstacles keeps its
+    own 0.15 whatever a mission file says. Taken here so that a mission file giving it (the
+    shipped one does) is not refused as misspelled."""
+
+
 @behavior("relay-bay")
 class RelayBay(BehaviorSet):
     """Operate in one bay of the relay (see the module's docstring)."""
 
+    Args = RelayBayArgs
+    args: RelayBayArgs
     blackboard = Relay
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.bay = int(args.get("bay", 1))
-        self.speed = float(args.get("speed", 0.4))
-        self.announce = float(args.get("announce", 2.0))
-        self.recent = float(args.get("recent", 6.0))
-        self.offer_every = float(args.get("offer_every", 1.5))
-        self.grasp_timeout = float(args.get("grasp_timeout", 30.0))
-        self.release_timeout = float(args.get("release_timeout", 10.0))
-        self.spare_after = float(args.get("spare_after", 30.0))
+    def __init__(self, name: str, task: str, args: RelayBayArgs | Mapping[str, Any]) -> None:
+        """``args``: a :class:`RelayBayArgs` (a plain dict is read as one, its missing keys
+        at their defaults)."""
+        typed: RelayBayArgs = _convert(args, RelayBayArgs) if isinstance(args, Mapping) else args
+        super().__init__(name, task, typed)
+        self.bay = typed.bay
+        self.speed = typed.speed
+        self.announce = typed.announce
+        self.recent = typed.recent
+        self.offer_every = typed.offer_every
+        self.grasp_timeout = typed.grasp_timeout
+        self.release_timeout = typed.release_timeout
+        self.spare_after = typed.spare_after
         self.nav = Navigator(detour=1.5, close=0.6, blocked=0.15)
         """(A Nomad's ring IRs read from its skin: 15 cm is close.)"""
         self.phase = "decide"
@@ -270,10 +368,10 @@ class RelayBay(BehaviorSet):
 
     # -- ALLIANCE's inputs -------------------------------------------------------------
 
-    def applicable(self, ctx: Context) -> bool:
+    def applicable(self, ctx: Context[Relay]) -> bool:
         if self.active:
             return True  # two robots on one bay: ALLIANCE's acquiescence settles it
-        board: Relay = ctx.board
+        board = ctx.board
         pose = pose_of(ctx)
         if pose is None:
             return False
@@ -291,20 +389,20 @@ class RelayBay(BehaviorSet):
         ]
         return min(vacant, key=lambda b: (abs(b - here), b)) == self.bay
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Relay]) -> None:
         self.active = True
         self.phase, self.since = "decide", ctx.now
         self.last_announce = -math.inf
         self.nav.headway.clear()
 
-    def deactivate(self, ctx: Context, reason: str) -> None:
+    def deactivate(self, ctx: Context[Relay], reason: str) -> None:
         self.active = False
         self.path = []
 
     # -- the relay -----------------------------------------------------------------------
 
-    def step(self, ctx: Context) -> Step:
-        board: Relay = ctx.board
+    def step(self, ctx: Context[Relay]) -> Step:
+        board = ctx.board
         if ctx.now - self.last_announce >= self.announce:
             ctx.emit("A", {"bay": self.bay})
             self.last_announce = ctx.now
@@ -316,14 +414,14 @@ class RelayBay(BehaviorSet):
         out: Step | Command = handler(ctx, board, pose)
         return out if isinstance(out, Step) else Step.running(out)
 
-    def _to(self, ctx: Context, phase: str) -> None:
+    def _to(self, ctx: Context[Relay], phase: str) -> None:
         self.phase, self.since = phase, ctx.now
         if phase == "offer":
             self.offer_at = ctx.now
 
     def _go(
         self,
-        ctx: Context,
+        ctx: Context[Relay],
         here: tuple[float, float],
         to: tuple[float, float],
         then: str,
@@ -334,17 +432,17 @@ class RelayBay(BehaviorSet):
         self.then, self.face = then, face
         self._to(ctx, "travel")
 
-    def _holding(self, ctx: Context) -> bool:
+    def _holding(self, ctx: Context[Relay]) -> bool:
         return ctx.frame.gripper == "closed" and bool(ctx.frame.beam)
 
-    def _baton(self, ctx: Context) -> str:
+    def _baton(self, ctx: Context[Relay]) -> str:
         return str(ctx.frame.extra.get("held", ""))
 
-    def _grip(self, ctx: Context) -> str:
+    def _grip(self, ctx: Context[Relay]) -> str:
         return "close" if ctx.frame.gripper == "closed" else "hold"
 
     def _decide(
-        self, ctx: Context, board: Relay, pose: tuple[float, float, float]
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
     ) -> Step | Command:
         lay = board.layout
         here = (pose[0], pose[1])
@@ -379,7 +477,9 @@ class RelayBay(BehaviorSet):
             self._go(ctx, here, lay.take_pose(self.bay - 1, half), "wait_offer", face=math.pi)
         return Command.stop()
 
-    def _travel(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _travel(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         here = (pose[0], pose[1])
         grip = self._grip(ctx)
         while self.path:
@@ -400,7 +500,7 @@ class RelayBay(BehaviorSet):
         self._to(ctx, self.then)
         return Command(gripper=grip)
 
-    def _give_way(self, ctx: Context, board: Relay, here: tuple[float, float]) -> bool:
+    def _give_way(self, ctx: Context[Relay], board: Relay, here: tuple[float, float]) -> bool:
         """The traffic rule at the openings, one robot wide: a robot on its way toward the
         start gives way to one on its way toward the bin. Blocked near an opening, it goes
         aside and waits ``YIELD`` s, then takes its route again."""
@@ -421,14 +521,18 @@ class RelayBay(BehaviorSet):
         self.then, self.face = "aside", None
         return True
 
-    def _aside(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _aside(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         if ctx.now - self.since < YIELD:
             return Command(gripper=self._grip(ctx))
         to, then, face = self.resume
         self._go(ctx, (pose[0], pose[1]), to, then, face)
         return Command(gripper=self._grip(ctx))
 
-    def _crossed(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _crossed(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         if self.crossing is not None:
             barrier, baton = self.crossing
             ctx.emit("around", {"barrier": barrier, "baton": baton})
@@ -438,7 +542,7 @@ class RelayBay(BehaviorSet):
 
     # first bay: the human at the start
 
-    def _ask(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _ask(self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]) -> Command:
         if ctx.frame.beam:
             if ctx.frame.gripper == "closed":
                 self.height = "low"
@@ -456,7 +560,9 @@ class RelayBay(BehaviorSet):
 
     # taking a baton at the previous barrier's dock
 
-    def _wait_offer(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _wait_offer(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         if self._holding(ctx):
             self._to(ctx, "decide")
             return Command(gripper="close")
@@ -467,7 +573,7 @@ class RelayBay(BehaviorSet):
             self._to(ctx, "take")
         return Command(gripper="open")
 
-    def _take(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _take(self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]) -> Command:
         lay = board.layout
         self.suppresses = ("avoid-obstacles",)
         if ctx.frame.beam:
@@ -495,7 +601,7 @@ class RelayBay(BehaviorSet):
         return self._drive(ctx, target, 0.08, "open")
 
     def _wait_release(
-        self, ctx: Context, board: Relay, pose: tuple[float, float, float]
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
     ) -> Command:
         self.suppresses = ("avoid-obstacles",)
         rel = board.releases.get(self.dock)
@@ -510,7 +616,9 @@ class RelayBay(BehaviorSet):
 
     # giving a baton at the barrier ahead
 
-    def _offer(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _offer(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         lay = board.layout
         barrier = lay.bay_of(pose[0])
         self.suppresses = ("avoid-obstacles",)
@@ -538,7 +646,7 @@ class RelayBay(BehaviorSet):
             self.last_said = ctx.now
         return Command(gripper="close")
 
-    def _drop(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _drop(self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]) -> Command:
         if ctx.frame.gripper == "closed":
             if not self.passed:
                 ctx.emit("binned", {"baton": self._baton(ctx)})
@@ -549,13 +657,15 @@ class RelayBay(BehaviorSet):
 
     # backing away from a dock, the bin or the start
 
-    def _back(self, ctx: Context, then: str) -> None:
+    def _back(self, ctx: Context[Relay], then: str) -> None:
         self.then = then
         pose = pose_of(ctx)
         self.backed_from = (pose[0], pose[1]) if pose else (0.0, 0.0)
         self._to(ctx, "backing")
 
-    def _backing(self, ctx: Context, board: Relay, pose: tuple[float, float, float]) -> Command:
+    def _backing(
+        self, ctx: Context[Relay], board: Relay, pose: tuple[float, float, float]
+    ) -> Command:
         """Back away 30 cm. One that cannot get away holding a baton (the giver on the other
         side still holds it: it died so) lets go after ``STUCK_AFTER``."""
         self.suppresses = ("avoid-obstacles",)
@@ -570,6 +680,8 @@ class RelayBay(BehaviorSet):
             return Command(gripper="open")  # held fast from the other side: let go
         return Command(-0.2, -0.2, grip)
 
-    def _drive(self, ctx: Context, target: tuple[float, float], v: float, grip: str) -> Command:
+    def _drive(
+        self, ctx: Context[Relay], target: tuple[float, float], v: float, grip: str
+    ) -> Command:
         c = steer(ctx, target, v)
         return Command(c.left, c.right, grip)
