@@ -91,7 +91,8 @@ def _decode(
             allowed = _literal_values(args, key)
             if allowed:
                 expected = f"one of {allowed}, not {values.get(key)!r}"
-        raise ConfigError(source, f"{prefix}.{err.field}", expected) from None
+        field = prefix if err.field == "$" else f"{prefix}.{err.field}"  # ($: the whole Struct)
+        raise ConfigError(source, field, expected) from None
 
 
 def _literal_values(args: type[msgspec.Struct], name: str) -> list[Any]:
