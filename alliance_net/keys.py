@@ -54,6 +54,10 @@ class Keys:
     def event(self, robot: str) -> str:
         return self.key(f"robot/{check_chunk(robot, 'robot id')}/event")
 
+    def alloc(self, robot: str) -> str:
+        """A baseline allocator's messages from ``robot`` (or from ``dispatcher``)."""
+        return self.key(f"robot/{check_chunk(robot, 'robot id')}/alloc")
+
     def trace(self, robot: str) -> str:
         return self.key(f"robot/{check_chunk(robot, 'robot id')}/trace")
 

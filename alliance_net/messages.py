@@ -51,9 +51,48 @@ class MissionEvent(Message, tag="event", frozen=True, kw_only=True):
     data: dict[str, Scalar] = msgspec.field(default_factory=dict)
 
 
-Broadcast = Activity | MissionEvent
-"""What robots broadcast to each other (the peer keys ``robot/*/activity`` and
-``robot/*/event``)."""
+class Allocation(Message, tag="alloc", frozen=True, kw_only=True):
+    """A baseline allocator's message (never ALLIANCE's), on ``robot/<sender>/alloc``.
+
+    The auction (MURDOCH-style): ``announce`` a task's auction, ``bid`` on it (``fitness``),
+    ``award`` it to a robot (``to``), a contract ``heartbeat`` every τ from its holder, and
+    ``release`` when the holder gives it up. The central dispatcher: each robot's
+    ``state`` (the tasks it could do now, with their ``costs``, and its active task in
+    ``task``), and the dispatcher's ``order`` (``to`` a robot: run ``task``, or none)."""
+
+    robot: Id
+    """The sender: a robot, or ``dispatcher``."""
+    kind: Literal["announce", "bid", "award", "heartbeat", "release", "state", "order"]
+    seq: int = 0
+    sim_time: Time = 0.0
+    task: str = ""
+    auction: str = ""
+    """The auction it belongs to (``<announcer>/<number>``)."""
+    fitness: float = 0.0
+    to: str = ""
+    since: float = 0.0
+    """heartbeat: when the holder's contract began (the older contract wins a conflict)."""
+    costs: dict[str, float] = msgspec.field(default_factory=dict)
+    """state: task → the robot's expected time for it, for each task it could do now."""
+
+
+Broadcast = Activity | MissionEvent | Allocation
+"""What robots broadcast to each other (the peer keys ``robot/*/activity``,
+``robot/*/event`` and a baseline allocator's ``robot/*/alloc``)."""
+
+CHANNELS = {Activity: "activity", MissionEvent: "event", Allocation: "alloc"}
+"""The key (``robot/<sender>/<channel>``) each kind of broadcast goes on."""
+RANKS = {Activity: 0, MissionEvent: 1, Allocation: 2}
+"""Among broadcasts sent at one sim time by one sender, the order a receiver applies them."""
+
+
+def channel(m: Broadcast) -> str:
+    """The channel a broadcast goes on: ``activity``, ``event`` or ``alloc``."""
+    return CHANNELS[type(m)]
+
+
+def rank(m: Broadcast) -> int:
+    return RANKS[type(m)]
 
 
 class Pose(msgspec.Struct, frozen=True, array_like=True):

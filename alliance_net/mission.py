@@ -32,6 +32,8 @@ from typing import Annotated, Any
 
 import msgspec
 
+from alliance_net.core.auction import AuctionParams
+from alliance_net.core.central import CentralParams
 from alliance_net.core.learning import LearningParams
 from alliance_net.core.params import (
     BehaviorSetParams,
@@ -102,6 +104,14 @@ class LearningSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Sim seconds between saves of the learned knowledge."""
 
 
+class AllocationSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """The baseline allocators' parameters (``[allocation]``): used only when a run picks
+    one of them instead of ALLIANCE (``--allocator``, a scenario's ``allocator``)."""
+
+    auction: AuctionParams = msgspec.field(default_factory=AuctionParams)
+    central: CentralParams = msgspec.field(default_factory=CentralParams)
+
+
 class MissionSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     name: str
     world: str
@@ -122,6 +132,7 @@ class MissionSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     message does not lose the event; receivers keep the first copy that arrives."""
     event_spacing: Positive = 0.5
     """Sim seconds between two copies of a mission event."""
+    allocation: AllocationSpec = msgspec.field(default_factory=AllocationSpec)
 
 
 class ResolvedSet(msgspec.Struct, frozen=True):

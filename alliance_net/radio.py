@@ -26,14 +26,15 @@ from collections import Counter
 from collections.abc import Iterable, Mapping
 
 from alliance_net.faults import FaultInjector, Origin
-from alliance_net.messages import Activity, Broadcast, FaultDirective
+from alliance_net.messages import Broadcast, FaultDirective, channel, rank
 
 MAX_WAITING = 20_000
 """Broadcasts kept for one receiver at the most (a robot frozen for a long time); more are
 lost and counted (``overflow``)."""
 
-_Entry = tuple[float, float, str, bool, int, int, Broadcast]
-"""(due sim time, sent sim time, sender, is an event, sender's number, arrival, message)."""
+_Entry = tuple[float, float, str, int, int, int, Broadcast]
+"""(due sim time, sent sim time, sender, rank (activity, event, allocation), sender's
+number, arrival, message)."""
 
 
 class Radio:
@@ -87,8 +88,8 @@ class Radio:
         """``sender`` broadcast ``message`` while answering its frame at sim time ``sent``;
         ``receivers`` are the robots that could hear it, ``now`` the wall time (for the
         faults' lifetimes), ``where`` the robots' positions (for the range)."""
-        event = not isinstance(message, Activity)
-        key = f"robot/{sender}/{'event' if event else 'activity'}"
+        event = rank(message)
+        key = f"robot/{sender}/{channel(message)}"
         n = self._numbers[(sender, key)] = self._numbers.get((sender, key), 0) + 1
         origin = Origin(sender, n, sent)
         home = where.get(sender) if where is not None and self.range is not None else None

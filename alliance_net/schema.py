@@ -17,6 +17,7 @@ from alliance_net.messages import (
     Activity,
     ActuatorCommand,
     AgentCrash,
+    Allocation,
     BusStats,
     Clock,
     FaultDirective,
@@ -42,6 +43,7 @@ WorldDirective = WorldFault | WorldHeal
 SCHEMA: tuple[tuple[str, Any], ...] = (
     ("robot/*/activity", Activity),
     ("robot/*/event", MissionEvent),
+    ("robot/*/alloc", Allocation),
     ("robot/*/trace", MotivationTrace),
     ("robot/*/cmd", ActuatorCommand),
     ("world/*/sense", SensorFrame),

@@ -33,7 +33,10 @@ from typing import Any
 
 from alliance_net.bus.base import Bus
 from alliance_net.clock import WALL, Clock
+from alliance_net.core.allocation import ALLOCATORS, AllianceAllocator, Allocator
+from alliance_net.core.auction import AuctionAllocator
 from alliance_net.core.broadcast import BroadcastSchedule
+from alliance_net.core.central import DISPATCHER, DispatchedAllocator
 from alliance_net.core.learning import Knowledge, Learner
 from alliance_net.core.motivation import MotivationCore
 from alliance_net.core.trace import EndReason, TickTrace
@@ -41,6 +44,7 @@ from alliance_net.knowledge import load_knowledge, save_knowledge
 from alliance_net.messages import (
     Activity,
     ActuatorCommand,
+    Allocation,
     Broadcast,
     MissionEvent,
     MotivationTrace,
@@ -76,6 +80,7 @@ class Agent:
         clock: Clock = WALL,
         seed: int = 0,
         exit_without_world: float = 0.0,
+        allocator: str = "alliance",
     ) -> None:
         self.mission = mission
         self.seed = seed
@@ -98,6 +103,7 @@ class Agent:
         self.body = mission.world.body_type(mission.bodies[robot])
         self.ir_names = [r.name for r in self.body.sensors.ir]  # the order of SensorFrame.ir
         self.schedule = BroadcastSchedule(self.params.rho)
+        """Under a baseline allocator: when to publish the activity its observers follow."""
         self.args = decoded.board
         self.now = 0.0
         self.tick_count = 0
@@ -145,6 +151,8 @@ class Agent:
         self.learner = Learner(self.params, learning.params, prior)
         if learning.apply:
             self.core.apply_learned(self.learner.rates())
+        self.allocator = self._allocator(allocator)
+        """Who decides which set runs: ALLIANCE's motivation core, or a baseline."""
         self._next_save = learning.save_every
         self._saved: Knowledge | None = None
         self._activated_at = 0.0
@@ -155,6 +163,24 @@ class Agent:
         """The agent stops once the world has been off the bus ``exit_without_world`` wall
         seconds (0: never)."""
         bus.declare_alive()
+
+    def _next_seq(self) -> int:
+        self.seq += 1
+        return self.seq
+
+    def _allocator(self, name: str) -> Allocator:
+        spec = self.mission.spec.allocation
+        if name == "alliance":
+            return AllianceAllocator(self.core, self._next_seq)
+        if name == "auction":
+            return AuctionAllocator(
+                self.params, self._next_seq, spec.auction, self.learner.set_time
+            )
+        if name == "central":
+            return DispatchedAllocator(
+                self.params, self._next_seq, spec.central, self.learner.set_time
+            )
+        raise ValueError(f"allocator: one of {list(ALLOCATORS)}, not {name!r}")
 
     # -- teammates ------------------------------------------------------------------------
 
@@ -190,16 +216,21 @@ class Agent:
         """Stage *beliefs* (teammates): apply the messages of a tick at ``now``, at the
         time of the tick before (``self.now``)."""
         for sent, m in inbox:
-            if self._stranger(m.robot) or self._from_the_future(sent, m, now):
+            dispatched = isinstance(m, Allocation) and m.robot == DISPATCHER
+            if (not dispatched and self._stranger(m.robot)) or self._from_the_future(sent, m, now):
                 continue
             if isinstance(m, Activity):
-                self.core.hear(m.robot, m.task, self.now, m.since, m.behavior_set)
+                self.allocator.hear(m, self.now)
                 # a teammate's trial is timed from the tick this robot hears of it to the
                 # tick it sees the task done, each one tick after the teammate's own, so
                 # that it is measured as this robot's own trials are (a trial timed from
                 # the tick before would make every teammate a tick slower than it is)
                 self.learner.started(m.robot, m.task, now)
                 self._heard[(m.robot, m.task)] = self.now
+            elif isinstance(m, Allocation):
+                self.allocator.hear(m, self.now)
+                if m.kind in ("heartbeat", "state") and m.task:  # a teammate on a task
+                    self._heard[(m.robot, m.task)] = self.now
             else:
                 self._event(m)
 
@@ -215,7 +246,7 @@ class Agent:
 
     def _on_leave(self, role: str, member: str) -> None:
         if role == "agent" and not self.bus.lockstep:  # in lockstep, frames say who is alive
-            self.core.depart(member, self.now)  # acted on only with extension R5
+            self.allocator.depart(member, self.now)  # (ALLIANCE: only with extension R5)
 
     def _follow_alive(self, alive: tuple[str, ...]) -> None:
         """Lockstep: a teammate the world no longer counts as live has departed, at this
@@ -223,7 +254,7 @@ class Agent:
         now_alive = set(alive)
         for mate in self._alive - now_alive:
             if mate != self.robot:
-                self.core.depart(mate, self.now)
+                self.allocator.depart(mate, self.now)
         self._alive = now_alive
 
     def _heard_on(self, task: str, within: float) -> list[str]:
@@ -293,7 +324,9 @@ class Agent:
             self.radio = (
                 WorldRadio(self.bus, self.robot)
                 if frame.lockstep
-                else PeerRadio(self.bus, self.robot, self._refuse)
+                else PeerRadio(
+                    self.bus, self.robot, self._refuse, self.allocator.name != "alliance"
+                )
             )
             settle()  # start-up is over: what it made is never scanned again
         return True
@@ -350,7 +383,7 @@ class Agent:
 
     def _motivate(self, ctx: Context[Any], feedback: dict[str, bool]) -> TickTrace:
         """Stage *motivation*: the core's tick, and the sets it ends and starts."""
-        trace = self.core.tick(self.now, feedback)
+        trace = self.allocator.tick(self.now, feedback)
         if trace.deactivated is not None:
             reason = trace.end_reason.value if trace.end_reason else "unknown"
             self.sets[trace.deactivated].deactivate(ctx, reason)
@@ -373,7 +406,7 @@ class Agent:
         step = active.step(ctx)
         if step.status is not Status.RUNNING:
             done = step.status is Status.DONE
-            trace = self.core.finish(EndReason.DONE if done else EndReason.FAILED)
+            trace = self.allocator.finish(EndReason.DONE if done else EndReason.FAILED)
             active.deactivate(ctx, step.status.value)
             self._feedback[active.name] = False
             self._own_attempt(active.name, done=done)
@@ -389,22 +422,28 @@ class Agent:
         return command
 
     def _broadcast(self, trace: TickTrace) -> None:
-        """Stage *outbox*: the ALLIANCE broadcast, at rate ρ while a set is active."""
+        """Stage *outbox*: what the allocator broadcasts (ALLIANCE: the robot's activity, at
+        rate ρ while a set is active). Under a baseline the robot also publishes its
+        activity at ρ on its own key for the observers (the record, the view, the status
+        line), not to its teammates: it is not part of that allocator's traffic."""
+        assert self.radio is not None
+        for m in self.allocator.outbox(self.now, trace):
+            self.radio.send(m)
+        if self.allocator.name == "alliance":
+            return
         task = trace.active_task
         if task is None or trace.active is None or not self.schedule.due(self.now, task):
             return
-        assert self.radio is not None
-        self.seq += 1
-        self.radio.send(
-            Activity(
-                robot=self.robot,
-                task=task,
-                behavior_set=trace.active,
-                seq=self.seq,
-                sim_time=self.now,
-                since=self.core.active_since or self.now,
-            )
+        since = self.allocator.active_since
+        seen = Activity(
+            robot=self.robot,
+            task=task,
+            behavior_set=trace.active,
+            seq=0,
+            sim_time=self.now,
+            since=self.now if since is None else since,
         )
+        self.bus.publish(self.bus.keys.activity(self.robot), seen)
 
     def _answer(self, frame: SensorFrame, command: Command, task: str | None) -> None:
         """Stage *answer*: the command, last (in lockstep it carries the outbox, and it is

@@ -19,7 +19,14 @@ from collections.abc import Callable
 from typing import Protocol
 
 from alliance_net.bus.base import Bus
-from alliance_net.messages import Activity, Broadcast, MissionEvent, SensorFrame
+from alliance_net.messages import (
+    Activity,
+    Allocation,
+    Broadcast,
+    MissionEvent,
+    SensorFrame,
+    rank,
+)
 
 
 class Radio(Protocol):
@@ -39,20 +46,26 @@ class Radio(Protocol):
 
 def _key(bus: Bus, m: Broadcast) -> str:
     keys = bus.keys
-    return keys.activity(m.robot) if isinstance(m, Activity) else keys.event(m.robot)
+    if isinstance(m, Activity):
+        return keys.activity(m.robot)
+    return keys.event(m.robot) if isinstance(m, MissionEvent) else keys.alloc(m.robot)
 
 
 class PeerRadio:
     """Teammates heard over the bus, peer to peer (or through a router)."""
 
-    def __init__(self, bus: Bus, robot: str, refuse: Callable[[str], None]) -> None:
+    def __init__(
+        self, bus: Bus, robot: str, refuse: Callable[[str], None], allocations: bool = False
+    ) -> None:
         self.bus = bus
         self.robot = robot
         self._refuse = refuse
-        self._queue: list[tuple[float, str, bool, int, Broadcast]] = []
+        self._queue: list[tuple[float, str, int, int, Broadcast]] = []
         keys = bus.keys
         bus.subscribe(keys.key("robot/*/activity"), Activity, self._on_broadcast)
         bus.subscribe(keys.key("robot/*/event"), MissionEvent, self._on_broadcast)
+        if allocations:  # (a baseline allocator's; ALLIANCE sends none)
+            bus.subscribe(keys.key("robot/*/alloc"), Allocation, self._on_broadcast)
 
     def _on_broadcast(self, key: str, m: Broadcast, _sender: str) -> None:
         if m.robot == self.robot:
@@ -64,7 +77,7 @@ class PeerRadio:
         stamped = origin is not None and origin.seq >= 0
         sent = origin.sim_time if stamped and origin is not None else m.sim_time
         seq = origin.seq if stamped and origin is not None else 0
-        self._queue.append((sent, m.robot, isinstance(m, MissionEvent), seq, m))
+        self._queue.append((sent, m.robot, rank(m), seq, m))
 
     def inbox(self, frame: SensorFrame) -> list[tuple[float, Broadcast]]:
         self.bus.advance_sim(frame.sim_time)  # copies a fault held until now come in first

@@ -36,6 +36,9 @@ class EndReason(StrEnum):
     """The set said its task is done (its step's status)."""
     FAILED = "failed"
     """The set said it failed (its step's status)."""
+    REASSIGNED = "reassigned"
+    """A baseline allocator took the task away: a dispatcher's order, or another robot's
+    older contract for it (never under ALLIANCE)."""
 
 
 class SetTrace(msgspec.Struct, frozen=True):
