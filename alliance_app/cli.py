@@ -34,6 +34,10 @@ MODE_HELP = (
 
 
 KEYS_HELP = "the fleet's credentials folder (alliance keys init): every link mutual TLS"
+ALLOCATOR_HELP = (
+    "who decides which behavior set a robot runs: alliance (the default), or a baseline to"
+    " compare against: auction (MURDOCH-style), central (one dispatcher process)"
+)
 RESTART_CRASHED = (
     "start an agent that crashes again (default: it stays down and the run ends in an error)"
 )
@@ -175,6 +179,9 @@ def world(
     hold: bool = typer.Option(
         False, help="lockstep: hold at sim 0 until a controller sets a hold time (world/control)"
     ),
+    dispatcher: bool = typer.Option(
+        False, help="lockstep: a central dispatcher takes part (the central allocator baseline)"
+    ),
 ) -> None:
     """Run the world server process of a fleet."""
     import logging
@@ -201,6 +208,7 @@ def world(
             seed=seed,
             start_timeout=start_timeout,
             hold_at=0.0 if hold else None,
+            dispatcher=dispatcher,
         )
         server.install_signal_handlers()
         server.run(duration, stop_when_complete)
@@ -236,6 +244,7 @@ def agent(
     world: str = typer.Option(
         "", help="a world (name or file) instead of the mission's own, as the world runs it"
     ),
+    allocator: str = typer.Option("alliance", help=ALLOCATOR_HELP),
 ) -> None:
     """Run one robot's agent process."""
     import logging
@@ -261,7 +270,15 @@ def agent(
     )
     bus = _open_bus(fleet, "agent", robot, config)
     try:
-        a = Agent(m, robot, bus, knowledge, seed=seed, exit_without_world=exit_without_world)
+        a = Agent(
+            m,
+            robot,
+            bus,
+            knowledge,
+            seed=seed,
+            exit_without_world=exit_without_world,
+            allocator=allocator,
+        )
         a.install_signal_handlers()
         a.run()
     except Exception:
@@ -494,6 +511,52 @@ def down(
 
 
 @app.command()
+def dispatcher(
+    mission: str = typer.Argument(..., help="a mission file, or an installed mission's name"),
+    fleet: str = typer.Option("default", help="fleet name"),
+    listen: list[str] = typer.Option([], help="Zenoh endpoint to listen on (repeatable)"),
+    connect: list[str] = typer.Option([], help="Zenoh endpoint to connect to (repeatable)"),
+    or_free_port: bool = typer.Option(False, "--or-free-port", help=OR_FREE_HELP),
+    lease_ms: int = typer.Option(1000, help="Zenoh lease (ms)"),
+    mode: str = typer.Option("peer", help=MODE_HELP),
+    keys: Path | None = typer.Option(None, help=KEYS_HELP),
+    exit_without_world: float = typer.Option(
+        60.0,
+        help="stop when the world has been off the bus this many wall seconds (0: never)",
+    ),
+) -> None:
+    """Run the central dispatcher of a fleet (the ``central`` allocator baseline: never
+    ALLIANCE's): it assigns the robots their tasks by solving the assignment problem."""
+    import logging
+
+    from alliance_net.dispatcher import DispatcherProcess
+    from alliance_net.errors import ConfigError
+    from alliance_net.mission import load_mission_file
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s dispatcher %(message)s")
+    try:
+        m = load_mission_file(mission)
+    except (ConfigError, ValueError) as exc:
+        _fail(exc)
+    config = _bus_config(
+        listen,
+        connect,
+        lease_ms,
+        mode=mode,
+        keys=keys,
+        name="dispatcher",
+        or_free_port=or_free_port,
+    )
+    bus = _open_bus(fleet, "dispatcher", "dispatcher", config)
+    try:
+        d = DispatcherProcess(bus, m.spec.allocation.central, exit_without_world)
+        d.install_signal_handlers()
+        d.run()
+    finally:
+        bus.close()
+
+
+@app.command()
 def record(
     out: Path = typer.Option(..., help="run directory to append the record to"),
     fleet: str = typer.Option("default", help="fleet name"),
@@ -552,6 +615,7 @@ def up(
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
     restart_crashed: bool = typer.Option(False, help=RESTART_CRASHED),
+    allocator: str = typer.Option("alliance", help=ALLOCATOR_HELP),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool | None = typer.Option(
         None,
@@ -616,6 +680,7 @@ def up(
             seize=parse_at(seize, "--seize"),
             restart=parse_at(restart, "--restart"),
             restart_crashed=restart_crashed,
+            allocator=allocator,
             router=router,
             secure=secure,
         )
@@ -701,6 +766,9 @@ def chaos(
         False, help="start the recorder again if it dies (else the run stops, exit status 4)"
     ),
     restart_crashed: bool = typer.Option(False, help=RESTART_CRASHED),
+    allocator: str | None = typer.Option(
+        None, help=ALLOCATOR_HELP + " (default: the scenario's, else alliance)"
+    ),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool | None = typer.Option(
         None,
@@ -744,7 +812,7 @@ def chaos(
     try:
         if scenario is None:
             scenario = default_package().default_scenario
-        sc, m = load_checked(scenario, seed)
+        sc, m = load_checked(scenario, seed, allocator)
         check_names(load_mission(sc.mission, sc.world or None))
         fleet: Fleet
         if attach is not None:
@@ -773,6 +841,8 @@ def chaos(
                 plan.run = run
             fleet = FleetRun(plan, m, typer.echo)
         rerun = f"alliance chaos {scenario} --seed {{seed}}"
+        if sc.allocator != "alliance":
+            rerun += f" --allocator {sc.allocator}"
         if deployment is not None:
             rerun += f" --deployment {deployment}"
         verdict = runs.execute(sc, fleet, typer.echo, m, rerun=rerun, view=view, report=report)

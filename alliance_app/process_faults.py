@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from alliance_net.bus.zenoh_bus import ZenohBus
+from alliance_net.core.central import DISPATCHER
 from alliance_net.keys import Keys
 from alliance_net.messages import WorldControl, WorldFault, WorldHeal
 from alliance_net.mission import Mission
@@ -83,14 +84,19 @@ class ProcessFaults:
         ids = (directive.id,) if isinstance(directive, WorldFault) else directive.ids
         self.world_expected.extend((i, event) for i in ids)
 
+    @staticmethod
+    def role_of(member: str) -> str:
+        """The role of a process fault's target: a robot's agent, or the dispatcher."""
+        return DISPATCHER if member == DISPATCHER else "agent"
+
     def _ending(self, robot: str) -> None:
         """The robot's agent is about to be ended by a fault: its end is no crash."""
-        c = self.fleet.child("agent", robot)
+        c = self.fleet.child(self.role_of(robot), robot)
         if c is not None:
             self._on_purpose.add(c.pid)
 
     def _running(self, robot: str) -> bool:
-        c = self.fleet.child("agent", robot)
+        c = self.fleet.child(self.role_of(robot), robot)
         return c is not None and c.alive()
 
     def _end_running(self, robot: str) -> bool:
@@ -98,23 +104,24 @@ class ProcessFaults:
         if not self._running(robot):
             return False
         self._ending(robot)
-        self.fleet.signal("agent", robot, signal.SIGCONT)
-        self.fleet.signal("agent", robot, signal.SIGKILL)
+        self.fleet.signal(self.role_of(robot), robot, signal.SIGCONT)
+        self.fleet.signal(self.role_of(robot), robot, signal.SIGKILL)
         return True
 
     def _boot(self, robot: str) -> None:
         """Start the robot's agent while the world is paused, wait until it is on the bus,
         then let the world run on."""
-        self.fleet.start("agent", robot, self.agent_argv[robot])
+        role = self.role_of(robot)
+        self.fleet.start(role, robot, self.agent_argv[robot])
         try:
-            self.wait_alive([("agent", robot)])
+            self.wait_alive([(role, robot)])
             self._control(started=(robot,))
         finally:
             self.bus.publish(self.keys.world_control, WorldControl(paused=False))
 
     def kill(self, robot: str) -> None:
         self._ending(robot)
-        self.fleet.signal("agent", robot, signal.SIGKILL)
+        self.fleet.signal(self.role_of(robot), robot, signal.SIGKILL)
         self._control(gone=(robot,))
         self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
         self.record_fault("kill", robot=robot)
@@ -182,10 +189,12 @@ class ProcessFaults:
         self.record_fault("replace", robot=old, by=new)
 
     def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
-        if role == "agent" and sig in (signal.SIGTERM, signal.SIGKILL, signal.SIGINT):
+        if role == "agent":
+            role = self.role_of(member)  # (the dispatcher is a fault's target as a robot is)
+        if role in ("agent", DISPATCHER) and sig in (signal.SIGTERM, signal.SIGKILL, signal.SIGINT):
             self._ending(member)
         done = self.fleet.signal(role, member, sig)
-        if done and role == "agent":
+        if done and role in ("agent", DISPATCHER):
             if sig in (signal.SIGSTOP, signal.SIGTERM, signal.SIGKILL):
                 self._control(gone=(member,))
             elif sig == signal.SIGCONT:

@@ -109,4 +109,5 @@ def plan_for(
         restart_crashed=restart_crashed,
         router=router,
         secure=secure,
+        allocator=scenario.allocator,
     )

@@ -36,6 +36,8 @@ from alliance_net.bus.base import Bus, Member
 from alliance_net.bus.config import BusConfig, free_tcp_endpoint, with_keys
 from alliance_net.bus.credentials import make_fleet_keys
 from alliance_net.bus.zenoh_bus import BusOpenError, ZenohBus, open_when_reachable
+from alliance_net.core.allocation import ALLOCATORS
+from alliance_net.core.central import DISPATCHER
 from alliance_net.deployment import Deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import Processes
@@ -82,6 +84,9 @@ class Plan:
     unless the scenario expects crashes)."""
     formulas: str = "mission"
     """L-ALLIANCE's δ_fast formulas for every agent (see Mission.with_formulas)."""
+    allocator: str = "alliance"
+    """Who decides which behavior set a robot runs: ``alliance``, or a baseline to compare
+    against (``auction``, ``central``: then the launcher starts the dispatcher too)."""
     router: bool | None = None
     """Run the fleet through a Zenoh router (``alliance router``), every process its client,
     as a fleet across machines runs (True), or peer to peer (False); None: as
@@ -246,7 +251,10 @@ class FleetRun(ProcessFaults):
                 self.endpoint = "tls/" + self.endpoint.removeprefix("tcp/")
                 secured = ["--keys", str(self.credentials)]
             if not plan.router:
-                self.mesh = mesh_endpoints(["recorder", "world", *mission.robots], tls=plan.secure)
+                members = ["recorder", "world", *mission.robots]
+                if plan.allocator == "central":
+                    members.append(DISPATCHER)
+                self.mesh = mesh_endpoints(members, tls=plan.secure)
             self.fleet = Processes(
                 self.name, self.out, [self.endpoint, *self.mesh.values()], APP_COMMAND
             )
@@ -305,9 +313,15 @@ class FleetRun(ProcessFaults):
                 str(self.seed),
                 *(("--formulas", plan.formulas) if plan.formulas != "mission" else ()),
                 *(("--world", plan.world) if plan.world else ()),
+                *(("--allocator", plan.allocator) if plan.allocator != "alliance" else ()),
             )
             for r in mission.robots
         }
+        if plan.allocator == "central":
+            # the dispatcher is started (and restarted) as an agent is: its own argv
+            self.agent_argv[DISPATCHER] = self.fleet.argv(
+                "dispatcher", plan.mission, *self.session_args(DISPATCHER)
+            )
         self._recorder_argv = self.fleet.argv(
             "record", *self.session_args("recorder"), "--out", str(self.out)
         )
@@ -378,6 +392,9 @@ class FleetRun(ProcessFaults):
             for r in mission.starting_robots:
                 fleet.start("agent", r, self.agent_argv[r])
             self.wait_alive([("agent", r) for r in mission.starting_robots])
+            if plan.allocator == "central":
+                fleet.start(DISPATCHER, DISPATCHER, self.agent_argv[DISPATCHER])
+                self.wait_alive([(DISPATCHER, DISPATCHER)])
             world_argv = [
                 "world",
                 mission.spec.world,
@@ -388,11 +405,16 @@ class FleetRun(ProcessFaults):
             world_argv += ["--seed", str(self.seed)]
             if plan.holds:
                 world_argv.append("--hold")
+            if plan.allocator == "central":
+                world_argv.append("--dispatcher")
             fleet.start("world", "world", fleet.argv(*world_argv))
             self.wait_alive([("world", "world")])
         except _Stopped:
             return False
-        self.echo(f"all {2 + len(mission.starting_robots)} processes alive; running")
+        extra = 1 if plan.allocator == "central" else 0
+        self.echo(f"all {2 + extra + len(mission.starting_robots)} processes alive; running")
+        if plan.allocator != "alliance":
+            self.echo(f"allocator: {plan.allocator} (a baseline to compare ALLIANCE against)")
         if isinstance(fleet, DeployedProcesses):
             # how an attached controller starts any robot's agent (restart, add, replace)
             self.extra_meta["agent_args"] = {
@@ -444,8 +466,9 @@ class FleetRun(ProcessFaults):
         """An agent that ended with no fault to end it has crashed: say so on the bus (the
         record, the status line and the verdict have it from there), tell a lockstep world
         to stop waiting for it, and start it again if the plan says so."""
-        for robot in self.robots:
-            c = self.fleet.child("agent", robot)
+        members = [*self.robots, *([DISPATCHER] if self.plan.allocator == "central" else [])]
+        for robot in members:
+            c = self.fleet.child(self.role_of(robot), robot)
             if c is None or c.alive() or c.pid in self._on_purpose or c.pid in self._crashed:
                 continue
             self._crashed.add(c.pid)
@@ -552,8 +575,11 @@ def up_scenario(plan: Plan, mission: Mission) -> Scenario:
     for i, (robot, t) in enumerate(sorted(plan.restart, key=lambda x: x[1])):
         faults.append(Restart(id=f"restart-{i + 1}-{robot}", robot=robot, at=t))
     faults.sort(key=lambda f: f.at or 0.0)
+    if plan.allocator not in ALLOCATORS:
+        raise ValueError(f"--allocator: one of {list(ALLOCATORS)}, not {plan.allocator!r}")
     return Scenario(
         name=f"up-{mission.name}",
+        allocator=plan.allocator,  # type: ignore[arg-type]
         mission=mission.name,
         duration=plan.duration if plan.duration is not None else math.inf,
         seed=plan.seed,

@@ -91,6 +91,8 @@ class Verdict:
     """Agents that crashed (robot, sim time, cause, the last lines of the traceback)."""
     crashes_expected: bool = False
     """The scenario expects crashes: they do not make the run an error."""
+    allocator: str = "alliance"
+    """Who decided which set each robot ran (``alliance``, or a baseline)."""
 
     @property
     def error(self) -> bool:
@@ -123,6 +125,7 @@ class Verdict:
         return {
             "scenario": self.scenario,
             "verdict": self.outcome,
+            "allocator": self.allocator,
             "passed": self.passed,
             "completed": self.completed,
             "interrupted": self.interrupted,
@@ -479,6 +482,7 @@ class Controller:
             digest=decision_digest(record),
             crashed=crashed,
             crashes_expected=expected,
+            allocator=sc.allocator,
         )
         (out / "verdict.json").write_text(json.dumps(verdict.to_json(), indent=2, default=str))
         return verdict
@@ -505,7 +509,10 @@ def format_verdict(name: str, outcomes: list[Outcome], verdict: Verdict | None =
     word = verdict.outcome if verdict is not None else None
     if word is None or word == "interrupted":
         word = "passed" if all(o.passed for o in outcomes) else "failed"
-    lines = [f"verdict of {name}: {word.upper()}"]
+    under = (
+        f" (allocator {verdict.allocator})" if verdict and verdict.allocator != "alliance" else ""
+    )
+    lines = [f"verdict of {name}{under}: {word.upper()}"]
     for c in verdict.crashed if verdict is not None else []:
         again = " (started again)" if c["restarted"] else ""
         lines.append(

@@ -30,7 +30,7 @@ Positive = Annotated[float, msgspec.Meta(gt=0.0)]
 Robot = Annotated[str, msgspec.Meta(min_length=1)]
 FaultId = Annotated[str, msgspec.Meta(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")]
 Scalar = str | int | float | bool
-FIXED_MEMBERS = ("world", "recorder", "launcher")
+FIXED_MEMBERS = ("world", "recorder", "launcher", "dispatcher")
 """Member ids of a fleet that are not robots (a partition group may name them)."""
 
 
@@ -284,6 +284,10 @@ class Scenario(Strict, frozen=True, forbid_unknown_fields=True, kw_only=True):
     knowledge: Literal["shipped", "none"] = "shipped"
     """The L-ALLIANCE knowledge the robots start with: what their mission package ships
     (its ``knowledge`` folder, when it has one), or none."""
+    allocator: Literal["alliance", "auction", "central"] = "alliance"
+    """Who decides which behavior set a robot runs: ALLIANCE, or a baseline to compare it
+    against (``auction``: MURDOCH-style; ``central``: one dispatcher process, which a
+    process fault may name as ``robot = "dispatcher"``)."""
     crashes: Literal["error", "expected"] = "error"
     """What an agent that crashes (an exception, a signal, an exit no fault caused) makes of
     the run: an ``error`` (the run ends there, verdict error), or ``expected`` (the run goes
@@ -327,6 +331,8 @@ def expand(sc: Scenario) -> Scenario:
 
 
 RECOVERABLE = (Freeze, Kill, Seize, Stop, Transport, WorldChange)
+ON_DISPATCHER = (Freeze, Kill, Stop, Thaw, Restart)
+"""The faults that may act on the central dispatcher's process."""
 
 
 def recovery(f: Fault, at: float) -> Fault:
@@ -421,10 +427,12 @@ def load_scenario(name_or_path: str, mission: Mission | None = None) -> Scenario
     return scenario_from_data(load_toml(path, "scenario"), str(path), mission)
 
 
-def load_checked(name_or_path: str, seed: int | None = None) -> tuple[Scenario, Mission]:
+def load_checked(
+    name_or_path: str, seed: int | None = None, allocator: str | None = None
+) -> tuple[Scenario, Mission]:
     """A scenario and its mission, the scenario checked against the mission: every error
     comes before any process starts. ``seed`` replaces the scenario's own (its random
-    schedules are drawn again from it)."""
+    schedules are drawn again from it), ``allocator`` its allocator."""
     from alliance_net.mission import load_mission_file
     from alliance_net.missions import resolve
 
@@ -432,6 +440,8 @@ def load_checked(name_or_path: str, seed: int | None = None) -> tuple[Scenario, 
     data = load_toml(path, "scenario")
     if seed is not None:
         data = {**data, "seed": seed}
+    if allocator is not None:
+        data = {**data, "allocator": allocator}
     sc = scenario_from_data(data, str(path))
     try:
         mission = load_mission_file(sc.mission, sc.world or None)
@@ -461,6 +471,8 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
         if name not in robots:
             fail(field, f"a robot of mission {mission.name} {sorted(robots)}, not {name!r}")
 
+    dispatched = sc.allocator == "central"
+
     def task(field: str, name: str) -> None:
         if name not in tasks:
             fail(field, f"a task of mission {mission.name} {sorted(tasks)}, not {name!r}")
@@ -485,7 +497,12 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
                 task(f"{at}.when.activated.task", f.when.activated.task)
             if f.when.reached is not None:
                 key(f"{at}.when.reached.key", f.when.reached.key)
-        if (isinstance(f, PROCESS_FAULTS) and not _by_trigger(f)) or f.robot:
+        on_dispatcher = f.robot == "dispatcher" and isinstance(f, ON_DISPATCHER)
+        if on_dispatcher and not dispatched:
+            fail(f"{at}.robot", 'a robot (the dispatcher runs only with allocator = "central")')
+        if not on_dispatcher and (
+            (isinstance(f, PROCESS_FAULTS) and not _by_trigger(f)) or f.robot
+        ):
             robot(f"{at}.robot", f.robot)
         if isinstance(f, Add):
             if f.robot in robots and not mission.world.robot(f.robot).spare:

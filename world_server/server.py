@@ -27,6 +27,10 @@ robots keep up, and a run is a function of its inputs (see docs/lockstep.md):
   at the start, when a body joins the world while it runs, and for a robot declared back
   or started again (``WorldControl``). The join frame is made once and sent again
   unchanged, so waiting draws nothing from the world's noise.
+- **Members without a body.** A central dispatcher (a baseline allocator's, never
+  ALLIANCE's) takes part in lockstep as a robot with no body does: a frame at each step
+  that sends robots frames, with what the radio brings it (the robots' allocation
+  messages), and an answer that carries its orders; the barrier waits for it too.
 - **Holds.** ``WorldControl.hold_at`` stops the world at the first step at or past that
   sim time; it publishes a held :class:`~alliance_net.messages.Clock` (with each robot's
   active task) and a fresh ground truth, and waits for a later hold. The chaos controller
@@ -45,8 +49,10 @@ import msgspec
 from alliance_net.bus.base import Bus
 from alliance_net.clock import WALL
 from alliance_net.clock import Clock as TimeSource
+from alliance_net.core.central import DISPATCHER
 from alliance_net.messages import (
     ActuatorCommand,
+    Allocation,
     Broadcast,
     Clock,
     FaultDirective,
@@ -81,6 +87,7 @@ class WorldServer:
         resend_after: float = 0.5,
         hold_at: float | None = None,
         clock: TimeSource = WALL,
+        dispatcher: bool = False,
     ) -> None:
         self.clock = clock
         """Wall time: real-time pacing and the lockstep and start waits."""
@@ -97,6 +104,9 @@ class WorldServer:
         self.stop_event = StopFlag()
         self.events: list[WorldEvent] = []
         self.radio = Radio(spec.radio.range)
+        self.listeners: tuple[str, ...] = (DISPATCHER,) if dispatcher and self.lockstep else ()
+        """Members without a body that take part in lockstep (a central dispatcher)."""
+        self._listener_seq: dict[str, int] = {}
         self._sent: dict[str, tuple[SensorFrame, float]] = {}
         """robot → the latest frame sent to it, and the wall time it was last sent."""
         self._answered: dict[str, int] = {}  # robot → seq of its latest answer
@@ -171,7 +181,8 @@ class WorldServer:
         if not cmd.outbox:
             return
         w = self.world
-        receivers = [r for r in w.robots if r != robot]
+        robots = [r for r in w.robots if r != robot]
+        listening = [r for r in self.listeners if r != robot]
         where = None
         if self.radio.range is not None:
             where = {r: (b.body.position.x, b.body.position.y) for r, b in w.robots.items()}
@@ -180,6 +191,8 @@ class WorldServer:
             if m.robot != robot:  # in another robot's name: not this robot's to send
                 self.bus.counters["radio_spoofed"] += 1
                 continue
+            # a listener (the dispatcher) hears the robots' allocation messages only
+            receivers = robots + listening if isinstance(m, Allocation) else robots
             self.radio.send(robot, m, sent, receivers, now, where)
             if self.hears_events and isinstance(m, MissionEvent):
                 self._events_due.append((sent, robot, next(self._heard), m))
@@ -258,8 +271,9 @@ class WorldServer:
                 self._carry[rid] = frame.inbox
         # a thaw of an agent the world does not count as stopped changes nothing; what its
         # teammates broadcast meanwhile waits in the radio for its next frame
-        self._join([r for r in ctl.back if r in self.world.robots and r in self._gone], False)
-        self._join([r for r in ctl.started if r in self.world.robots], fresh=True)
+        here = (*self.world.robots, *self.listeners)
+        self._join([r for r in ctl.back if r in here and r in self._gone], False)
+        self._join([r for r in ctl.started if r in here], fresh=True)
 
     def _publish_event(self, ev: WorldEvent) -> None:
         self.events.append(ev)
@@ -272,10 +286,24 @@ class WorldServer:
         """The robots the lockstep barrier waits for: in the world, their agent alive and
         answering, not declared gone, not still joining."""
         alive = {m for role, m in self.bus.members() if role == "agent"}
+        alive |= {m for role, m in self.bus.members() if role == "dispatcher"}
         return sorted(
             r
-            for r in self.world.robots
+            for r in (*self.world.robots, *self.listeners)
             if r in alive and r in self._answered and r not in self._gone and r not in self._joining
+        )
+
+    def _listener_frame(self, rid: str) -> SensorFrame:
+        """A bodiless member's frame: the step's time, who is live, and its radio."""
+        seq = self._listener_seq[rid] = self._listener_seq.get(rid, 0) + 1
+        t = self.world.sim_time
+        return SensorFrame(
+            robot=rid,
+            seq=seq,
+            sim_time=t,
+            lockstep=True,
+            alive=self._counted(),
+            inbox=self.radio.deliver(rid, t),
         )
 
     def _lockstep_frame(self, frame: SensorFrame) -> SensorFrame:
@@ -313,7 +341,7 @@ class WorldServer:
         the world has answered one (its agent's subscription has reached this process),
         or ``timeout`` wall seconds pass. Returns the robots that never answered."""
         deadline = self.clock.now() + timeout
-        for rid in self.world.robots:
+        for rid in (*self.world.robots, *self.listeners):
             self._joining[rid] = deadline
         return self._wait_for_joining()
 
@@ -342,12 +370,17 @@ class WorldServer:
                 continue
             self._apply_events()
             w.step()
-            for due in w.frames_due():
+            frames = w.frames_due()
+            for due in frames:
                 if self.lockstep and due.robot in self._gone:
                     # stopped on purpose (frozen, killed): in lockstep it gets no frames to
                     # work through when it runs again, only the current one (see _join)
                     continue
                 self._send(self._lockstep_frame(due))
+            if frames and self.lockstep:
+                for rid in self.listeners:
+                    if rid not in self._gone and rid not in self._joining:
+                        self._send(self._listener_frame(rid))
             if w.sim_time + 1e-9 >= next_clock:
                 self.bus.publish(
                     keys.clock, Clock(sim_time=w.sim_time, step=w.steps, time_scale=self.time_scale)
@@ -427,7 +460,7 @@ class WorldServer:
             now = self.clock.now()
             for rid, deadline in list(self._joining.items()):
                 frame = self._pending.get(rid)
-                if rid not in w.robots or (
+                if (rid not in w.robots and rid not in self.listeners) or (
                     frame is not None and self._answered.get(rid, -1) >= frame.seq
                 ):
                     self._recount()
@@ -444,7 +477,11 @@ class WorldServer:
             fresh = []
             for rid in self._joining:
                 if rid not in self._pending:
-                    made = self._lockstep_frame(w.frame(rid))
+                    made = (
+                        self._listener_frame(rid)
+                        if rid in self.listeners
+                        else self._lockstep_frame(w.frame(rid))
+                    )
                     carried = self._carry.pop(rid, ())
                     if carried:
                         made = msgspec.structs.replace(made, inbox=carried + made.inbox)
