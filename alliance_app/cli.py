@@ -851,6 +851,42 @@ def chaos(
     raise typer.Exit(verdict.exit_status)
 
 
+@app.command("compare")
+def compare_cmd(
+    scenarios: list[str] = typer.Argument(..., help="scenario files or shipped scenario names"),
+    allocators: str = typer.Option(
+        "alliance,auction,central", help="the allocators to run each scenario under"
+    ),
+    seeds: str = typer.Option("1-3", help="the seeds of each (1-5, 1,3,7)"),
+    hog: bool = typer.Option(False, help="a busy loop on every core in every other run"),
+    out: Path | None = typer.Option(
+        None, help="directory of the runs (default: runs/compare-<time>)"
+    ),
+) -> None:
+    """ALLIANCE against the alternatives: every scenario under every allocator and seed, in
+    lockstep (each a whole fleet of processes), measured the same way.
+
+    Prints one table (per scenario and allocator: pass rate, median completion time,
+    median takeover latency after the first fault, allocation messages per robot per
+    second, idle fraction), writes compare.csv, runs.csv and compare.png in the run
+    directory, and ends with ``compare: <runs> runs; alliance <a> passed, ...``."""
+    import time
+
+    from alliance_app.compare import compare, parse_seeds
+    from alliance_net.errors import ConfigError
+    from chaos.scenario import load_checked
+
+    names = [a.strip() for a in allocators.split(",") if a.strip()]
+    try:
+        for sc in scenarios:
+            for a in names:
+                load_checked(sc, allocator=a)  # every error before any fleet starts
+        directory = out or Path("runs") / f"compare-{time.strftime('%Y%m%d-%H%M%S')}"
+        compare(scenarios, names, parse_seeds(seeds), directory, hog, typer.echo)
+    except (ConfigError, ValueError) as exc:
+        _fail(exc)
+
+
 def _list_scenarios() -> None:
     from alliance_net.errors import load_toml
     from alliance_net.missions import installed
