@@ -8,29 +8,50 @@ fleets) in tests/test_chaos.py.
 from __future__ import annotations
 
 import math
+import tomllib
+import warnings
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 
+from alliance_net.errors import ConfigError
 from alliance_net.messages import Pose, SensorFrame
+from alliance_net.mission import Mission, mission_from_data
 from alliance_net.worlds.bodies import BUILTIN_BODY_TYPES
 from missions.patrol.behaviors import (
     BACK_OFF,
     GOSSIP,
     WEDGED_AFTER,
     BoundaryPatrol,
+    BoundaryPatrolArgs,
     Patrol,
+    PatrolArgs,
     Report,
+    ReportArgs,
     WanderSide,
+    WanderSideArgs,
     _distance_to_wall,
     _nearest_wall,
     side_rays,
 )
-from robot_agent.behavior import AvoidObstacles, Command, Context, Status
+from robot_agent.arguments import ArgsDeprecationWarning, RobotArgs, robot_args
+from robot_agent.behavior import (
+    BEHAVIORS,
+    AvoidObstacles,
+    Command,
+    Context,
+    Status,
+    blackboard_for,
+)
+from robot_agent.mission import check_names, load_mission
 from tests.inproc_team import InProcessTeam
 
 MIDDLE = Pose(1.0, 2.0, 0.0)
-ROOM = {"room_x0": 0.0, "room_y0": 0.0, "room_x1": 6.0, "room_y1": 4.0}
+ROOM = PatrolArgs(room_x0=0.0, room_y0=0.0, room_x1=6.0, room_y1=4.0)
+MISSION_FILE = Path(__file__).parent.parent / "missions" / "patrol" / "mission.toml"
+PATROLS = ("boundary-patrol", "wander-left-side", "wander-right-side")
 
 
 def tick(
@@ -43,7 +64,7 @@ def tick(
     events: list[Any] | None = None,
     sent: list[tuple[str, dict[str, Any]]] | None = None,
     zones: tuple[str, ...] = (),
-) -> Context:
+) -> Context[Patrol]:
     frame = SensorFrame(robot="r0", seq=n, sim_time=now, pose=pose, zones=zones)
     out = sent if sent is not None else []
     c = Context(
@@ -257,6 +278,114 @@ def test_a_wall_follower_wedged_where_it_turns_backs_off_and_turns_again() -> No
         h = math.pi - 0.1 * (n - 100)
         cmd = bp.step(tick(b, n * 0.1, n, pose=Pose(5.3, 0.28, h), ir=ahead)).command
         assert not (cmd.left < 0 and cmd.right < 0)
+
+
+def patrol_mission(edit: Callable[[dict[str, Any]], None] | None = None) -> Mission:
+    """The shipped mission file, changed by ``edit`` (its TOML as a dict), checked as
+    ``load_mission`` checks it."""
+    load_mission("patrol")  # every mission's behaviors registered
+    data = tomllib.loads(MISSION_FILE.read_text())
+    if edit is not None:
+        edit(data)
+    return check_names(mission_from_data(data, str(MISSION_FILE)))
+
+
+def decoded(m: Mission, robot: str = "r0") -> RobotArgs:
+    classes = {s.name: BEHAVIORS[s.behavior] for s in m.sets_of(robot)}
+    return robot_args(m, robot, classes, blackboard_for(classes))
+
+
+def sets_of(data: dict[str, Any]) -> list[dict[str, Any]]:
+    sets: list[dict[str, Any]] = data["robot_types"]["R-2"]["behavior_sets"]
+    return sets
+
+
+def test_the_mission_file_decodes_into_the_sets_and_the_blackboards_structs() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ArgsDeprecationWarning)
+        m = patrol_mission()
+        a = decoded(m)
+    assert a.board == PatrolArgs()  # the room of the file is the code's default room
+    assert a.sets["boundary-patrol"] == BoundaryPatrolArgs(speed=0.2, gap=0.15)
+    assert a.sets["wander-left-side"] == WanderSideArgs(side="left", distance=12.0)
+    assert a.sets["wander-right-side"] == WanderSideArgs(side="right", distance=12.0)
+    report = a.sets["report"]
+    assert isinstance(report, ReportArgs) and report.tasks == PATROLS
+    made = {s.name: BEHAVIORS[s.behavior](s.name, s.task, a.sets[s.name]) for s in m.sets_of("r0")}
+    assert isinstance(made["report"], Report) and made["report"].after == PATROLS
+    assert isinstance(made["wander-right-side"], WanderSide)
+    assert made["wander-right-side"].side == "right"
+
+
+def test_after_may_be_a_list_of_task_names_or_one_string_of_them() -> None:
+    def as_list(data: dict[str, Any]) -> None:
+        sets_of(data)[3]["args"]["after"] = list(PATROLS)
+
+    report = decoded(patrol_mission(as_list)).sets["report"]
+    assert report.after == PATROLS and report.tasks == PATROLS
+    assert Report("report", "report", report).after == PATROLS
+    assert Report("report", "report", {"after": list(PATROLS)}).after == PATROLS
+    assert Report("report", "report", {"after": ",".join(PATROLS)}).after == PATROLS
+    assert Report("report", "report", {}).after == ()
+
+
+def test_a_set_made_from_a_dict_gets_the_defaults_the_structs_have() -> None:
+    wl = WanderSide("wander-left-side", "wander-left-side", {})
+    assert (wl.side, wl.distance, wl.margin, wl.speed) == ("left", 12.0, 0.35, 0.2)
+    assert wl.args == WanderSideArgs()
+    bp = BoundaryPatrol("boundary-patrol", "boundary-patrol", {"speed": "0.3"})
+    assert (bp.gap, bp.speed) == (0.15, 0.3)  # a number as a string, as float() took it
+    rep = Report("report", "report", {"robot": "r0"})  # a key no field takes: ignored
+    assert (rep.target, rep.zone, rep.speed) == ((3.0, 3.4), "report-area", 0.2)
+    with pytest.raises(ValueError, match="wander-up"):
+        WanderSide("wander-up", "wander-up", {"side": "up"})
+
+
+@pytest.mark.parametrize(
+    ("where", "key", "value", "field"),
+    [
+        (1, "distnce", 3.0, "robot_types.R-2.behavior_sets[1].args.distnce"),
+        (1, "side", "up", "robot_types.R-2.behavior_sets[1].args.side"),
+        (3, "after", 3, "robot_types.R-2.behavior_sets[3].args.after"),
+        (None, "room_x2", 6.0, "robot_types.R-2.defaults.args.room_x2"),
+    ],
+)
+def test_a_wrong_argument_in_the_mission_file_is_refused_with_its_path(
+    where: int | None, key: str, value: Any, field: str
+) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        if where is None:
+            data["robot_types"]["R-2"]["defaults"]["args"][key] = value
+        else:
+            sets_of(data)[where]["args"][key] = value
+
+    with pytest.raises(ConfigError) as err:
+        patrol_mission(edit)
+    assert err.value.field.replace('"', "") == field
+
+
+def test_the_room_comes_from_the_robots_arguments() -> None:
+    def bigger(data: dict[str, Any]) -> None:
+        data["robot_args"] = {"r1": {"room_x1": 8.0}}
+
+    m = patrol_mission(bigger)
+    assert decoded(m, "r1").board == PatrolArgs(room_x1=8.0)
+    assert decoded(m, "r0").board == PatrolArgs()
+    b = Patrol()
+    frame = SensorFrame(robot="r1", seq=1, sim_time=0.0, pose=MIDDLE)
+    c = Context(
+        robot="r1",
+        now=0.0,
+        frame=frame,
+        ir={},
+        body=BUILTIN_BODY_TYPES["R-2"],
+        board=b,
+        args=decoded(m, "r1").board,
+        emit=lambda _k, _d: None,
+        heard=lambda _t, _w: [],
+    )
+    b.start(c)
+    assert b.room == (0.0, 0.0, 8.0, 4.0) and b.midline == 4.0
 
 
 def test_a_team_in_one_process_patrols_and_reports() -> None:

@@ -16,7 +16,10 @@ to watch; what it knows survives a restart of its agent (the blackboard's memory
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+import msgspec
 
 from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
 from robot_agent.navigation import Headway, Navigator, pose_of, steer
@@ -39,49 +42,83 @@ class Watch(Blackboard):
         self.watched: set[str] = set()
         self.last_gossip = -math.inf
 
-    def start(self, ctx: Context) -> None:
+    def start(self, ctx: Context[Watch]) -> None:
         self.last_gossip = ctx.now
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Watch]) -> None:
         for _t, _robot, kind, data in ctx.events:
             if kind == "watched":
                 self.watched.update(a for a in str(data.get("areas", "")).split(",") if a)
         if self.watched and ctx.now - self.last_gossip >= GOSSIP:
             self.tell(ctx)
 
-    def finish(self, ctx: Context, area: str) -> None:
+    def finish(self, ctx: Context[Watch], area: str) -> None:
         """The robot's own report of ``area``: believed, and told at once."""
         self.watched.add(area)
         ctx.emit(f"watched-{area}", {"area": area})
         self.tell(ctx)
 
-    def tell(self, ctx: Context) -> None:
+    def tell(self, ctx: Context[Watch]) -> None:
         ctx.emit("watched", {"areas": ",".join(sorted(self.watched))})
         self.last_gossip = ctx.now
 
     def remember(self) -> dict[str, Any] | None:
         return {"watched": sorted(self.watched)} if self.watched else None
 
-    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+    def recall(self, memory: dict[str, Any], ctx: Context[Watch]) -> None:
         self.watched.update(str(a) for a in memory.get("watched", []))
+
+
+ArgsT = TypeVar("ArgsT", bound=msgspec.Struct)
+
+
+def _typed(cls: type[ArgsT], args: ArgsT | Mapping[str, Any]) -> ArgsT:
+    """A set's arguments as its ``Args`` Struct: as the agent gives them (decoded from the
+    mission file), or from a dict (a set made by hand, as before typed arguments; keys the
+    Struct does not take are ignored, and numbers may be written as strings, as ``float()``
+    took them)."""
+    if isinstance(args, Mapping):
+        return msgspec.convert(dict(args), cls, strict=False)
+    return args
+
+
+class WatchAreaArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of ``watch-area``."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    """The area's rectangle (m): its corners (x0, y0) and (x1, y1)."""
+    area: str | None = None
+    """The area's name, as its report (``watched-<area>``) and the team's gossip name it.
+    None: the set's name."""
+    distance: float = 5.0
+    """How far the robot drives inside the area before it reports it watched (m)."""
+    speed: float = 0.25
+    """Forward speed (m/s)."""
 
 
 @behavior("watch-area")
 class WatchArea(BehaviorSet):
+    Args = WatchAreaArgs
+    args: WatchAreaArgs
     blackboard = Watch
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.area = str(args.get("area", name))
+    def __init__(self, name: str, task: str, args: WatchAreaArgs | Mapping[str, Any]) -> None:
         try:
-            box = tuple(float(args[k]) for k in ("x0", "y0", "x1", "y1"))
-        except KeyError as exc:
-            raise ValueError(f"behavior set {name!r}: its area needs {exc.args[0]}") from None
-        self.box: tuple[float, float, float, float] = box  # type: ignore[assignment]
+            typed_args = _typed(WatchAreaArgs, args)
+        except msgspec.ValidationError as exc:  # a ValueError, as before
+            raise ValueError(f"behavior set {name!r}: {exc}") from None
+        super().__init__(name, task, typed_args)
+        a = self.args
+        self.area = name if a.area is None else a.area
+        box = (a.x0, a.y0, a.x1, a.y1)
+        self.box = box
         if box[2] - box[0] <= 2 * EDGE or box[3] - box[1] <= 2 * EDGE:
             raise ValueError(f"behavior set {name!r}: the area {box} is too small to wander in")
-        self.distance = float(args.get("distance", 5.0))
-        self.speed = float(args.get("speed", 0.25))
+        self.distance = a.distance
+        self.speed = a.speed
         self.navigator = Navigator()
         self.headway = Headway(STUCK_AFTER)
         self.covered = 0.0
@@ -100,18 +137,17 @@ class WatchArea(BehaviorSet):
         x0, y0, x1, y1 = self.box
         return x0 + margin <= x <= x1 - margin and y0 + margin <= y <= y1 - margin
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Watch = ctx.board
-        return self.area not in board.watched
+    def applicable(self, ctx: Context[Watch]) -> bool:
+        return self.area not in ctx.board.watched
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Watch]) -> None:
         self.covered = 0.0
         self.last = None
         self.headway.clear()
         self.next_turn = ctx.now + self.rng.uniform(3.0, 6.0)
         self.turning_until = self.backing_until = -math.inf
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Watch]) -> Step:
         pose = pose_of(ctx)
         if pose is None:
             return Step.running(Command.stop())
@@ -125,12 +161,11 @@ class WatchArea(BehaviorSet):
             self.covered += math.dist(self.last, (x, y))
             self.last = (x, y)
         if self.covered >= self.distance:
-            board: Watch = ctx.board
-            board.finish(ctx, self.area)
+            ctx.board.finish(ctx, self.area)
             return Step.done()
         return Step.running(self._wander(ctx, x, y, heading))
 
-    def _wander(self, ctx: Context, x: float, y: float, heading: float) -> Command:
+    def _wander(self, ctx: Context[Watch], x: float, y: float, heading: float) -> Command:
         now = ctx.now
         if now < self.backing_until:
             return ctx.drive(-0.1, self.veer)

@@ -23,7 +23,10 @@ experiment, but cannot stop it.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Literal, TypeVar
+
+import msgspec
 
 from robot_agent.behavior import (
     BehaviorSet,
@@ -58,9 +61,34 @@ STRIDE = 0.15
 that the noise of each position fix (a few cm) does not add up to metres."""
 
 
+ArgsT = TypeVar("ArgsT", bound=msgspec.Struct)
+
+
+def _typed(cls: type[ArgsT], args: ArgsT | Mapping[str, Any]) -> ArgsT:
+    """A set's arguments as its ``Args`` Struct: as the agent gives them (decoded from the
+    mission file), or from a dict (a set made by hand, as before typed arguments; keys the
+    Struct does not take are ignored, and numbers may be written as strings, as ``float()``
+    took them)."""
+    if isinstance(args, Mapping):
+        return msgspec.convert(dict(args), cls, strict=False)
+    return args
+
+
+class PatrolArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """What the blackboard reads of a robot's arguments (its type's ``defaults.args`` under
+    its ``robot_args``): the room's extents, its map."""
+
+    room_x0: float = 0.0
+    room_y0: float = 0.0
+    room_x1: float = 6.0
+    room_y1: float = 4.0
+
+
 class Patrol(Blackboard):
     """What a robot believes about the patrol: which tasks are done, by whom, and whether
     the report is out."""
+
+    Args = PatrolArgs
 
     def __init__(self) -> None:
         self.done: dict[str, tuple[str, float]] = {}
@@ -69,17 +97,12 @@ class Patrol(Blackboard):
         self.room = (0.0, 0.0, 6.0, 4.0)
         self.last_gossip = -math.inf
 
-    def start(self, ctx: Context) -> None:
-        a = ctx.args
-        self.room = (
-            float(a.get("room_x0", 0.0)),
-            float(a.get("room_y0", 0.0)),
-            float(a.get("room_x1", 6.0)),
-            float(a.get("room_y1", 4.0)),
-        )
+    def start(self, ctx: Context[Patrol]) -> None:
+        a: PatrolArgs = ctx.args
+        self.room = (a.room_x0, a.room_y0, a.room_x1, a.room_y1)
         self.last_gossip = ctx.now
 
-    def update(self, ctx: Context) -> None:
+    def update(self, ctx: Context[Patrol]) -> None:
         for t, robot, kind, data in ctx.events:
             if kind == "done":
                 for task in str(data.get("tasks", "")).split(","):
@@ -90,12 +113,12 @@ class Patrol(Blackboard):
         if self.done and ctx.now - self.last_gossip >= GOSSIP:
             self._tell(ctx, "")
 
-    def finish(self, ctx: Context, task: str) -> None:
+    def finish(self, ctx: Context[Patrol], task: str) -> None:
         """The robot's own completion of ``task``: believed, and told at once."""
         self.done.setdefault(task, (ctx.robot, ctx.now))
         self._tell(ctx, task)
 
-    def _tell(self, ctx: Context, task: str) -> None:
+    def _tell(self, ctx: Context[Patrol], task: str) -> None:
         ctx.emit("done", {"task": task, "tasks": ",".join(sorted(self.done))})
         self.last_gossip = ctx.now
 
@@ -113,31 +136,39 @@ class Patrol(Blackboard):
             "reported": self.reported,
         }
 
-    def recall(self, memory: dict[str, Any], ctx: Context) -> None:
+    def recall(self, memory: dict[str, Any], ctx: Context[Patrol]) -> None:
         for task, v in (memory.get("done") or {}).items():
             if isinstance(v, list) and len(v) == 2:
                 self.done.setdefault(str(task), (str(v[0]), float(v[1])))
         self.reported = self.reported or bool(memory.get("reported", False))
 
 
+class PatrolTaskArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments every patrol task takes."""
+
+    speed: float = 0.2
+    """Forward speed (m/s)."""
+
+
 class _PatrolTask(BehaviorSet):
     """A task needed once: applicable while nobody is known to have done it."""
 
+    Args = PatrolTaskArgs
+    args: PatrolTaskArgs
     blackboard = Patrol
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.speed = float(args.get("speed", 0.2))
+    def __init__(self, name: str, task: str, args: PatrolTaskArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(PatrolTaskArgs, args))
+        self.speed = self.args.speed
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Patrol = ctx.board
-        return self.task not in board.done
+    def applicable(self, ctx: Context[Patrol]) -> bool:
+        return self.task not in ctx.board.done
 
 
 # -- boundary-patrol ------------------------------------------------------------------------
 
 
-def side_rays(ctx: Context, side: str = "left") -> tuple[float, float]:
+def side_rays(ctx: Context[Patrol], side: str = "left") -> tuple[float, float]:
     """The readings of the IRs looking sideways (60° to 120° off the heading) on ``side``:
     (the frontmost, the rearmost) by where they sit on the body; inf: nothing seen, or no
     such ray."""
@@ -151,6 +182,13 @@ def side_rays(ctx: Context, side: str = "left") -> tuple[float, float]:
     return ctx.ir.get(rays[0].name, math.inf), ctx.ir.get(rays[-1].name, math.inf)
 
 
+class BoundaryPatrolArgs(PatrolTaskArgs, kw_only=True, frozen=True):
+    """The arguments of ``boundary-patrol``."""
+
+    gap: float = 0.15
+    """How far from the wall it keeps its side IRs (m)."""
+
+
 @behavior("boundary-patrol")
 class BoundaryPatrol(_PatrolTask):
     """Find the nearest wall, then follow the walls with the wall on the left (the side
@@ -158,11 +196,13 @@ class BoundaryPatrol(_PatrolTask):
     and the extremes of its positions. Obstacle avoidance is off: the follower turns away from
     what is ahead itself, and the competence would fight the wall it follows."""
 
+    Args = BoundaryPatrolArgs
+    args: BoundaryPatrolArgs
     suppresses = ("avoid-obstacles",)
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.gap = float(args.get("gap", 0.15))
+    def __init__(self, name: str, task: str, args: BoundaryPatrolArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(BoundaryPatrolArgs, args))
+        self.gap = self.args.gap
         self.phase = "to-wall"
         self.heading = 0.0
         self.turn_began = 0.0
@@ -186,7 +226,7 @@ class BoundaryPatrol(_PatrolTask):
         (None: it is not)."""
         self.backing_until = -math.inf
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Patrol]) -> None:
         self.turning = None
         self.backing_until = -math.inf
         self.stride = None
@@ -199,11 +239,11 @@ class BoundaryPatrol(_PatrolTask):
         self.set_off = False
         self.turn_began = ctx.now
         pose = pose_of(ctx)
-        board: Patrol = ctx.board
+        board = ctx.board
         if pose is not None:
             self.heading = _nearest_wall(pose[0], pose[1], board.room)
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Patrol]) -> Step:
         pose = pose_of(ctx)
         if pose is None:
             return Step.running(Command.stop())
@@ -211,9 +251,9 @@ class BoundaryPatrol(_PatrolTask):
             return self._to_wall(ctx, pose)
         return self._follow(ctx, pose)
 
-    def _to_wall(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+    def _to_wall(self, ctx: Context[Patrol], pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
-        board: Patrol = ctx.board
+        board = ctx.board
         cmd, there = turn_to(ctx, self.heading)
         if not there and not self.set_off and ctx.now - self.turn_began < TURN_TIMEOUT:
             return Step.running(cmd)
@@ -231,9 +271,9 @@ class BoundaryPatrol(_PatrolTask):
             ctx.drive(self.speed, max(-1.2, min(1.2, 2.0 * wrap(self.heading - h))))
         )
 
-    def _follow(self, ctx: Context, pose: tuple[float, float, float]) -> Step:
+    def _follow(self, ctx: Context[Patrol], pose: tuple[float, float, float]) -> Step:
         x, y, h = pose
-        board: Patrol = ctx.board
+        board = ctx.board
         self.extent.see(x, y)
         if self.stride is None or math.dist(self.stride, (x, y)) >= STRIDE:
             if self.stride is not None:
@@ -297,7 +337,12 @@ class BoundaryPatrol(_PatrolTask):
 def _nearest_wall(x: float, y: float, room: tuple[float, float, float, float]) -> float:
     """The heading (rad) straight at the wall nearest to (x, y)."""
     x0, y0, x1, y1 = room
-    options = ((x - x0, math.pi), (x1 - x, 0.0), (y - y0, -math.pi / 2), (y1 - y, math.pi / 2))
+    options = (
+        (x - x0, math.pi),
+        (x1 - x, 0.0),
+        (y - y0, -math.pi / 2),
+        (y1 - y, math.pi / 2),
+    )
     return min(options)[1]
 
 
@@ -315,6 +360,17 @@ def _distance_to_wall(
 # -- wander-left-side / wander-right-side --------------------------------------------------
 
 
+class WanderSideArgs(PatrolTaskArgs, kw_only=True, frozen=True):
+    """The arguments of ``wander-side``."""
+
+    side: Literal["left", "right"] = "left"
+    """The half of the room it wanders: left (x below the room's midline) or right."""
+    distance: float = 12.0
+    """How far it drives on its side before its task is done (m)."""
+    margin: float = 0.35
+    """How far past the midline its side begins (m)."""
+
+
 @behavior("wander-side")
 class WanderSide(_PatrolTask):
     """Wander one half of the room (``side``: left, x below the room's midline, or
@@ -323,15 +379,18 @@ class WanderSide(_PatrolTask):
     heads back; only the driving on its side counts. The always-on obstacle avoidance
     stays on."""
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.side = str(args.get("side", "left"))
-        if self.side not in ("left", "right"):
-            raise ValueError(
-                f"behavior set {name!r}: side must be left or right, not {self.side!r}"
-            )
-        self.distance = float(args.get("distance", 12.0))
-        self.margin = float(args.get("margin", 0.35))
+    Args = WanderSideArgs
+    args: WanderSideArgs
+
+    def __init__(self, name: str, task: str, args: WanderSideArgs | Mapping[str, Any]) -> None:
+        try:
+            typed_args = _typed(WanderSideArgs, args)
+        except msgspec.ValidationError as exc:  # a ValueError, as before
+            raise ValueError(f"behavior set {name!r}: {exc}") from None
+        super().__init__(name, task, typed_args)
+        self.side: str = self.args.side
+        self.distance = self.args.distance
+        self.margin = self.args.margin
         self.covered = 0.0
         self.last: tuple[float, float] | None = None
         self.next_turn = 0.0
@@ -340,7 +399,7 @@ class WanderSide(_PatrolTask):
         self.headway = Headway(STUCK_AFTER)
         self.backing_until = -math.inf
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Patrol]) -> None:
         self.covered = 0.0
         self.last = None
         self.headway.clear()
@@ -352,12 +411,12 @@ class WanderSide(_PatrolTask):
         mid = board.midline
         return x < mid - self.margin if self.side == "left" else x > mid + self.margin
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Patrol]) -> Step:
         pose = pose_of(ctx)
         if pose is None:
             return Step.running(Command.stop())
         x, y, _ = pose
-        board: Patrol = ctx.board
+        board = ctx.board
         mine = self._mine(x, board)
         if self.last is None or not mine:
             self.last = (x, y) if mine else None
@@ -397,36 +456,60 @@ class WanderSide(_PatrolTask):
 # -- report ------------------------------------------------------------------------------
 
 
+class ReportArgs(msgspec.Struct, kw_only=True, frozen=True):
+    """The arguments of ``patrol-report``."""
+
+    after: str | tuple[str, ...] = ""
+    """The tasks that must be known done first: a list of task names, or one string of
+    them separated by commas."""
+    report_x: float = 3.0
+    """Where it heads for, x (m): the report area's middle."""
+    report_y: float = 3.4
+    """Where it heads for, y (m)."""
+    report_zone: str = "report-area"
+    """The report area as the robot's zone sensor names it."""
+    speed: float = 0.2
+    """Forward speed (m/s)."""
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """``after``, one task name each."""
+        names = self.after.split(",") if isinstance(self.after, str) else self.after
+        return tuple(t for t in names if t)
+
+
 @behavior("patrol-report")
 class Report(BehaviorSet):
     """Once every task in ``after`` is known done: go to the report area (toward
     ``report_x``, ``report_y``; the zone sensor says when the robot is in
     ``report_zone``) and publish the report."""
 
+    Args = ReportArgs
+    args: ReportArgs
     blackboard = Patrol
 
-    def __init__(self, name: str, task: str, args: dict[str, Any]) -> None:
-        super().__init__(name, task, args)
-        self.after = tuple(t for t in str(args.get("after", "")).split(",") if t)
-        self.target = (float(args.get("report_x", 3.0)), float(args.get("report_y", 3.4)))
-        self.zone = str(args.get("report_zone", "report-area"))
+    def __init__(self, name: str, task: str, args: ReportArgs | Mapping[str, Any]) -> None:
+        super().__init__(name, task, _typed(ReportArgs, args))
+        self.after = self.args.tasks
+        self.target = (self.args.report_x, self.args.report_y)
+        self.zone = self.args.report_zone
         """The report area as the robot's zone sensor names it: inside it anywhere, the
         robot reports (its middle may be taken by a teammate standing there)."""
-        self.speed = float(args.get("speed", 0.2))
+        self.speed = self.args.speed
         self.nav = Navigator()
 
-    def applicable(self, ctx: Context) -> bool:
-        board: Patrol = ctx.board
+    def applicable(self, ctx: Context[Patrol]) -> bool:
+        board = ctx.board
         return not board.reported and all(t in board.done for t in self.after)
 
-    def activate(self, ctx: Context) -> None:
+    def activate(self, ctx: Context[Patrol]) -> None:
         self.nav = Navigator()
 
-    def step(self, ctx: Context) -> Step:
+    def step(self, ctx: Context[Patrol]) -> Step:
         pose = pose_of(ctx)
         if pose is None:
             return Step.running(Command.stop())
-        board: Patrol = ctx.board
+        board = ctx.board
         if self.zone in ctx.frame.zones or math.dist(pose[:2], self.target) < 0.2:
             done = ",".join(sorted(board.done))
             ctx.emit("report", {"done": done})
