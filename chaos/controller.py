@@ -214,6 +214,13 @@ class Controller:
         }
         if f.robot:
             detail["robot"] = f.robot
+        if f.robot == "dispatcher" and self.scenario.allocator != "central":
+            detail["effect"] = "none: no dispatcher runs under this allocator"
+            self.echo(
+                f"{fr.at()} {f.kind} of the dispatcher: none runs under {self.scenario.allocator}"
+            )
+            self.injections.append(detail)
+            return
         match f:
             case Kill():
                 fr.kill(f.robot)

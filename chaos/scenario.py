@@ -471,8 +471,6 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
         if name not in robots:
             fail(field, f"a robot of mission {mission.name} {sorted(robots)}, not {name!r}")
 
-    dispatched = sc.allocator == "central"
-
     def task(field: str, name: str) -> None:
         if name not in tasks:
             fail(field, f"a task of mission {mission.name} {sorted(tasks)}, not {name!r}")
@@ -497,9 +495,9 @@ def check_against(sc: Scenario, mission: Mission, source: str) -> None:
                 task(f"{at}.when.activated.task", f.when.activated.task)
             if f.when.reached is not None:
                 key(f"{at}.when.reached.key", f.when.reached.key)
+        # a fault on the dispatcher does nothing under another allocator (none runs): the
+        # same scenario compares every allocator
         on_dispatcher = f.robot == "dispatcher" and isinstance(f, ON_DISPATCHER)
-        if on_dispatcher and not dispatched:
-            fail(f"{at}.robot", 'a robot (the dispatcher runs only with allocator = "central")')
         if not on_dispatcher and (
             (isinstance(f, PROCESS_FAULTS) and not _by_trigger(f)) or f.robot
         ):

@@ -164,6 +164,14 @@ class Agent:
         seconds (0: never)."""
         bus.declare_alive()
 
+    def _expected(self, name: str) -> float | None:
+        """What L-ALLIANCE's knowledge says set ``name`` takes this robot: its own trials
+        of the set, else of the set's task (a baseline's fitness, or cost)."""
+        t = self.learner.set_time(name)
+        if t is None:
+            t = self.learner.task_time(self.robot, self.sets[name].task)
+        return t
+
     def _next_seq(self) -> int:
         self.seq += 1
         return self.seq

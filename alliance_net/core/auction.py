@@ -9,8 +9,8 @@ Per robot and tick:
   announcer's id comes first) goes on; the other announcer closes its own and bids.
 - A robot with no task and no auction of its own bids (``bid``) on an auction it hears
   for a task it could do now: its **fitness**, the negative of its expected time for the
-  task (L-ALLIANCE's learned time for the set where known, else the set's λ, the time the
-  mission allows it).
+  task (L-ALLIANCE's learned time for the set, or for its task, where known; else the
+  set's λ, the time the mission allows it).
 - The announcer closes its auction ``window`` sim seconds after announcing it and awards
   the task to the best bid (``award``; ties to the robot id first in order).
 - The winner runs the task and says so by a contract ``heartbeat`` every τ. A task whose

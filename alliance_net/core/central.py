@@ -1,7 +1,8 @@
 """A central dispatcher (as Open-RMF's task dispatcher, or an optimal assignment solver):
 a baseline to compare ALLIANCE against, pure (no I/O).
 
-- Every robot sends its ``state`` every τ: the tasks it could do now (a set's sensory
+- Every robot sends its ``state`` every ``period`` (and at once when it changes): the
+  tasks it could do now (a set's sensory
   feedback on), each with its expected time (L-ALLIANCE's learned time for the set where
   known, else the set's λ), and the task it runs.
 - The dispatcher (:class:`Dispatcher`, one process: ``alliance dispatcher``) keeps each
@@ -102,7 +103,7 @@ class DispatchedAllocator(TaskAllocator):
             costs = {self.task_of[n]: self.cost(n) for n in able}
             self.message("state", now, task=state[1], costs=costs)
             self._reported = state
-            self._next_state = now + self.params.tau
+            self._next_state = now + self.spec.period
         return super().outbox(now, trace)
 
 
