@@ -181,13 +181,9 @@ class Agent:
         if name == "alliance":
             return AllianceAllocator(self.core, self._next_seq)
         if name == "auction":
-            return AuctionAllocator(
-                self.params, self._next_seq, spec.auction, self.learner.set_time
-            )
+            return AuctionAllocator(self.params, self._next_seq, spec.auction, self._expected)
         if name == "central":
-            return DispatchedAllocator(
-                self.params, self._next_seq, spec.central, self.learner.set_time
-            )
+            return DispatchedAllocator(self.params, self._next_seq, spec.central, self._expected)
         raise ValueError(f"allocator: one of {list(ALLOCATORS)}, not {name!r}")
 
     # -- teammates ------------------------------------------------------------------------
