@@ -66,6 +66,11 @@ DROP_WHEN_CONGESTED = ("world/*/sense", "world/state", "robot/*/trace", "stats/*
 unreachable subscriber must not hold the publisher): each message is replaced by the next
 (the world resends a frame to a robot it waits for)."""
 
+RECORDED_IN_LOCKSTEP = ("world/*/sense", "robot/*/trace")
+"""What a congested link waits on rather than drops in lockstep: the record (and the
+decision digest) holds every frame and every decision tick. The world sends no frame to
+an agent it counts as stopped, so no frozen subscriber holds it; in real time these drop."""
+
 LOCKSTEP_KEYS = ("robot/*/cmd", "world/**", "clock")
 """The lockstep protocol between the world and the robots: no transport fault touches it in
 a lockstep world (a sensor or effector fault is a world fault)."""

@@ -24,7 +24,7 @@ from alliance_net.bus.base import Bus, BusClosed, Member
 from alliance_net.bus.config import BusConfig
 from alliance_net.clock import WALL, Clock
 from alliance_net.keys import Keys, key_matches
-from alliance_net.schema import DROP_WHEN_CONGESTED
+from alliance_net.schema import DROP_WHEN_CONGESTED, RECORDED_IN_LOCKSTEP
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +174,8 @@ class ZenohBus(Bus):
         try:
             rel = self.keys.relative(key)
         except ValueError:
+            return False
+        if self.lockstep and any(key_matches(p, rel) for p in RECORDED_IN_LOCKSTEP):
             return False
         return any(key_matches(p, rel) for p in DROP_WHEN_CONGESTED)
 
