@@ -352,3 +352,41 @@ def test_the_barrier_waits_for_every_live_robots_answer_and_sends_a_frame_again(
     for rid in agents:
         _answer(server, frames[rid][-1])
     assert server._unanswered(server.live()) == []
+
+
+def test_a_dispatcher_takes_part_in_lockstep_as_a_bodiless_member_of_the_radio() -> None:
+    """The central allocator's dispatcher: its frame brings the robots' allocation
+    messages (not their activity), its answer's orders reach every robot in their next
+    frames, and the barrier waits for it as for a robot."""
+    from alliance_net.core.central import DISPATCHER
+    from alliance_net.messages import Allocation
+
+    keys, hub = Keys(f"ls-{uuid.uuid4().hex[:6]}"), MemoryHub()
+    bus = MemoryBus(hub, keys, Member("world", "world"))
+    server = WorldServer(
+        find_world("box_pushing"), bus, time_scale=0.0, start_timeout=0.0, dispatcher=True
+    )
+    assert server.listeners == (DISPATCHER,)
+    MemoryBus(hub, keys, Member("dispatcher", DISPATCHER)).declare_alive()
+    for rid in ("r2-left", "r2-right"):
+        MemoryBus(hub, keys, Member("agent", rid)).declare_alive()
+    bus.dispatch(0.0)
+    f = _frame_to(server, "r2-left", 0.1)
+    state = Allocation(robot="r2-left", kind="state", seq=1, sim_time=0.1, costs={"push-left": 3.0})
+    seen = Activity(
+        robot="r2-left", task="push-left", behavior_set="push-left", seq=2, sim_time=0.1
+    )
+    _answer(server, f, state, seen)  # type: ignore[arg-type]
+    mine = server._listener_frame(DISPATCHER)
+    assert [type(m).__name__ for m in mine.inbox] == ["Allocation"]  # its radio: allocation only
+    server._send(mine)
+    order = Allocation(
+        robot=DISPATCHER, kind="order", seq=1, sim_time=0.1, task="push-left", to="r2-left"
+    )
+    assert DISPATCHER in server._unanswered([DISPATCHER])  # the barrier waits for it
+    cmd = ActuatorCommand(robot=DISPATCHER, seq=mine.seq, sim_time=0.1, outbox=(order,))
+    server._on_cmd(keys.cmd(DISPATCHER), cmd, DISPATCHER)
+    assert server._unanswered([DISPATCHER]) == []
+    for rid in ("r2-left", "r2-right"):
+        nxt = _frame_to(server, rid, 0.2)
+        assert order in nxt.inbox, rid
