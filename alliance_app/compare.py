@@ -201,8 +201,9 @@ def draw(rows: list[Row], path: Path) -> Path:
             ax.bar(xs, ys, width, label=a, color=colours.get(a))
         ax.set_title(title, fontsize=10)
         ax.set_xticks(range(len(scenarios)), scenarios, rotation=25, ha="right", fontsize=8)
-    axes[0].legend(title="allocator", fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, title="allocator", loc="lower center", ncol=len(allocators))
+    fig.tight_layout(rect=(0.0, 0.1, 1.0, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
