@@ -985,7 +985,9 @@ def log_cmd(
     """Print (a filtered part of) a run's record, one message per line.
 
     A mission event sent several times (its mission's ``event_copies``) is printed once,
-    as the record reader and the checks count it; ``--raw`` prints every copy. With
+    as the record reader and the checks count it; ``--raw`` prints every copy. Every line
+    starts with its sim time (``~``: a join or leave, at the sim time of the message
+    recorded before it). With
     ``--spans``, one line per activation of a behavior set (``--robot``, ``--since``,
     ``--until`` and ``--limit`` apply)."""
     import msgspec
@@ -1002,8 +1004,17 @@ def log_cmd(
         _print_spans(rec, robot, since, until, limit)
         return
     printed = 0
+    last_sim = 0.0
     seen_events: set[tuple[str, int, float]] = set()
     for e, m in rec.decoded():
+        sim = getattr(m, "sim_time", None)
+        if m is not None and hasattr(m, "trace"):
+            sim = m.trace.now
+        near = sim is None  # (a join or leave: the sim time of the message before it)
+        if sim is None:
+            sim = last_sim
+        else:
+            last_sim = max(last_sim, sim)
         rel = rec.keys.relative(e.key) if e.key.startswith(rec.keys.prefix) else e.key
         if key is not None and not key_matches(key, rel):
             continue
@@ -1012,11 +1023,6 @@ def log_cmd(
             if ident in seen_events:
                 continue
             seen_events.add(ident)
-        sim = getattr(m, "sim_time", None)
-        if m is not None and hasattr(m, "trace"):
-            sim = m.trace.now
-        if (since is not None or until is not None) and sim is None:
-            continue
         if since is not None and sim is not None and sim < since:
             continue
         if until is not None and sim is not None and sim > until:
@@ -1028,7 +1034,7 @@ def log_cmd(
             if m is not None
             else ("" if e.kind != "msg" else f"<{len(e.payload)} bytes undecodable>")
         )
-        stamp = f"{sim:9.2f}" if sim is not None else " " * 9
+        stamp = f"~{sim:8.2f}" if near else f"{sim:9.2f}"
         typer.echo(f"{stamp} {e.kind:5s} {rel} {body}")
         printed += 1
         if limit is not None and printed >= limit:

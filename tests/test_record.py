@@ -141,6 +141,7 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
     pushed = MissionEvent(robot="r1", kind="pushed", seq=3, sim_time=6.0, data={"end": "left"})
     for _copy in range(3):  # one event sent three times (event_copies)
         w.append("msg", keys.event("r1"), "r1", encode(pushed))
+    w.append("leave", keys.alive("agent", "r2"), "r2", b"")
     w.close()
     (tmp_path / "fleet.json").write_text('{"fleet": "logged"}')
 
@@ -154,8 +155,10 @@ def test_alliance_log_filters_by_key_robot_and_time(tmp_path: Path) -> None:
         )
         return out.stdout.strip().splitlines()
 
-    assert len(log()) == 23  # the event once
-    assert len(log("--raw")) == 25  # and its three copies
+    assert len(log()) == 24  # the event once
+    assert len(log("--raw")) == 26  # and its three copies
+    # a leave has no sim time of its own: the line has the latest one before it
+    assert log("--key", "alive/**")[0].split()[:3] == ["~", "19.00", "leave"]
     assert len(log("--key", "robot/*/event", "--raw")) == 3
     only_r1 = log("--robot", "r1", "--key", "robot/*/activity")
     assert len(only_r1) == 11 and all("robot/r1/activity" in line for line in only_r1)
