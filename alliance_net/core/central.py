@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import msgspec
-import numpy as np
 
 from alliance_net.core.allocation import TaskAllocator
 from alliance_net.core.params import RobotParams
@@ -175,6 +174,7 @@ def assign(
     task one robot at most, minimising the sum of the robots' costs (``costs``: robot →
     task → expected time; a task a robot does not list it cannot do). A robot's
     ``current`` task costs it ``keep`` less (a share). Returns robot → task."""
+    import numpy as np  # (here: the dispatcher's alone, not every agent's memory)
     from scipy.optimize import linear_sum_assignment
 
     robots = sorted(costs)
