@@ -125,8 +125,7 @@ def test_a_failed_task_is_released_and_taken_up_by_a_teammate() -> None:
         net.feedback[r] = {"do-T": True}
     net.run(2.0)
     holder = net.members["r2"]
-    holder.finish(EndReason.FAILED)
-    net.feedback["r2"] = {"do-T": False}  # (it failed: it cannot do it now)
+    holder.finish(EndReason.FAILED)  # (its feedback stays on: it could try again)
     net.run(2.0)
     assert any(m.kind == "release" and m.robot == "r2" for m in net.sent)
     assert net.active()["r3"] == "do-T"
@@ -195,6 +194,18 @@ def test_the_dispatcher_reassigns_when_a_robot_leaves() -> None:
     net.run(2.0, d)
     assert net.active() == {"r1": None, "r3": "do-T"}
     assert d.counters["assignments"] >= 4
+
+
+def test_the_dispatcher_gives_a_failed_task_to_another_robot() -> None:
+    net, d = central_team()
+    for r in net.members:
+        net.feedback[r] = {"do-T": True, "do-U": False}
+    net.run(3.0, d)
+    assert net.active()["r2"] == "do-T"
+    net.members["r2"].finish(EndReason.FAILED)
+    net.run(3.0, d)
+    assert net.active() == {"r1": None, "r2": None, "r3": "do-T"}  # the next quickest
+    assert d.counters["reassigned"] >= 1
 
 
 def test_a_robot_without_a_dispatcher_keeps_its_task_or_stops_as_the_mission_says() -> None:

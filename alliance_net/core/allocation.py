@@ -121,9 +121,15 @@ class TaskAllocator:
 
     name = "baseline"
 
+    retry_after = 30.0
+    """Sim seconds a robot does not offer again a task it failed (so that a teammate gets
+    it): the baselines' stand-in for ALLIANCE's motivation starting again from zero."""
+
     def __init__(self, params: RobotParams, next_seq: Callable[[], int]) -> None:
         self.params = params
         self.robot = params.robot
+        self.failed: dict[str, float] = {}
+        """Task → the sim time this robot last failed it."""
         self._next_seq = next_seq
         self.sets = {s.name: s for s in params.behavior_sets}
         self.task_of = {s.name: s.task for s in params.behavior_sets}
@@ -200,10 +206,19 @@ class TaskAllocator:
         self._last = self._trace(now, dt, feedback, previous if ended else None, ended, activated)
         return self._last
 
+    def offers(self, name: str, feedback: Mapping[str, bool], now: float) -> bool:
+        """Whether this robot could take set ``name`` now: its feedback is on, and it has
+        not failed the set's task in the last ``retry_after``."""
+        failed = self.failed.get(self.task_of[name])
+        recent = failed is not None and now - failed < self.retry_after
+        return bool(feedback.get(name, False)) and not recent
+
     def _end(self, now: float, reason: EndReason) -> None:
         name = self._active
         if name is None:
             return
+        if reason is EndReason.FAILED:
+            self.failed[self.task_of[name]] = now
         self._active = self._since = None
         self.released(name, now, reason)
 

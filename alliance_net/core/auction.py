@@ -18,7 +18,9 @@ Per robot and tick:
   it. A robot that hears a holder of its own task with an older contract gives it up
   (after a partition heals, say).
 - A robot runs one task at a time, and gives it up (``release``) when its behavior
-  reports failure (what stands in for ALLIANCE's ψ) or its feedback goes.
+  reports failure (what stands in for ALLIANCE's ψ) or its feedback goes; a task it
+  failed it does not auction or bid on for ``retry_after`` (30 sim s), so a teammate gets
+  it.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Literal
 
 import msgspec
 
@@ -42,6 +44,10 @@ class AuctionParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_
     window: Annotated[float, msgspec.Meta(gt=0.0)] = 1.0
     """Sim seconds from an announcement to the award."""
     renewal_timeout: Annotated[float, msgspec.Meta(gt=0.0)] | None = None
+    fitness: Literal["learned", "configured"] = "learned"
+    """A bid's fitness: the negative of the expected time, from L-ALLIANCE's knowledge where
+    it has the set's or the task's trials, else the set's λ (``learned``); or always the
+    set's λ (``configured``)."""
     """Sim seconds of a holder's silence after which its task is free (default 3 τ)."""
 
 
@@ -76,7 +82,7 @@ class AuctionAllocator(TaskAllocator):
         self.window = spec.window
         self.renewal = spec.renewal_timeout or 3.0 * params.tau
         self.heartbeat_every = params.tau
-        self._expected = expected_time
+        self._expected = expected_time if spec.fitness == "learned" else lambda _n: None
         self._auctions = 0
         self.mine: dict[str, _Auction] = {}
         """My open auctions, by id."""
@@ -88,6 +94,7 @@ class AuctionAllocator(TaskAllocator):
         self.won: list[tuple[str, str]] = []
         """(task, auction) awarded to this robot and not yet taken up."""
         self._feedback: Mapping[str, bool] = {}
+        self._now = 0.0
         self._next_beat = -math.inf
         self._yield = False
 
@@ -99,9 +106,9 @@ class AuctionAllocator(TaskAllocator):
         return -(t if t is not None else self.sets[name].lambda_)
 
     def _capable(self, task: str) -> str | None:
-        """The set of this robot for ``task`` whose feedback is on (None: none)."""
+        """The set of this robot for ``task`` it could take now (None: none)."""
         for name, t in self.task_of.items():
-            if t == task and self._feedback.get(name, False):
+            if t == task and self.offers(name, self._feedback, self._now):
                 return name
         return None
 
@@ -152,6 +159,7 @@ class AuctionAllocator(TaskAllocator):
         self, now: float, feedback: Mapping[str, bool]
     ) -> tuple[str | None, EndReason | None]:
         self._feedback = feedback
+        self._now = now
         for task, c in list(self.holders.items()):
             if c.robot != self.robot and now - c.heard > self.renewal:
                 del self.holders[task]  # silent too long: free again
@@ -193,7 +201,11 @@ class AuctionAllocator(TaskAllocator):
     def _announce(self, now: float, feedback: Mapping[str, bool]) -> None:
         for s in self.params.behavior_sets:
             task = s.task
-            if not feedback.get(s.name, False) or task in self.holders or task in self.others:
+            if (
+                not self.offers(s.name, feedback, now)
+                or task in self.holders
+                or task in self.others
+            ):
                 continue
             self._auctions += 1
             aid = f"{self.robot}/{self._auctions}"

@@ -12,6 +12,8 @@ a baseline to compare ALLIANCE against, pure (no I/O).
   task to one robot at most, and sends every robot its ``order``: a task, or none (idle).
   A robot keeps its task unless another assignment saves more than ``keep`` of the cost
   (no flapping between equal robots).
+- A robot that failed a task does not offer it for ``retry_after`` (30 sim s): the
+  dispatcher then gives it to another robot.
 - A robot runs what it was last ordered, while that set's feedback holds
   (:class:`DispatchedAllocator`). With no order for ``order_timeout`` (the dispatcher
   dead, frozen or cut off) it keeps its last task (``without_dispatcher = "keep"``, the
@@ -50,6 +52,9 @@ class CentralParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_
     """Sim seconds of a robot's silence after which the dispatcher counts it gone."""
     keep: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)] = 0.2
     """The share of its cost a robot's current task is let off in the assignment."""
+    cost: Literal["learned", "configured"] = "learned"
+    """A robot's cost for a task: its expected time from L-ALLIANCE's knowledge where it has
+    the trials, else the set's λ (``learned``); or always the set's λ (``configured``)."""
 
 
 class DispatchedAllocator(TaskAllocator):
@@ -66,7 +71,7 @@ class DispatchedAllocator(TaskAllocator):
     ) -> None:
         super().__init__(params, next_seq)
         self.spec = spec or CentralParams()
-        self._expected = expected_time
+        self._expected = expected_time if self.spec.cost == "learned" else lambda _n: None
         self.order: tuple[str, float] | None = None
         """(task, sim time) of the last order heard ("" for none)."""
         self._next_state = -math.inf
@@ -91,12 +96,12 @@ class DispatchedAllocator(TaskAllocator):
             return None, EndReason.REASSIGNED
         task = self.order[0]
         for name, t in self.task_of.items():
-            if t == task and (feedback.get(name, False) or name == self._active):
+            if t == task and (self.offers(name, feedback, now) or name == self._active):
                 return name, None
         return None, EndReason.REASSIGNED
 
     def outbox(self, now: float, trace: TickTrace) -> list[Broadcast]:
-        able = tuple(n for n, fb in self._feedback.items() if fb)
+        able = tuple(n for n in self._feedback if self.offers(n, self._feedback, now))
         state = (able, self.active_task or "")
         if now >= self._next_state or state != self._reported:
             costs = {self.task_of[n]: self.cost(n) for n in able}
