@@ -163,9 +163,10 @@ def central_team(spec: CentralParams | None = None) -> tuple[Net, Dispatcher]:
     times = {"r1": 30.0, "r2": 10.0, "r3": 20.0}
     members: dict[str, TaskAllocator] = {
         r: DispatchedAllocator(
-            params(r, tasks=("T", "U")), counter(), spec, lambda n, r=r: times[r]
-            if n == "do-T"
-            else 50.0
+            params(r, tasks=("T", "U")),
+            counter(),
+            spec,
+            lambda n, r=r: times[r] if n == "do-T" else 50.0,
         )
         for r in ("r1", "r2", "r3")
     }
