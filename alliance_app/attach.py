@@ -29,7 +29,7 @@ from alliance_net.bus.zenoh_bus import ZenohBus
 from alliance_net.deployment import load_deployment
 from alliance_net.keys import Keys
 from alliance_net.launcher import read_meta
-from alliance_net.messages import WorldFault, WorldTruth
+from alliance_net.messages import WorldControl, WorldFault, WorldTruth
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
 from alliance_net.record import Record
@@ -148,7 +148,14 @@ class AttachedFleet:
             raise ValueError(f"fleet {self.name} has no running {role} {member!r}")
         return pid
 
+    def _ending(self, robot: str) -> None:
+        """Say first that an agent is ended on purpose: the fleet's launcher then reports no
+        crash, and a lockstep world stops waiting for it."""
+        self.bus.publish(self.keys.world_control, WorldControl(gone=(robot,)))
+
     def signal(self, role: str, member: str, sig: signal.Signals) -> bool:
+        if role == "agent" and sig in (signal.SIGKILL, signal.SIGTERM):
+            self._ending(member)
         try:
             os.kill(self._pid(role, member), sig)
             done = True
@@ -160,11 +167,13 @@ class AttachedFleet:
         return done
 
     def kill(self, robot: str) -> None:
+        self._ending(robot)
         os.kill(self._pid("agent", robot), signal.SIGKILL)
         self.echo(f"{self.at()} fault: agent {robot} killed (SIGKILL)")
         self.record_fault("kill", robot=robot)
 
     def seize(self, robot: str) -> None:
+        self._ending(robot)
         os.kill(self._pid("agent", robot), signal.SIGKILL)
         self.bus.publish(
             self.keys.chaos_world, WorldFault(id=f"seize-{robot}", kind="remove_body", robot=robot)

@@ -615,6 +615,12 @@ def up(
     ),
     restart: list[str] = typer.Option([], help="ROBOT@SIM_S: start that agent again then"),
     restart_crashed: bool = typer.Option(False, help=RESTART_CRASHED),
+    expect_crashes: bool = typer.Option(
+        False,
+        "--expect-crashes",
+        help="an agent that crashes (or is killed by hand) does not end the run: it is"
+        " recorded, and the robot stays down",
+    ),
     allocator: str = typer.Option("alliance", help=ALLOCATOR_HELP),
     view: bool = typer.Option(False, help="follow the run live in the browser"),
     router: bool | None = typer.Option(
@@ -680,6 +686,7 @@ def up(
             seize=parse_at(seize, "--seize"),
             restart=parse_at(restart, "--restart"),
             restart_crashed=restart_crashed,
+            expect_crashes=expect_crashes,
             allocator=allocator,
             router=router,
             secure=secure,

@@ -9,8 +9,8 @@ through ``alliance chaos``), then measures each run from its record and verdict:
 - **completion**: the sim time at which the mission was first complete (none: never);
 - **takeover**: after the scenario's first fault that takes a robot off its task (kill,
   seize, replace, freeze, stop), the sim seconds until the task it was on (or was on
-  last: box pushing's ends are pushed in turns) is active on another robot (none:
-  never, or no such fault);
+  last: a task done in turns may have been between turns) is active on another robot
+  (none: never, or no such fault);
 - **messages**: allocation messages per robot per sim second, everything an allocator
   sends: ALLIANCE's activity broadcasts, the auction's announcements, bids, awards,
   heartbeats and releases, the robots' states and the dispatcher's orders;

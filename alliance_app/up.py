@@ -79,6 +79,9 @@ class Plan:
     start_timeout: float = 60.0
     restart_recorder: bool = False
     """Start the recorder again when it dies (the record goes on in the same file)."""
+    expect_crashes: bool = False
+    """A crash does not end the run (``alliance up --expect-crashes``: an agent killed by
+    hand, say): it is recorded, and the robot stays down."""
     restart_crashed: bool = False
     """Start an agent that crashed again (off: it stays down, and the run ends in an error
     unless the scenario expects crashes)."""
@@ -290,6 +293,8 @@ class FleetRun(ProcessFaults):
             None if mission.spec.open_team else mission.robots,
         )
         state.follow(bus)
+        # a controller attached to this fleet ends agents itself, and says so to the world
+        bus.subscribe(keys.world_control, WorldControl, lambda _k, c, _s: self._gone(c))
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
@@ -329,6 +334,7 @@ class FleetRun(ProcessFaults):
         self._on_purpose: set[int] = set()
         self._crashed: set[int] = set()
         """The process ids of agents already reported as crashed."""
+        self._dead_since: dict[int, float] = {}
         self.world_expected: list[tuple[str, str]] = []
         """(world fault id, event) of every world directive this fleet sent itself."""
         self._restore: Callable[[], None] = lambda: None
@@ -462,14 +468,27 @@ class FleetRun(ProcessFaults):
         self._look_for_crashes()
         return None
 
+    def _gone(self, ctl: WorldControl) -> None:
+        """Agents another controller (an attached one) stopped on purpose: no crash."""
+        for robot in ctl.gone:
+            c = self.fleet.child(self.role_of(robot), robot)
+            if c is not None:
+                self._on_purpose.add(c.pid)
+
     def _look_for_crashes(self) -> None:
         """An agent that ended with no fault to end it has crashed: say so on the bus (the
         record, the status line and the verdict have it from there), tell a lockstep world
-        to stop waiting for it, and start it again if the plan says so."""
+        to stop waiting for it, and start it again if the plan says so. An end is judged
+        ``CRASH_GRACE`` wall seconds after it is seen, so that an attached controller's
+        word that it ended the agent on purpose has come."""
         members = [*self.robots, *([DISPATCHER] if self.plan.allocator == "central" else [])]
+        now = time.monotonic()
         for robot in members:
             c = self.fleet.child(self.role_of(robot), robot)
             if c is None or c.alive() or c.pid in self._on_purpose or c.pid in self._crashed:
+                continue
+            seen = self._dead_since.setdefault(c.pid, now)
+            if now - seen < CRASH_GRACE:
                 continue
             self._crashed.add(c.pid)
             code = c.returncode
@@ -508,6 +527,9 @@ class FleetRun(ProcessFaults):
         self.record_fault("recorder_restart", robot="", code=code)
 
 
+CRASH_GRACE = 1.0
+"""Wall seconds between seeing an agent ended and calling it a crash (an attached
+controller that ended it says so on the bus meanwhile)."""
 EXIT_CRASHED = 70
 """The exit status of an agent whose behaviors (or the agent itself) raised."""
 TAIL_LINES = 8
@@ -580,6 +602,7 @@ def up_scenario(plan: Plan, mission: Mission) -> Scenario:
     return Scenario(
         name=f"up-{mission.name}",
         allocator=plan.allocator,  # type: ignore[arg-type]
+        crashes="expected" if plan.expect_crashes else "error",
         mission=mission.name,
         duration=plan.duration if plan.duration is not None else math.inf,
         seed=plan.seed,

@@ -489,6 +489,8 @@ class BusStats(Message, tag="stats", frozen=True, kw_only=True):
 ALL_TYPES: tuple[type[Message], ...] = (
     Activity,
     MissionEvent,
+    Allocation,
+    AgentCrash,
     SensorFrame,
     ActuatorCommand,
     MotivationTrace,

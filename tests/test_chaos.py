@@ -44,24 +44,36 @@ BY_HAND = ["watch_nofault"]
 minute and a half of a worker for what watch_storm, which the suite runs, shows too."""
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
+COMPARISON = [
+    "box_loss_all_10",
+    "box_loss_all_30",
+    "box_loss_all_50",
+    "box_dispatcher_dies",
+    "waste_loss_all_30",
+    "waste_partition",
+    "waste_dispatcher_dies",
+]
+"""Shipped for ``alliance compare`` (every allocator; README, "ALLIANCE against the
+alternatives"), run by it rather than by the suite: a dispatcher's death is meant to sink
+the central baseline."""
 
 
 def test_every_shipped_scenario_is_listed_here() -> None:
-    assert sorted(shipped("scenario")) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET)
+    assert sorted(shipped("scenario")) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET + COMPARISON)
     assert set(REPLAYED) <= set(SHIPPED)
     folder = Path(__file__).parent.parent / "missions"
     files = [p.stem for p in folder.glob("*/scenarios/*.toml")]
-    assert sorted(files) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET)
+    assert sorted(files) == sorted(SHIPPED + BY_HAND + NOT_PASSING_YET + COMPARISON)
 
 
 def test_chaos_list_names_every_shipped_scenario() -> None:
     code, text = chaos("--list")
     assert code == 0, text
     listed = {line.split()[0] for line in text.splitlines() if line.strip()}
-    assert listed == set(SHIPPED + BY_HAND + NOT_PASSING_YET)
+    assert listed == set(SHIPPED + BY_HAND + NOT_PASSING_YET + COMPARISON)
 
 
-@pytest.mark.parametrize("name", SHIPPED + BY_HAND + NOT_PASSING_YET)
+@pytest.mark.parametrize("name", SHIPPED + BY_HAND + NOT_PASSING_YET + COMPARISON)
 def test_shipped_scenarios_load(name: str) -> None:
     assert load_scenario(name).name == name
 

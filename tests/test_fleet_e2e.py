@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import signal
 from pathlib import Path
@@ -69,11 +70,20 @@ def test_two_r2s_push_the_box_across_each_keeping_one_end(tmp_path: Path) -> Non
 
 
 def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) -> None:
-    """The test kills r2-right's process itself (SIGKILL, pid from fleet.json) at sim 20 s;
-    the launcher restarts it at sim 110 s."""
+    """The test kills r2-right's process itself (SIGKILL, pid from fleet.json) at sim 20 s,
+    as an operator would by hand (``--expect-crashes``: the launcher records it as a crash
+    and the run goes on); the launcher restarts it at sim 110 s."""
     out = tmp_path / "kill"
     proc = start_up(
-        out, "--time-scale", "0", "--duration", "300", "--restart", "r2-right@110", "--no-report"
+        out,
+        "--time-scale",
+        "0",
+        "--duration",
+        "300",
+        "--restart",
+        "r2-right@110",
+        "--no-report",
+        "--expect-crashes",
     )
     try:
         assert wait_until(lambda: meta(out).get("state") == "running", 120.0)
@@ -95,6 +105,8 @@ def test_a_killed_r2_is_replaced_by_its_teammate_and_comes_back(tmp_path: Path) 
         assert code in (0, 1), text
         assert f"report: not drawn (alliance report {out} draws it)" in text, text
         assert (out / "summary.txt").exists() and not (out / "report.html").exists()
+        crashed = json.loads((out / "verdict.json").read_text())["crashed"]
+        assert [(c["robot"], c["cause"]) for c in crashed] == [("r2-right", "signal SIGKILL")]
         rec = Record(out)
         # When it died: its last decision in the record. The clock this test sees can lag
         # the lockstep world on a loaded machine (once by 13 sim s), so not sim[0].

@@ -14,6 +14,8 @@ from alliance_net.messages import (
     ALL_TYPES,
     Activity,
     ActuatorCommand,
+    AgentCrash,
+    Allocation,
     BodyState,
     BusStats,
     Clock,
@@ -75,6 +77,8 @@ SAMPLES: list[Message] = [
         robot="r1", task="push-left", behavior_set="push-left", seq=7, sim_time=12.5, since=11.0
     ),
     MissionEvent(robot="r1", kind="pushed", seq=2, sim_time=3.0, data={"end": "left", "n": 3}),
+    Allocation(robot="r1", kind="state", seq=4, sim_time=3.0, task="t", costs={"t": 12.5}),
+    AgentCrash(robot="r1", sim_time=9.0, code=70, cause="exception", traceback=("KeyError: 'x'",)),
     SensorFrame(
         robot="r1",
         seq=9,
