@@ -294,7 +294,7 @@ class FleetRun(ProcessFaults):
         )
         state.follow(bus)
         # a controller attached to this fleet ends agents itself, and says so to the world
-        bus.subscribe(keys.world_control, WorldControl, lambda _k, c, _s: self._gone(c))
+        bus.subscribe(keys.world_control, WorldControl, lambda _k, c, s: self._gone(c, s))
         bus.watch_members()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
@@ -468,8 +468,11 @@ class FleetRun(ProcessFaults):
         self._look_for_crashes()
         return None
 
-    def _gone(self, ctl: WorldControl) -> None:
-        """Agents another controller (an attached one) stopped on purpose: no crash."""
+    def _gone(self, ctl: WorldControl, sender: str) -> None:
+        """Agents another controller (an attached one) stopped on purpose: no crash. (The
+        launcher's own word, heard back later, could name an agent started since.)"""
+        if sender == self.bus.member.id:
+            return
         for robot in ctl.gone:
             c = self.fleet.child(self.role_of(robot), robot)
             if c is not None:
@@ -485,11 +488,13 @@ class FleetRun(ProcessFaults):
         now = time.monotonic()
         for robot in members:
             c = self.fleet.child(self.role_of(robot), robot)
-            if c is None or c.alive() or c.pid in self._on_purpose or c.pid in self._crashed:
+            if c is None or c.alive() or c.pid in self._crashed:
+                continue
+            if c.pid in self._on_purpose:
                 continue
             seen = self._dead_since.setdefault(c.pid, now)
             if now - seen < CRASH_GRACE:
-                continue
+                continue  # (a lockstep world waits for it meanwhile: see WorldServer.live)
             self._crashed.add(c.pid)
             code = c.returncode
             log = getattr(c, "log", None)

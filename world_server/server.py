@@ -73,6 +73,11 @@ from world_server.world import World
 
 log = logging.getLogger(__name__)
 
+LEAVE_GRACE = 3.0
+"""Wall seconds the lockstep barrier still waits for an agent that left the bus unasked (a
+crash): its launcher says within about a second that it crashed (``WorldControl.gone``),
+so the step it drops out at is the scenario's, not the operating system's."""
+
 
 class WorldServer:
     def __init__(
@@ -107,6 +112,8 @@ class WorldServer:
         self.listeners: tuple[str, ...] = (DISPATCHER,) if dispatcher and self.lockstep else ()
         """Members without a body that take part in lockstep (a central dispatcher)."""
         self._listener_seq: dict[str, int] = {}
+        self._left: dict[str, float] = {}
+        """Members that left the bus with nobody saying why, and since when (wall s)."""
         self._sent: dict[str, tuple[SensorFrame, float]] = {}
         """robot → the latest frame sent to it, and the wall time it was last sent."""
         self._answered: dict[str, int] = {}  # robot → seq of its latest answer
@@ -283,15 +290,22 @@ class WorldServer:
     # -- who takes part in the barrier -------------------------------------------------------
 
     def live(self) -> list[str]:
-        """The robots the lockstep barrier waits for: in the world, their agent alive and
-        answering, not declared gone, not still joining."""
-        alive = {m for role, m in self.bus.members() if role == "agent"}
-        alive |= {m for role, m in self.bus.members() if role == "dispatcher"}
-        return sorted(
-            r
-            for r in (*self.world.robots, *self.listeners)
-            if r in alive and r in self._answered and r not in self._gone and r not in self._joining
-        )
+        """The robots the lockstep barrier waits for: in the world, their agent answering
+        (on the bus, or off it for less than ``LEAVE_GRACE``), not declared gone, not still
+        joining."""
+        members = self.bus.members()
+        alive = {m for role, m in members if role in ("agent", "dispatcher")}
+        now = self.clock.now()
+        out = []
+        for r in (*self.world.robots, *self.listeners):
+            if r not in self._answered or r in self._gone or r in self._joining:
+                continue
+            if r in alive:
+                self._left.pop(r, None)
+            elif now - self._left.setdefault(r, now) > LEAVE_GRACE:
+                continue  # gone from the bus a while, and nobody said why: go on without it
+            out.append(r)
+        return sorted(out)
 
     def _listener_frame(self, rid: str) -> SensorFrame:
         """A bodiless member's frame: the step's time, who is live, and its radio."""
