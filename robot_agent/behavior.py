@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar, Generic, TypeVar
 
+import msgspec
+
 from alliance_net.messages import SensorFrame
 from alliance_net.worlds.bodies import BodyType, IrRay
 
@@ -262,6 +264,20 @@ def competence(name: str) -> Callable[[C], C]:
         return cls
 
     return register
+
+
+StructT = TypeVar("StructT", bound=msgspec.Struct)
+
+
+def typed_args(struct: type[StructT], args: StructT | Mapping[str, Any]) -> StructT:
+    """A set's (or blackboard's) arguments as its ``Args`` Struct: as the agent gives them
+    (decoded from the mission file), or from a dict, as a set built by hand was given them
+    before they were typed (the keys the Struct takes are decoded, a number may be written
+    as a string, as ``float()`` took it; the other keys are left alone)."""
+    if isinstance(args, Mapping):
+        keys = {f.encode_name for f in msgspec.structs.fields(struct)}
+        return msgspec.convert({k: v for k, v in args.items() if k in keys}, struct, strict=False)
+    return args
 
 
 def blackboard_of(sets: list[BehaviorSet]) -> type[Blackboard]:

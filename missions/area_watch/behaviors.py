@@ -17,11 +17,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import Any
 
 import msgspec
 
-from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
+from robot_agent.behavior import (
+    BehaviorSet,
+    Blackboard,
+    Command,
+    Context,
+    Step,
+    behavior,
+    typed_args,
+)
 from robot_agent.navigation import Headway, Navigator, pose_of, steer
 
 GOSSIP = 5.0
@@ -69,19 +77,6 @@ class Watch(Blackboard):
         self.watched.update(str(a) for a in memory.get("watched", []))
 
 
-ArgsT = TypeVar("ArgsT", bound=msgspec.Struct)
-
-
-def _typed(cls: type[ArgsT], args: ArgsT | Mapping[str, Any]) -> ArgsT:
-    """A set's arguments as its ``Args`` Struct: as the agent gives them (decoded from the
-    mission file), or from a dict (a set made by hand, as before typed arguments; keys the
-    Struct does not take are ignored, and numbers may be written as strings, as ``float()``
-    took them)."""
-    if isinstance(args, Mapping):
-        return msgspec.convert(dict(args), cls, strict=False)
-    return args
-
-
 class WatchAreaArgs(msgspec.Struct, kw_only=True, frozen=True):
     """The arguments of ``watch-area``."""
 
@@ -107,10 +102,10 @@ class WatchArea(BehaviorSet):
 
     def __init__(self, name: str, task: str, args: WatchAreaArgs | Mapping[str, Any]) -> None:
         try:
-            typed_args = _typed(WatchAreaArgs, args)
+            decoded = typed_args(WatchAreaArgs, args)
         except msgspec.ValidationError as exc:  # a ValueError, as before
             raise ValueError(f"behavior set {name!r}: {exc}") from None
-        super().__init__(name, task, typed_args)
+        super().__init__(name, task, decoded)
         a = self.args
         self.area = name if a.area is None else a.area
         box = (a.x0, a.y0, a.x1, a.y1)

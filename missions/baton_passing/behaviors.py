@@ -37,7 +37,15 @@ from typing import Any, TypeAlias
 
 import msgspec
 
-from robot_agent.behavior import BehaviorSet, Blackboard, Command, Context, Step, behavior
+from robot_agent.behavior import (
+    BehaviorSet,
+    Blackboard,
+    Command,
+    Context,
+    Step,
+    behavior,
+    typed_args,
+)
 from robot_agent.navigation import Navigator, pose_of, steer, turn_to, wrap
 
 TRIES = 5
@@ -76,13 +84,6 @@ def _floats(value: Numbers) -> list[float]:
     if isinstance(value, str):
         return [float(v) for v in value.split(",") if v.strip()]
     return [float(v) for v in value]
-
-
-def _convert(args: Mapping[str, Any], struct: type[msgspec.Struct]) -> Any:
-    """``args`` (a plain dict, as the constructors took before typed arguments) as
-    ``struct``: keys it has no field for are ignored, and numbers given as strings read as
-    ``float()`` read them."""
-    return msgspec.convert(dict(args), struct, strict=False)
 
 
 def _unmapped_ahead(ctx: Context[Relay], layout: Layout) -> float:
@@ -156,7 +157,7 @@ class Layout:
     def __init__(self, args: LayoutArgs | Mapping[str, Any]) -> None:
         """``args``: the map's arguments (a plain dict is read as a :class:`LayoutArgs`,
         its missing keys at their defaults)."""
-        a: LayoutArgs = _convert(args, LayoutArgs) if isinstance(args, Mapping) else args
+        a: LayoutArgs = typed_args(LayoutArgs, args) if isinstance(args, Mapping) else args
         self.barriers = _floats(a.barriers)
         n = len(self.barriers)
         self.openings = _floats(a.openings)
@@ -330,7 +331,7 @@ class RelayBay(BehaviorSet):
     def __init__(self, name: str, task: str, args: RelayBayArgs | Mapping[str, Any]) -> None:
         """``args``: a :class:`RelayBayArgs` (a plain dict is read as one, its missing keys
         at their defaults)."""
-        typed: RelayBayArgs = _convert(args, RelayBayArgs) if isinstance(args, Mapping) else args
+        typed: RelayBayArgs = typed_args(RelayBayArgs, args) if isinstance(args, Mapping) else args
         super().__init__(name, task, typed)
         self.bay = typed.bay
         self.speed = typed.speed

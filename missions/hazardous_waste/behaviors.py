@@ -30,11 +30,10 @@ import contextlib
 import itertools
 import math
 from collections.abc import Mapping
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
 import msgspec
 
-from robot_agent.arguments import fields_of
 from robot_agent.behavior import (
     BehaviorSet,
     Blackboard,
@@ -44,6 +43,7 @@ from robot_agent.behavior import (
     Step,
     behavior,
     competence,
+    typed_args,
 )
 from robot_agent.navigation import Extent, Navigator, turn_to
 from robot_agent.navigation import pose_of as _pose
@@ -97,21 +97,6 @@ DROP_BOX = (0.55, 0.3)
 """An object is set down once it is within these distances (x, y) of the goal's centre
 as the robot computed it: the middle of the goal site, where objects set down earlier do
 not stand in the way of the next."""
-
-S = TypeVar("S", bound=msgspec.Struct)
-
-
-def _typed(struct: type[S], args: S | Mapping[str, Any]) -> S:
-    """``args`` as ``struct``: as the agent passes them (decoded from the mission file), or
-    a dict, as a set built by hand was given its arguments before they were typed (the
-    keys ``struct`` takes are decoded, a number may be written as a string; the others are
-    left alone)."""
-    if isinstance(args, struct):
-        return args
-    if isinstance(args, Mapping):
-        keys = fields_of(struct)
-        return msgspec.convert({k: v for k, v in args.items() if k in keys}, struct, strict=False)
-    raise TypeError(f"expected {struct.__name__} or a dict of arguments, not {args!r}")
 
 
 # -- arguments (a mission file's ``args``: the type's defaults.args < robot_args < a set's own)
@@ -242,7 +227,7 @@ class Site(Blackboard):
         if pose is not None:
             self.home = (pose[0], pose[1])
         self.last_report = ctx.now
-        self.recheck = _typed(SiteArgs, ctx.args).recheck
+        self.recheck = typed_args(SiteArgs, ctx.args).recheck
 
     def known(self) -> bool:
         return "goal" in self.places
@@ -388,7 +373,7 @@ class FindLocations(BehaviorSet):
     blackboard = Site
 
     def __init__(self, name: str, task: str, args: FindLocationsArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(FindLocationsArgs, args))
+        super().__init__(name, task, typed_args(FindLocationsArgs, args))
         self.bounds = Bounds()
         self.began = 0.0
 
@@ -435,7 +420,7 @@ class FindLocationsMethodical(FindLocations):
     def __init__(
         self, name: str, task: str, args: FindLocationsMethodicalArgs | Mapping[str, Any]
     ) -> None:
-        super().__init__(name, task, _typed(FindLocationsMethodicalArgs, args))
+        super().__init__(name, task, typed_args(FindLocationsMethodicalArgs, args))
         self.phase = "to-wall"
         self.found: tuple[float, float] | None = None
         self.travelled = 0.0
@@ -500,7 +485,7 @@ class FindLocationsWander(FindLocations):
     def __init__(
         self, name: str, task: str, args: FindLocationsWanderArgs | Mapping[str, Any]
     ) -> None:
-        super().__init__(name, task, _typed(FindLocationsWanderArgs, args))
+        super().__init__(name, task, typed_args(FindLocationsWanderArgs, args))
         self.index = 0
         self.leg_began: float | None = None
         self.turn_began: float | None = None
@@ -553,7 +538,7 @@ class MoveSpill(BehaviorSet):
     blackboard = Site
 
     def __init__(self, name: str, task: str, args: MoveSpillArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(MoveSpillArgs, args))
+        super().__init__(name, task, typed_args(MoveSpillArgs, args))
         self.site: str = self.args.site
         if self.site not in SITES:  # (a MoveSpillArgs built by hand is not checked)
             raise ValueError(f"move-spill: site must be one of {SITES}, not {self.site!r}")
@@ -885,7 +870,7 @@ class ReportProgress(BehaviorSet):
     blackboard = Site
 
     def __init__(self, name: str, task: str, args: ReportProgressArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(ReportProgressArgs, args))
+        super().__init__(name, task, typed_args(ReportProgressArgs, args))
         self.arrived: float | None = None
         self.nav = Navigator()
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
 import msgspec
 
@@ -35,6 +35,7 @@ from robot_agent.behavior import (
     Context,
     Step,
     behavior,
+    typed_args,
 )
 from robot_agent.navigation import Extent, Headway, Navigator, pose_of, steer, turn_to, wrap
 
@@ -59,19 +60,6 @@ BACK_OFF = 1.5
 STRIDE = 0.15
 """Distances are counted in strides of this length (m) between measured positions, so
 that the noise of each position fix (a few cm) does not add up to metres."""
-
-
-ArgsT = TypeVar("ArgsT", bound=msgspec.Struct)
-
-
-def _typed(cls: type[ArgsT], args: ArgsT | Mapping[str, Any]) -> ArgsT:
-    """A set's arguments as its ``Args`` Struct: as the agent gives them (decoded from the
-    mission file), or from a dict (a set made by hand, as before typed arguments; keys the
-    Struct does not take are ignored, and numbers may be written as strings, as ``float()``
-    took them)."""
-    if isinstance(args, Mapping):
-        return msgspec.convert(dict(args), cls, strict=False)
-    return args
 
 
 class PatrolArgs(msgspec.Struct, kw_only=True, frozen=True):
@@ -158,7 +146,7 @@ class _PatrolTask(BehaviorSet):
     blackboard = Patrol
 
     def __init__(self, name: str, task: str, args: PatrolTaskArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(PatrolTaskArgs, args))
+        super().__init__(name, task, typed_args(PatrolTaskArgs, args))
         self.speed = self.args.speed
 
     def applicable(self, ctx: Context[Patrol]) -> bool:
@@ -201,7 +189,7 @@ class BoundaryPatrol(_PatrolTask):
     suppresses = ("avoid-obstacles",)
 
     def __init__(self, name: str, task: str, args: BoundaryPatrolArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(BoundaryPatrolArgs, args))
+        super().__init__(name, task, typed_args(BoundaryPatrolArgs, args))
         self.gap = self.args.gap
         self.phase = "to-wall"
         self.heading = 0.0
@@ -384,10 +372,10 @@ class WanderSide(_PatrolTask):
 
     def __init__(self, name: str, task: str, args: WanderSideArgs | Mapping[str, Any]) -> None:
         try:
-            typed_args = _typed(WanderSideArgs, args)
+            decoded = typed_args(WanderSideArgs, args)
         except msgspec.ValidationError as exc:  # a ValueError, as before
             raise ValueError(f"behavior set {name!r}: {exc}") from None
-        super().__init__(name, task, typed_args)
+        super().__init__(name, task, decoded)
         self.side: str = self.args.side
         self.distance = self.args.distance
         self.margin = self.args.margin
@@ -489,7 +477,7 @@ class Report(BehaviorSet):
     blackboard = Patrol
 
     def __init__(self, name: str, task: str, args: ReportArgs | Mapping[str, Any]) -> None:
-        super().__init__(name, task, _typed(ReportArgs, args))
+        super().__init__(name, task, typed_args(ReportArgs, args))
         self.after = self.args.tasks
         self.target = (self.args.report_x, self.args.report_y)
         self.zone = self.args.report_zone
