@@ -239,8 +239,9 @@ class TaskAllocator:
         return self._last
 
     def outbox(self, now: float, trace: TickTrace) -> list[Broadcast]:
-        out, self._out = list(self._out), []
-        return list(out)
+        out: list[Broadcast] = list(self._out)
+        self._out = []
+        return out
 
     def _trace(
         self,
