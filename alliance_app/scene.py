@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from alliance_app.colours import IDLE_COLOUR, UNKNOWN_COLOUR, set_colours, task_colours
 from alliance_net.keys import Keys
 from alliance_net.messages import (
     BodyState,
@@ -32,22 +33,6 @@ from alliance_net.record import KeyDecoder, Record
 from alliance_net.worlds.spec import WorldSpec, world_from_data
 
 WORLD_FILE = "world.json"
-
-PALETTE = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-)
-"""The colour of the i-th task (matplotlib's default cycle, so figures and view agree)."""
-IDLE_COLOUR = "#9a9a9a"
-"""A robot with no behavior set active."""
 
 
 def load_run_world(directory: Path) -> WorldSpec | None:
@@ -102,8 +87,19 @@ class Scene:
         return sorted({task for sets in self.sets.values() for _, task in sets})
 
     def colour_of_task(self, task: str) -> str:
-        tasks = self.tasks
-        return PALETTE[tasks.index(task) % len(PALETTE)] if task in tasks else "#444444"
+        """The task's base colour (:mod:`alliance_app.colours`)."""
+        return task_colours(self.tasks, self.sets).get(task, UNKNOWN_COLOUR)
+
+    @property
+    def set_colours(self) -> dict[str, str]:
+        """Every behavior set's colour, the same in every figure and in the view."""
+        return set_colours(self.sets)
+
+    def colour_of_set(self, behavior_set: str | None) -> str:
+        """The colour of a behavior set, or the idle colour for none."""
+        if behavior_set is None:
+            return IDLE_COLOUR
+        return self.set_colours.get(behavior_set, UNKNOWN_COLOUR)
 
     def task_of(self, robot: str, behavior_set: str | None) -> str | None:
         for name, task in self.sets.get(robot, []):
