@@ -23,7 +23,8 @@ from matplotlib.collections import LineCollection
 from matplotlib.patches import Polygon, Rectangle
 from PIL import Image, ImageDraw
 
-from alliance_app.scene import IDLE_COLOUR, Scene, corners, layout
+from alliance_app.colours import IDLE_COLOUR
+from alliance_app.scene import Scene, corners, layout
 
 MAX_PANELS = 12
 MAX_FRAMES = 150

@@ -47,7 +47,8 @@ from foxglove.messages import (
 )
 from mcap.writer import CompressionType, Writer
 
-from alliance_app.scene import IDLE_COLOUR, Scene, layout, load_scene
+from alliance_app.colours import IDLE_COLOUR
+from alliance_app.scene import Scene, layout, load_scene
 from alliance_net.messages import Clock, MotivationTrace
 from alliance_net.record import Record
 
