@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
 
@@ -13,9 +13,15 @@ import typer
 warnings.filterwarnings("default", category=DeprecationWarning, module=r"robot_agent\.")
 
 if TYPE_CHECKING:
+    import threading
+
+    import zenoh
+
     from alliance_net.bus.config import BusConfig
+    from alliance_net.bus.rejections import LogTap
     from alliance_net.bus.zenoh_bus import ZenohBus
     from alliance_net.deployment import Deployment
+    from alliance_net.keys import Keys
     from alliance_net.mission import Mission
 
 app = typer.Typer(
@@ -216,7 +222,7 @@ def world(
         bus.close()
 
 
-def _fail(exc: Exception) -> None:
+def _fail(exc: Exception) -> NoReturn:
     typer.echo(f"error: {exc}", err=True)
     raise typer.Exit(2)
 
@@ -321,9 +327,7 @@ def router(
     from alliance_net.bus.config import BusConfig, check_endpoint, with_keys
     from alliance_net.bus.rejections import ZENOH_LOG, LogTap
     from alliance_net.bus.zenoh_bus import BusOpenError, open_session
-    from alliance_net.codec import encode
     from alliance_net.keys import Keys
-    from alliance_net.messages import BusStats
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
     log = logging.getLogger("alliance.router")
@@ -348,12 +352,43 @@ def router(
     done = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda _n, _f: done.set())
-    log.info("router %s listening on %s", session.info.zid(), ", ".join(config.listen))
+    log.info("router listening on %s (%s)", ", ".join(config.listen), session.info.zid())
+
+    if tap is None or fleet_keys is None:
+        try:
+            while not done.wait(1.0):
+                pass
+        finally:
+            session.close()  # type: ignore[no-untyped-call]
+        return
+    _count_refusals_per_run(session, tap, fleet_keys, done, log)
+
+
+def _count_refusals_per_run(
+    session: zenoh.Session, tap: LogTap, fleet_keys: Keys, done: threading.Event, log: Any
+) -> None:
+    """Publish what the router refused during each run (from the launcher's liveliness
+    token appearing to its going): at the run's start (zeros), every second, at once on a
+    change and whenever a member leaves (so the recorder, which stops after the agents and
+    the world, still records the last count), and at its end. What was refused before a
+    run, or between runs, is logged, never counted in a run."""
+    import threading
+
+    import zenoh
+
+    from alliance_net.bus.rejections import since
+    from alliance_net.codec import encode
+    from alliance_net.messages import BusStats
+
+    lock = threading.Lock()
+    run: dict[str, Any] = {"on": False, "base": {}}
+    wake = threading.Event()
 
     def publish(final: bool) -> None:
-        if tap is None or fleet_keys is None:
-            return
-        counts = tap.snapshot()
+        with lock:
+            if not run["on"] and not final:
+                return
+            counts = since(tap.snapshot(), run["base"])
         msg = BusStats(
             role="router",
             id="router",
@@ -363,15 +398,41 @@ def router(
         )
         session.put(fleet_keys.stats("router", "router"), encode(msg))
 
+    def on_launcher(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            with lock:
+                run["on"], run["base"] = True, tap.snapshot()
+            log.info("a run began: refusals counted from zero")
+            publish(False)
+        else:
+            publish(True)
+            with lock:
+                run["on"] = False
+            log.info("the run ended")
+
+    def on_member(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            wake.set()
+
+    live = session.liveliness()
+    subs = [
+        live.declare_subscriber(fleet_keys.key("alive/launcher/**"), on_launcher, history=True),
+        live.declare_subscriber(fleet_keys.all_alive, on_member),
+    ]
     try:
         last: dict[str, int] = {}
-        while not done.wait(1.0):
-            if tap is not None and tap.snapshot() != last:
-                last = tap.snapshot()
-                log.warning("refused so far: %s", last)
-                publish(False)
+        while not done.is_set():
+            wake.wait(1.0)
+            wake.clear()
+            now = tap.snapshot()
+            if now != last:
+                log.warning("refused since the router started: %s", now)
+                last = now
+            publish(False)
         publish(True)
     finally:
+        for sub in subs:
+            sub.undeclare()  # type: ignore[no-untyped-call]
         session.close()  # type: ignore[no-untyped-call]
 
 
@@ -388,12 +449,21 @@ def _is_deployment(arg: str) -> bool:
         return False
 
 
-def _load_deployment(path: Path) -> tuple[Deployment, Mission]:
-    """A deployment file checked against its mission's robots, and the mission."""
+BUNDLE_HELP = (
+    "with a deployment: this host's credentials folder (its bundle: alliance keys bundle),"
+    " instead of the deployment's keys"
+)
+
+
+def _load_deployment(path: Path, keys: Path | None = None) -> tuple[Deployment, Mission]:
+    """A deployment file checked against its mission's robots, and the mission; ``keys``
+    replaces its credentials folder (a host's bundle where the file names another)."""
     from alliance_net.deployment import load_deployment
     from robot_agent.mission import load_mission
 
     d = load_deployment(path)
+    if keys is not None:
+        d = d.with_keys(keys)
     mission = load_mission(d.spec.mission, d.spec.world or None)
     return d.check_robots(mission.robots, mission.starting_robots), mission
 
@@ -404,6 +474,12 @@ def host(
     name: str = typer.Option(..., help="which of the deployment's hosts this machine is"),
     out: Path | None = typer.Option(
         None, help="this host's run directory (default: the deployment's out)"
+    ),
+    keys: Path | None = typer.Option(None, help=BUNDLE_HELP),
+    systemd_unit: bool = typer.Option(
+        False,
+        "--systemd-unit",
+        help="print a systemd unit that runs this daemon as a service, and exit",
     ),
 ) -> None:
     """Run the host daemon of one machine of a fleet across machines: it runs the router if
@@ -416,12 +492,17 @@ def host(
     from alliance_net.bus.credentials import member_name
     from alliance_net.errors import ConfigError
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s host %(message)s")
     try:
-        d, _mission = _load_deployment(deployment)
+        d, _mission = _load_deployment(deployment, keys)
         d.host(name)
     except (ConfigError, ValueError) as exc:
         _fail(exc)
+    if systemd_unit:
+        from alliance_app.host import systemd_unit as unit
+
+        typer.echo(unit(d, name, Path(sys.executable), out), nl=False)
+        return
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s host %(message)s")
     keys = d.keys()
 
     def open_bus(connect: str) -> ZenohBus:
@@ -448,42 +529,115 @@ app.add_typer(keys_app, name="keys")
 
 @keys_app.command("init")
 def keys_init(
-    folder: Path = typer.Argument(..., help="where to write them (a new folder)"),
+    folder: Path | None = typer.Argument(
+        None, help="where to write them (a new folder; default: the deployment's keys)"
+    ),
     fleet: str = typer.Option("default", help="the fleet's name (in the authority's name)"),
     robots: str = typer.Option("", help="the robots' ids, comma-separated (spares too)"),
     hosts: str = typer.Option(
-        "127.0.0.1", help="the addresses the members listen on, comma-separated (IPs or names)"
+        "127.0.0.1",
+        help="the addresses the members listen on, comma-separated (IPs or names); with"
+        " --deployment, more addresses the router is reached by",
     ),
     deployment: Path | None = typer.Option(
         None,
         help="a deployment file: its fleet, its mission's robots, a certificate for each"
-        " host daemon (host-<name>), valid for every address it names",
+        " host daemon (host-<name>); only the router's certificate may serve, for the"
+        " addresses by which the hosts reach it",
     ),
 ) -> None:
-    """Make a fleet's certificate authority and a certificate and key for each member:
-    world, recorder, launcher, router, chaos, agent-<robot> for each robot (and host-<name>
-    for each host daemon of a deployment). Give each machine the files of what it runs, and
-    ca.pem (never ca.key but to the one that issues more)."""
+    """Make a fleet's certificate authority and a certificate, key and password for each
+    member: world, recorder, launcher, router, chaos, agent-<robot> for each robot (and
+    host-<name> for each host daemon of a deployment). For a deployment, give each host
+    only its bundle (alliance keys bundle), never this folder: it holds the authority's
+    key and every password."""
+    import shlex
+
     from alliance_net.bus.credentials import make_fleet_keys
     from alliance_net.errors import ConfigError
 
     ids = [r.strip() for r in robots.split(",") if r.strip()]
     addresses = [h.strip() for h in hosts.split(",") if h.strip()]
     daemons: list[str] = []
+    servers: dict[str, list[str]] | None = None
     if deployment is not None:
         try:
             d, m = _load_deployment(deployment)
         except (ConfigError, ValueError) as exc:
             _fail(exc)
         fleet, ids, daemons = d.fleet, ids or m.robots, d.hosts
-        addresses = sorted({*addresses, *d.addresses()})
+        servers = {"router": ["localhost", *d.router_addresses(), *addresses]}
+        if folder is None:
+            if not d.spec.keys:
+                _fail(ConfigError(str(deployment), "keys", "the credentials folder to make"))
+            folder = Path(d.spec.keys)
+    if folder is None:
+        _fail(ValueError("FOLDER: expected where to write the credentials (or --deployment)"))
     if not ids:
         _fail(ValueError("--robots: expected robot ids, comma-separated (or --deployment)"))
     try:
-        members = make_fleet_keys(folder, fleet, ids, addresses, daemons)
+        members = make_fleet_keys(folder, fleet, ids, addresses, daemons, servers)
     except (OSError, ValueError) as exc:
         _fail(exc)
     typer.echo(f"{folder}: a fleet authority and {len(members)} members' certificates")
+    if deployment is not None:
+        typer.echo(
+            "give each host only its bundle, never this folder: alliance keys bundle"
+            f" {shlex.quote(str(folder))} --deployment {shlex.quote(str(deployment))}"
+            " --host H --out DIR"
+        )
+
+
+@keys_app.command("bundle")
+def keys_bundle(
+    folder: Path = typer.Argument(..., help="the credentials folder alliance keys init made"),
+    deployment: Path = typer.Option(..., help="the deployment file the keys were made for"),
+    host: str = typer.Option(..., help="the host the bundle is for"),
+    out: Path = typer.Option(..., help="where to write the bundle (a new or empty folder)"),
+) -> None:
+    """Write what one host of a deployment needs and nothing more: the authority's
+    certificate, the access control, and the certificate, key and password of its daemon
+    and of each member it runs (the launcher's and the chaos controller's on the
+    recorder's host; the router's and the fleet's users.txt on the router's). Never the
+    authority's key. Copy it to the host as the deployment's keys folder."""
+    from alliance_net.bus.credentials import bundle
+    from alliance_net.errors import ConfigError
+
+    try:
+        d, _m = _load_deployment(deployment)
+        members = d.members_of(host)
+        files = bundle(folder, members, out, users=d.spec.router.host == host)
+    except (ConfigError, ValueError, OSError) as exc:
+        _fail(exc)
+    typer.echo(f"{out}: {len(files)} files for {host} ({', '.join(members)})")
+    typer.echo(
+        f"copy it to {host}, where the deployment's keys ({d.spec.keys!r}) are, or give"
+        f" {host}'s daemon --keys DIR"
+    )
+
+
+@keys_app.command("rotate")
+def keys_rotate(
+    folder: Path = typer.Argument(..., help="the credentials folder alliance keys init made"),
+    member: str = typer.Argument(
+        ..., help="the member: world, recorder, launcher, chaos, router, agent-<robot>, host-<h>"
+    ),
+) -> None:
+    """A new certificate, key and password for one member; the old password is dropped
+    from users.txt, so the old credentials are refused once the router's host daemon (or,
+    on one machine, the fleet) is restarted with the new users.txt. Then make the bundles
+    of the member's host and of the router's host again, and copy them."""
+    from alliance_net.bus.credentials import rotate
+
+    try:
+        rotate(folder, member)
+    except (OSError, ValueError) as exc:
+        _fail(exc)
+    typer.echo(
+        f"{folder}: {member} has a new certificate, key and password; restart the router"
+        " (its host daemon) so that users.txt drops the old password, and give the"
+        f" member's host its new bundle"
+    )
 
 
 @app.command()
@@ -632,6 +786,7 @@ def up(
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
     ),
+    keys: Path | None = typer.Option(None, help=BUNDLE_HELP),
     run: str | None = typer.Option(
         None, help="with a deployment: the run's name under its out (default: date and time)"
     ),
@@ -664,10 +819,15 @@ def up(
                     "--out, --fleet, --router and --secure: a deployment file says these"
                     " (out, fleet, its router, secure)"
                 )
-            deployment, m = _load_deployment(Path(mission))
+            deployment, m = _load_deployment(Path(mission), keys)
             mission = deployment.spec.mission
         else:
             m = load_mission(mission)
+        if keys is not None and deployment is None:
+            raise ValueError(
+                "--keys: a host's credentials for a deployment (give a deployment file);"
+                " on one machine --secure makes the run's own"
+            )
         pkg = package_of(m.name)
         plan = Plan(
             mission=mission,
@@ -786,6 +946,7 @@ def chaos(
     secure: bool = typer.Option(
         False, help="mutual TLS on every link, with credentials made for the run (<out>/keys)"
     ),
+    keys: Path | None = typer.Option(None, help=BUNDLE_HELP),
     deployment: Path | None = typer.Option(
         None,
         help="start the fleet across machines, through the host daemons of this deployment"
@@ -833,13 +994,15 @@ def chaos(
                 router=router,
                 secure=secure,
             )
+            if keys is not None and deployment is None:
+                raise ValueError("--keys: a host's credentials for --deployment (give one)")
             if deployment is not None:
                 if out is not None or router is not None or secure:
                     raise ValueError(
                         "--out, --router and --secure: with --deployment the deployment file"
                         " says these (out, its router, secure)"
                     )
-                plan.deployment, deployed_mission = _load_deployment(deployment)
+                plan.deployment, deployed_mission = _load_deployment(deployment, keys)
                 if deployed_mission.name != m.name:
                     raise ValueError(
                         f"{deployment}: the deployment runs mission {deployed_mission.name!r},"

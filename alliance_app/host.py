@@ -32,7 +32,6 @@ from alliance_net.launcher import Child, Processes
 from alliance_net.messages import HostProcess, HostReport, ProcessControl
 from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
-from alliance_net.waiting import wait_listening
 
 log = logging.getLogger("alliance.host")
 
@@ -43,6 +42,10 @@ REPORT_EVERY = 1.0
 STOP_ORDER = ("agent", "world", "recorder", "router")
 """The order a host stops its processes in: agents first, the recorder after what it
 records, the router (every message goes through it) last."""
+
+
+ROUTER_READY = "router listening on"
+"""What ``alliance router`` logs once its session listens."""
 
 
 def router_argv(deployment: Deployment) -> list[str]:
@@ -87,11 +90,12 @@ class HostDaemon:
         child = self.processes.start(
             "router", "router", self.processes.argv(*router_argv(self.deployment))
         )
-        port = self.deployment.router_port()
-        proto = self.deployment.spec.router.listen.split("/", 1)[0]
-        if not wait_listening(f"{proto}/127.0.0.1:{port}", timeout):
-            raise RuntimeError(f"the router did not listen on port {port} within {timeout:.0f} s")
-        log.info("router listening on %s (pid %d)", self.deployment.spec.router.listen, child.pid)
+        # its log says when it listens (a probe would be a connection it must refuse)
+        self.processes.wait_ready(child, ROUTER_READY, timeout)
+        listen = self.deployment.spec.router.listen
+        if self.deployment.keys() is not None:
+            listen = "tls/" + listen.removeprefix("tcp/")
+        log.info("router listening on %s (pid %d)", listen, child.pid)
         return child
 
     # -- serving -------------------------------------------------------------------------
@@ -323,3 +327,46 @@ def run_host(
         daemon.exiting = True
         daemon.stop_all()
         restore()
+
+
+def systemd_unit(deployment: Deployment, name: str, python: Path, out: Path | None = None) -> str:
+    """A systemd unit that runs host ``name``'s daemon as a service: started at boot once
+    the network is up, restarted on failure (not after ``alliance down``, which ends it
+    with status 0), in the deployment file's folder (where its relative paths point), with
+    this host's credentials folder (its bundle) and this Python."""
+    workdir = deployment.path.resolve().parent
+    args = [str(python), "-m", "alliance_app", "host", str(deployment.path.resolve())]
+    args += ["--name", name]
+    keys = deployment.keys()
+    if keys is not None:
+        args += ["--keys", str(keys if keys.is_absolute() else workdir / keys)]
+    if out is not None:
+        args += ["--out", str(out.resolve())]
+    quoted = " ".join(_unit_quote(a) for a in args)
+    return (
+        "[Unit]\n"
+        f"Description=ALLIANCE host daemon {name} of fleet {deployment.fleet}\n"
+        "Wants=network-online.target\n"
+        "After=network-online.target\n"
+        "\n"
+        "[Service]\n"
+        "Type=simple\n"
+        f"WorkingDirectory={workdir}\n"
+        f"ExecStart={quoted}\n"
+        "Restart=on-failure\n"
+        "RestartSec=2\n"
+        "KillMode=control-group\n"
+        "TimeoutStopSec=40\n"
+        "Environment=PYTHONUNBUFFERED=1\n"
+        "\n"
+        "[Install]\n"
+        "WantedBy=multi-user.target\n"
+    )
+
+
+def _unit_quote(arg: str) -> str:
+    """An ExecStart word: quoted when it holds a space or a quote (systemd's own rules)."""
+    if arg and not any(c in arg for c in " \t\"'\\;$%"):
+        return arg
+    escaped = arg.replace("\\", "\\\\").replace('"', '\\"').replace("%", "%%").replace("$", "$$")
+    return f'"{escaped}"'

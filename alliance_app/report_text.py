@@ -68,7 +68,9 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
     if refused:
         total = sum(refused.values())
         top = "; ".join(f"{k} x{n}" for k, n in sorted(refused.items(), key=lambda kv: -kv[1])[:6])
-        lines.append(f"  warning: the router refused {total} attempts to get in: {top}")
+        lines.append(f"  warning: during this run the router refused {total} attempts: {top}")
+    elif router_counted(record):
+        lines.append("  the router refused nothing during this run")
     from alliance_app.report import foreign_control
 
     foreign = foreign_control(record)
@@ -82,13 +84,21 @@ def summarize(directory: Path, faults: list[dict[str, Any]] | None = None) -> st
 
 
 def rejections(record: Record) -> dict[str, int]:
-    """What the fleet's router refused (its last statistics in the record): failed TLS
-    handshakes and denied messages, each with how many times."""
+    """What the fleet's router refused during the run (its last statistics in the record,
+    counted from the run's start): failed TLS handshakes, refused logins by member name,
+    and denied messages, each with how many times."""
     last: dict[str, int] = {}
     for e, m in record.messages(BusStats):
-        if isinstance(m, BusStats) and m.role == "router" and m.rejected and e.key:
+        if isinstance(m, BusStats) and m.role == "router" and e.key:
             last = dict(m.rejected)
     return last
+
+
+def router_counted(record: Record) -> bool:
+    """Whether the record has the router's counts (a secured fleet's router counts)."""
+    return any(
+        isinstance(m, BusStats) and m.role == "router" for _e, m in record.messages(BusStats)
+    )
 
 
 def missing_traffic(directory: Path, record: Record) -> list[str]:

@@ -30,6 +30,7 @@ from typing import Any
 import msgspec
 
 from alliance_app.deployed import DeployedProcesses
+from alliance_app.host import ROUTER_READY
 from alliance_app.process_faults import ProcessFaults
 from alliance_app.scene import WORLD_FILE
 from alliance_net.bus.base import Bus, Member
@@ -45,7 +46,7 @@ from alliance_net.messages import AgentCrash, WorldControl
 from alliance_net.mission import Mission
 from alliance_net.missions import package_of
 from alliance_net.stopflag import StopFlag
-from alliance_net.waiting import wait_listening, wait_until
+from alliance_net.waiting import wait_until
 from alliance_net.watch import FleetWatch
 from chaos.scenario import Kill, MissionComplete, Restart, Scenario, Seize
 
@@ -125,11 +126,6 @@ class Plan:
         """The one seed of the run: the plan's (the scenario's or ``--seed``), else the
         world file's."""
         return self.seed if self.seed is not None else mission.world.seed
-
-
-def _wait_listening(endpoint: str, timeout: float) -> None:
-    if not wait_listening(endpoint, timeout):
-        raise RuntimeError(f"the router did not listen on {endpoint} within {timeout:.0f} s")
 
 
 def _open_client(keys: Keys, config: BusConfig, timeout: float) -> ZenohBus:
@@ -264,14 +260,14 @@ class FleetRun(ProcessFaults):
             if plan.router:
                 # every process a client of one router, as across machines: the launcher
                 # starts it first, and it is the fleet's one endpoint
-                self.fleet.start(
+                router = self.fleet.start(
                     "router",
                     "router",
                     self.fleet.argv(
                         "router", "--listen", self.endpoint, "--fleet", self.name, *secured
                     ),
                 )
-                _wait_listening(self.endpoint, plan.start_timeout)
+                self.fleet.wait_ready(router, ROUTER_READY, plan.start_timeout)
                 config = BusConfig(mode="client", listen=(), connect=(self.endpoint,), faults=False)
             else:
                 config = BusConfig(listen=(self.endpoint,), faults=False)
@@ -296,6 +292,8 @@ class FleetRun(ProcessFaults):
         # a controller attached to this fleet ends agents itself, and says so to the world
         bus.subscribe(keys.world_control, WorldControl, lambda _k, c, s: self._gone(c, s))
         bus.watch_members()
+        # the run's bounds for those that count per run (a secured fleet's router)
+        bus.declare_alive()
         self.faults: list[dict[str, Any]] = []
         self.extra_meta: dict[str, Any] = {"mission": mission.spec.name, "seed": self.seed}
         if self.credentials is not None:

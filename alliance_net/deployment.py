@@ -131,6 +131,10 @@ class Deployment:
     def knowledge(self) -> Path:
         return Path(self.spec.knowledge) if self.spec.knowledge else self.out() / "knowledge"
 
+    def with_keys(self, folder: str | os.PathLike[str]) -> Deployment:
+        """This deployment with its credentials in ``folder`` on this host (its bundle)."""
+        return Deployment(msgspec.structs.replace(self.spec, keys=str(folder)), self.source)
+
     def keys(self) -> Path | None:
         """The credentials folder on this host (None for an open fleet)."""
         return Path(self.spec.keys) if self.spec.secure else None
@@ -140,14 +144,32 @@ class Deployment:
         _check_robots(self.spec, self.source, robots, starting)
         return self
 
-    def addresses(self) -> list[str]:
-        """Every address the deployment names for its hosts and its router (what the
-        certificates must be valid for)."""
-        found = ["127.0.0.1", *(h.address for h in self.spec.hosts if h.address)]
+    def router_addresses(self) -> list[str]:
+        """Every address by which a host of the deployment reaches the router: loopback on
+        its own host, its host's ``address``, each ``connect`` (what the router's
+        certificate, the only one that serves, must be valid for)."""
+        found = ["127.0.0.1", self.host(self.spec.router.host).address]
         for h in self.spec.hosts:
             if h.connect:
                 found.append(h.connect.split("/", 1)[1].rsplit(":", 1)[0].strip("[]"))
-        return list(dict.fromkeys(found))
+        return [a for a in dict.fromkeys(found) if a]
+
+    def members_of(self, name: str) -> list[str]:
+        """The credential names of what host ``name`` runs: its daemon, its agents (spares
+        too), the world and the recorder if they are its, the router if it is its; and the
+        launcher and the chaos controller on the recorder's host, where ``alliance up`` and
+        ``alliance chaos --attach`` are run."""
+        from alliance_net.bus.credentials import member_name
+
+        h = self.host(name)
+        members = [member_name("host", name)]
+        if self.spec.router.host == name:
+            members.append("router")
+        members += list(h.runs)
+        if "recorder" in h.runs:
+            members += ["launcher", "chaos"]
+        members += [member_name("agent", r) for r in h.robots]
+        return members
 
 
 def load_deployment(

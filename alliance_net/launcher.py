@@ -44,6 +44,8 @@ class Child:
     proc: subprocess.Popen[bytes]
     log: IO[bytes]
     started: float = field(default_factory=time.time)
+    log_from: int = 0
+    """Where this child's output begins in its log (a log is appended to, run after run)."""
 
     @property
     def pid(self) -> int:
@@ -109,6 +111,7 @@ class Processes:
         folder = logs or self.out / "logs"
         folder.mkdir(parents=True, exist_ok=True)
         log = open(folder / f"{role}-{member}.log", "ab")  # noqa: SIM115
+        log_from = log.seek(0, os.SEEK_END)
         # the same hash order in every process and every run (sets of strings iterate in
         # hash order): one seed replays a run
         env = {**os.environ, "PYTHONHASHSEED": "0"}
@@ -124,13 +127,44 @@ class Processes:
             if sys.platform.startswith("linux")
             else None,
         )
-        child = Child(role, member, argv, proc, log)
+        child = Child(role, member, argv, proc, log, log_from=log_from)
         self.children.append(child)
         self.write_meta()
         return child
 
     def child(self, role: str, member: str) -> Child | None:
         return latest(self.children, role, member)
+
+    def wait_ready(self, child: Child, marker: str, timeout: float) -> None:
+        """Wait until ``marker`` appears in what ``child`` wrote to its log (a router says
+        it listens so, and nothing has to connect to it to find out). A child that ends
+        first, or says nothing in time, raises RuntimeError with its log's error line."""
+        path = Path(child.log.name)
+
+        def said() -> str:
+            try:
+                with open(path, "rb") as f:
+                    f.seek(child.log_from)
+                    return f.read().decode("utf-8", "replace")
+            except OSError:
+                return ""
+
+        deadline = time.monotonic() + timeout
+        while marker not in said():
+            if not child.alive() or time.monotonic() > deadline:
+                text = said()
+                if marker in text:
+                    return
+                lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+                errors = [ln for ln in lines if "error" in ln.lower()]
+                why = errors[-1] if errors else (lines[-1] if lines else "its log is empty")
+                state = (
+                    f"ended with status {child.returncode}"
+                    if not child.alive()
+                    else f"did not start within {timeout:.0f} s"
+                )
+                raise RuntimeError(f"the {child.role} {state}: {why} (log: {path})")
+            time.sleep(0.05)
 
     def signal(self, role: str, member: str, sig: int) -> bool:
         c = self.child(role, member)

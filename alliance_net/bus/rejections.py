@@ -20,10 +20,15 @@ import threading
 from collections import Counter
 from typing import IO
 
-ZENOH_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
-"""The Zenoh log levels the router asks for (``RUST_LOG``): warnings, and the access
+ZENOH_LOG = (
+    "warn,zenoh::net::routing::interceptor::access_control=trace,"
+    "zenoh_link_tls::unicast=debug,zenoh_transport::unicast::establishment::accept=trace"
+)
+"""The Zenoh log levels the router asks for (``RUST_LOG``): warnings; the access
 control's decisions (it logs an allowed key once, when it caches it; a denied message
-every time)."""
+every time); the TLS link's accepted connections, with the certificate name of each; and
+the steps of accepting a session (a few lines per connection), where a failed password
+login is told, on the thread that accepted that connection."""
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 _DENIED = re.compile(
@@ -34,6 +39,20 @@ _DENIED_ANYONE = re.compile(
     r" is unauthorized to (?P<what>[A-Za-z/ ]+?) \(ingress\) on (?P<key>\S+)"
 )
 _HANDSHAKE = re.compile(r"WARN .*zenoh_link_tls::unicast: (?P<why>[^.]*)")
+_ACCEPTED = re.compile(
+    r"ThreadId\((?P<thread>\d+)\).*zenoh_link_tls::unicast: Accepted TLS connection on \S+:"
+    r" (?P<remote>\S+?)\. Common Name: (?P<who>[^.\s]*)"
+)
+_ESTABLISHING = re.compile(
+    r"ThreadId\((?P<thread>\d+)\).*establishment::accept: Establishment Accept \w+: \S+ =>"
+    r" \w+/(?P<remote>\S+?)\."
+)
+_LOGIN = re.compile(
+    r"ThreadId\((?P<thread>\d+)\).*establishment::accept: UsrPwd extension - Recv \w+\."
+    r" (?P<why>[^.]*)"
+)
+LOGIN_WHY = {"Expected extension": "no password", "Invalid password": "wrong password"}
+"""Zenoh's words for a refused login, and ours."""
 
 
 _CACHING = re.compile(
@@ -81,11 +100,23 @@ class Refusals:
     def __init__(self, prefix: str = "") -> None:
         self.prefix = prefix
         self.counts: Counter[str] = Counter()
+        self._remote_of: dict[str, str] = {}
+        """Per thread: the remote address of the connection it last worked on."""
+        self._name_of: dict[str, str] = {}
+        """Per remote address: the certificate name its TLS link came with."""
         self._filling: dict[str, tuple[str, str, set[str]]] = {}
         """Per thread: the cache being filled (direction, key, the kinds it has given)."""
 
     def feed(self, line: str) -> str | None:
         text = _ANSI.sub("", line)
+        if self._login(text):
+            return None
+        m = _LOGIN.search(text)
+        if m is not None:
+            who = self._name_of.get(self._remote_of.get(m["thread"], ""), "?")
+            login = f"login {who}: {LOGIN_WHY.get(m['why'].strip(), m['why'].strip())}"
+            self.counts[login] += 1
+            return login
         m = _CACHING.search(text)
         if m is not None:
             self._filling[m["thread"]] = (m["dir"], m["key"], set())
@@ -108,6 +139,27 @@ class Refusals:
         self.counts[what] += 1
         return what
 
+    def _login(self, text: str) -> bool:
+        """Follow which connection each thread accepts (a login is refused on the thread
+        that accepted its connection, in a line that does not say which)."""
+        m = _ACCEPTED.search(text)
+        if m is not None:
+            if len(self._name_of) > 4096:  # connections come and go: keep the recent ones
+                self._name_of.clear()
+            self._name_of[m["remote"]] = m["who"]
+            self._remote_of[m["thread"]] = m["remote"]
+            return True
+        m = _ESTABLISHING.search(text)
+        if m is not None:
+            self._remote_of[m["thread"]] = m["remote"]
+            return True
+        return False
+
+
+def since(now: dict[str, int], then: dict[str, int]) -> dict[str, int]:
+    """The counts of ``now`` made after ``then`` (counts only grow), zeros left out."""
+    return {k: n - then.get(k, 0) for k, n in now.items() if n > then.get(k, 0)}
+
 
 def _relative(key: str, prefix: str) -> str:
     head = prefix.rstrip("/") + "/"
@@ -115,7 +167,10 @@ def _relative(key: str, prefix: str) -> str:
 
 
 def is_trace(line: str) -> bool:
-    return " TRACE " in _ANSI.sub("", line)
+    """A line the tap reads and does not pass on: the access control's and the session
+    establishment's traces, the TLS link's debug lines."""
+    text = _ANSI.sub("", line)
+    return " TRACE " in text or " DEBUG " in text
 
 
 class LogTap:
