@@ -122,3 +122,67 @@ def test_a_denial_on_a_thread_where_a_cache_was_filled_long_before_counts() -> N
         "denied agent-r2-right put world/control": 1,
         "denied agent-r1 put world/control": 1,
     }
+
+
+def _line(level: str, thread: int, target: str, text: str) -> str:
+    return (
+        f"\x1b[2m2026-12-21T21:05:11.9Z\x1b[0m \x1b[34m{level}\x1b[0m acc-0 ThreadId({thread:02d})"
+        f" \x1b[2m{target}\x1b[0m\x1b[2m:\x1b[0m {text}\n"
+    )
+
+
+TLS = "zenoh_link_tls::unicast"
+ACCEPT = "zenoh_transport::unicast::establishment::accept"
+
+
+def test_a_refused_login_is_counted_by_the_certificate_name_of_its_connection() -> None:
+    """Zenoh says a login failed on the thread that accepted the connection, without
+    saying whose; the TLS link said whose when it accepted it."""
+    r = Refusals("alliance/lab")
+    lines = [
+        _line(
+            "DEBUG",
+            5,
+            TLS,
+            "Accepted TLS connection on 127.0.0.1:7447: 10.0.3.2:59770. "
+            "Common Name: agent-r2.left.",
+        ),
+        _line(
+            "DEBUG",
+            6,
+            TLS,
+            "Accepted TLS connection on 127.0.0.1:7447: 10.0.3.2:59771. Common Name: world.",
+        ),
+        _line(
+            "TRACE",
+            5,
+            ACCEPT,
+            "Establishment Accept OpenSyn: tls/127.0.0.1:7447 => "
+            "tls/10.0.3.2:59770. Received: TransportMessage { .. }",
+        ),
+        _line(
+            "DEBUG",
+            5,
+            ACCEPT,
+            "UsrPwd extension - Recv OpenSyn. Invalid password. at /src/usrpwd.rs:424.",
+        ),
+        _line(
+            "TRACE",
+            6,
+            ACCEPT,
+            "Establishment Accept InitSyn: tls/127.0.0.1:7447 => "
+            "tls/10.0.3.2:59771. Received: TransportMessage { .. }",
+        ),
+        _line(
+            "DEBUG",
+            6,
+            ACCEPT,
+            "UsrPwd extension - Recv InitSyn. Expected extension. at /src/usrpwd.rs:380.",
+        ),
+    ]
+    for line in lines:
+        r.feed(line)
+    assert dict(r.counts) == {
+        "login agent-r2.left: wrong password": 1,
+        "login world: no password": 1,
+    }

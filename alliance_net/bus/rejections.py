@@ -41,11 +41,11 @@ _DENIED_ANYONE = re.compile(
 _HANDSHAKE = re.compile(r"WARN .*zenoh_link_tls::unicast: (?P<why>[^.]*)")
 _ACCEPTED = re.compile(
     r"ThreadId\((?P<thread>\d+)\).*zenoh_link_tls::unicast: Accepted TLS connection on \S+:"
-    r" (?P<remote>\S+?)\. Common Name: (?P<who>[^.\s]*)"
+    r" (?P<remote>\S+?)\.\s+Common Name: (?P<who>[^\s]*?)\.?\s*$"
 )
 _ESTABLISHING = re.compile(
     r"ThreadId\((?P<thread>\d+)\).*establishment::accept: Establishment Accept \w+: \S+ =>"
-    r" \w+/(?P<remote>\S+?)\."
+    r" \w+/(?P<remote>\S+?)\.\s"
 )
 _LOGIN = re.compile(
     r"ThreadId\((?P<thread>\d+)\).*establishment::accept: UsrPwd extension - Recv \w+\."
