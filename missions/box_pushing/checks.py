@@ -8,10 +8,15 @@ told which fault ids to use, through the expectation's ``args``).
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 from alliance_net.messages import MissionEvent
 from chaos.expectations import RunData
+
+LEFT, RIGHT = "left", "right"
+TIE_RESOLVED = 0.5
+"""Sim seconds within which a set that lost a tie-break has given way."""
 
 SETTLE = 40.0
 """Sim seconds after a teammate comes back before its pushes count as settled."""
@@ -155,4 +160,55 @@ def partition_then_one_end(
     return both and _settled(after, complete), {
         "tasks_while_split": during,
         "alternation_after": after,
+    }
+
+
+def one_pusher_per_end(
+    d: RunData, heal: str = "", within: float = 15.0, hold: float = 30.0
+) -> tuple[bool, dict[str, Any]]:
+    """Within ``within`` sim seconds of a heal (a teammate back on the air), the team is
+    back to one R-2 per end: from then on, for ``hold`` sim seconds (or until the box
+    reaches the goal, or the run ends), every push at an end is by the same robot, the two
+    ends by different robots, each end pushed at least once when there is time for it, and
+    no two robots are ever active on one end's task at once.
+
+    ``heal``: the heal fault (default: the first heal in the run)."""
+    h = _fault(d, heal) if heal else next((i for i in d.injections if i["kind"] == "heal"), None)
+    if h is None:
+        return False, {"reason": "no heal in the run"}
+    t_heal = d.fault_times.get(h["id"], h["sim_time"])
+    start = t_heal + within
+    done_at = next((t.sim_time for t in d.truths if t.complete), None)
+    run_end = d.truths[-1].sim_time if d.truths else start
+    end = min(start + hold, run_end, done_at if done_at is not None else math.inf)
+    if end <= start:
+        complete = done_at is not None and done_at <= start
+        return complete, {
+            "heal_at": t_heal,
+            "reason": "the box reached the goal first" if complete else "the run ended first",
+        }
+    pushers: dict[str, set[str]] = {LEFT: set(), RIGHT: set()}
+    for t, robot, e in _pushes(d):
+        if start <= t <= end and e in pushers:
+            pushers[e].add(robot)
+    overlaps = []
+    spans = [s for s in d.spans if s.task.startswith("push-") and s.end > start and s.start < end]
+    for a, b in itertools.combinations(spans, 2):
+        if a.robot != b.robot and a.task == b.task and a.start < b.end and b.start < a.end:
+            if any(s.reason == "tie_break" and s.length <= TIE_RESOLVED for s in (a, b)):
+                continue  # a tie at one tick, resolved by the model's tie-break (R4)
+            overlaps.append(f"{a.robot} {a.behavior_set} and {b.robot} {b.behavior_set}")
+    one_each = all(len(p) <= 1 for p in pushers.values()) and not (
+        pushers[LEFT] and pushers[LEFT] == pushers[RIGHT]
+    )
+    # both ends pushed, when the window is long enough for a push cycle at each end
+    enough = end - start >= 12.0
+    both = all(pushers.values()) or not enough
+    ok = one_each and both and not overlaps
+    return ok, {
+        "heal_at": t_heal,
+        "from": start,
+        "to": end,
+        "pushers": {e: sorted(p) for e, p in pushers.items()},
+        "overlaps": overlaps[:5],
     }
