@@ -1127,7 +1127,8 @@ def export_cmd(
     mcap: Path = typer.Option(..., "--mcap", help="the MCAP file to write"),
 ) -> None:
     """Write a run's record as an MCAP file (Foxglove opens it): one channel per key, JSON
-    with JSON schemas, at sim time, and a 3D scene of the arena."""
+    with JSON schemas, at the recorder's wall time (sim time in each message), and a 3D
+    scene of the arena (docs/export.md)."""
     from alliance_app.export import export
 
     if not (directory / "record.bin").exists():
@@ -1138,7 +1139,7 @@ def export_cmd(
         _fail(exc)
     typer.echo(
         f"record: {done.from_record} entries written ({done.undecoded} undecodable, kept as "
-        f"msgpack); Foxglove scene and transforms: {done.derived} messages"
+        f"msgpack); Foxglove 3D topics: {done.derived} messages"
     )
     typer.echo(f"exported {done.messages} messages on {done.channels} channels")
 

@@ -1,8 +1,11 @@
 """What a run leaves for other tools: the MCAP export, the arena snapshots and animation.
 
 One real box_seize run (the session's ``seize_run``, a fleet of processes started through
-the command line) is the record; the export is read back with the mcap reader and compared with the record
-message by message.
+the command line) is the record; the export is read back with the mcap reader and compared
+with the record message by message, its structure checked as ``mcap doctor`` checks it,
+its JSON messages validated against their schemas and its Foxglove messages decoded
+(tests/mcap_check.py). The hazardous waste run's export is checked in
+tests/test_chaos.py, on the run that test makes anyway.
 """
 
 from __future__ import annotations
@@ -15,20 +18,25 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
+import pytest
+from mcap.reader import make_reader
 from PIL import Image
 
-from alliance_app.export import expected_payloads, read_back
+from alliance_app.export import PROFILE, expected_payloads, read_back
 from alliance_app.scene import load_scene
 from alliance_net.messages import MotivationTrace
 from alliance_net.record import Record, read_entries
+from tests.mcap_check import check_messages, decoded, doctor, latest_at
 
 APP = (sys.executable, "-m", "alliance_app")
+FOXGLOVE = ("/foxglove/layout", "/foxglove/scene", "/foxglove/trails", "/foxglove/ir")
 
 
-def test_the_export_holds_every_entry_of_the_record_at_its_sim_time(
-    seize_run: Path, tmp_path: Path
-) -> None:
-    target = tmp_path / "run.mcap"
+@pytest.fixture(scope="module")
+def seize_mcap(seize_run: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """The box_seize run exported through the command line (under a second): the file and
+    what the command printed."""
+    target = tmp_path_factory.mktemp("export") / "run.mcap"
     proc = subprocess.run(
         [*APP, "export", str(seize_run), "--mcap", str(target)],
         capture_output=True,
@@ -37,7 +45,14 @@ def test_the_export_holds_every_entry_of_the_record_at_its_sim_time(
         check=False,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    last = proc.stdout.strip().splitlines()[-1]
+    return target, proc.stdout
+
+
+def test_the_export_holds_every_entry_of_the_record_at_its_wall_time(
+    seize_run: Path, seize_mcap: tuple[Path, str]
+) -> None:
+    target, printed = seize_mcap
+    last = printed.strip().splitlines()[-1]
     got = read_back(target)
     total = sum(len(v) for v in got.values())
     assert last == f"exported {total} messages on {_channels(target)} channels"
@@ -48,7 +63,8 @@ def test_the_export_holds_every_entry_of_the_record_at_its_sim_time(
     timed = 0
     for topic, items in want.items():
         assert len(got.get(topic, [])) == len(items), topic
-        for (log_ns, encoding, data), item in zip(got[topic], items, strict=True):
+        for (log_ns, encoding, data), (wall, item) in zip(got[topic], items, strict=True):
+            assert log_ns == round(wall * 1e9)  # the recorder's wall clock
             if isinstance(item, tuple):  # a membership change
                 body = json.loads(data)
                 assert (body["kind"], body["key"]) == item[1:]
@@ -56,19 +72,153 @@ def test_the_export_holds_every_entry_of_the_record_at_its_sim_time(
                 assert encoding == "msgpack" and data == item
             else:
                 assert encoding == "json"
-                assert json.loads(data) == _plain(msgspec.to_builtins(item))
+                body = json.loads(data)
+                assert body == _plain(msgspec.to_builtins(item))
                 sim = item.trace.now if isinstance(item, MotivationTrace) else None
                 sim = getattr(item, "sim_time", sim)
-                if isinstance(sim, int | float):
-                    assert log_ns == round(sim * 1e9)
+                if isinstance(sim, int | float) and sim > 0:
+                    # the sim time stays in the message; the log time is not it
+                    assert body.get("sim_time", body.get("trace", {}).get("now")) == sim
+                    assert log_ns != round(sim * 1e9)
                     timed += 1
     assert timed > entries / 2  # most messages carry their own sim time
 
-    # the Foxglove channels: a scene and a transform per world snapshot
+    meta = json.loads((seize_run / "fleet.json").read_text())
+    started = min(p["started"] for p in meta["processes"])
+    with open(target, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == PROFILE
+        times = [(m.log_time, m.publish_time) for _s, _c, m in reader.iter_messages()]
+        run = {m.name: m.metadata for m in reader.iter_metadata()}["alliance.run"]
+        attached = {a.name: a.data for a in reader.iter_attachments()}
+    assert all(log == publish for log, publish in times)  # no publish time but the log time
+    # the run's own wall clock: from its start to the record's last write
+    ended = (seize_run / "record.bin").stat().st_mtime
+    assert started - 1 <= times[0][0] / 1e9 <= times[-1][0] / 1e9 <= ended + 1
+    assert (run["mission"], run["scenario"]) == ("box_pushing", "box_seize")
+    assert attached["world.json"] == (seize_run / "world.json").read_bytes()
+
+    # the Foxglove channels: a scene, IR rays and transforms per world snapshot
     scene = load_scene(seize_run)
     assert len(got["/foxglove/scene"]) == len(scene.frames) > 100
-    assert len(got["/foxglove/tf"]) == len(scene.frames)
-    assert {enc for _, enc, _ in got["/foxglove/scene"]} == {"protobuf"}
+    assert len(got["/foxglove/ir"]) == len(got["/foxglove/tf"]) == len(scene.frames)
+    assert len(got["/foxglove/layout"]) == 1
+    assert len(scene.frames) // 25 <= len(got["/foxglove/trails"]) <= len(scene.frames) // 25 + 2
+    assert {enc for t in FOXGLOVE for _, enc, _ in got[t]} == {"protobuf"}
+
+
+def test_the_export_is_well_formed_and_every_message_fits_its_schema(
+    seize_mcap: tuple[Path, str],
+) -> None:
+    """About 3 s: jsonschema takes about 0.4 ms a message."""
+    target, _ = seize_mcap
+    diagnosis = doctor(target)
+    assert diagnosis.errors == []
+    assert diagnosis.warnings == [f"header profile {PROFILE!r} is not a well-known profile"]
+    checked = check_messages(target)
+    assert checked.violations == []
+    json_messages = sum(1 for v in read_back(target).values() for _, enc, _ in v if enc == "json")
+    assert checked.json == json_messages > 5000
+    assert checked.protobuf > 1500
+
+
+def test_the_doctor_finds_log_times_out_of_order(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    path = tmp_path / "bad.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="test")
+        cid = w.register_channel(topic="/t", message_encoding="json", schema_id=0)
+        for t in (2, 1):
+            w.add_message(channel_id=cid, log_time=t, publish_time=t, data=b"{}")
+        w.finish()  # type: ignore[no-untyped-call]
+    assert doctor(path).errors == ["log time 1 before the previous one 2"]
+
+
+def _sim(entity: Any) -> float:
+    return float({kv.key: kv.value for kv in entity.metadata}["sim_time"])
+
+
+def test_a_seized_robot_is_deleted_from_the_scene_at_the_seize(
+    seize_run: Path, seize_mcap: tuple[Path, str]
+) -> None:
+    target, _ = seize_mcap
+    fault = json.loads((seize_run / "fleet.json").read_text())["faults"][0]
+    assert (fault["kind"], fault["robot"]) == ("seize", "r2-right")
+    scene = decoded(target, "/foxglove/scene")
+    present = ["r2-right" in {e.id for e in m.entities} for _, m in scene]
+    at = present.index(False)
+    assert at > 0 and not any(present[at:])  # in the scene until the seize, never after
+    log_ns, update = scene[at]
+    deleted = {(d.type, d.id) for d in update.deletions}
+    matching = type(update.deletions[0]).MATCHING_ID
+    assert deleted == {(matching, "r2-right"), (matching, "r2-right/trail")}
+    sim = _sim(update.entities[0])
+    assert fault["sim_time"] <= sim <= fault["sim_time"] + 0.5  # the first snapshot after it
+    assert _sim(scene[at - 1][1].entities[0]) < fault["sim_time"]
+    assert log_ns >= round(fault["wall"] * 1e9)
+    # its IR rays go at the same snapshot, its trail at once from the trails topic
+    rays = dict(decoded(target, "/foxglove/ir"))[log_ns]
+    assert [(d.type, d.id) for d in rays.deletions] == [(matching, "r2-right/ir")]
+    assert "r2-right/ir" not in {e.id for e in rays.entities}
+    trails = [(t, m) for t, m in decoded(target, "/foxglove/trails") if t >= log_ns]
+    assert trails[0][0] == log_ns
+    for _t, m in trails:
+        assert "r2-right/trail" not in {e.id for e in m.entities}
+        assert [d.type for d in m.deletions] == [type(m.deletions[0]).ALL]
+
+
+def test_a_seek_to_the_middle_finds_the_layout_the_robots_their_trails_and_rays(
+    seize_run: Path, seize_mcap: tuple[Path, str]
+) -> None:
+    target, _ = seize_mcap
+    with open(target, "rb") as f:
+        stats = make_reader(f).get_summary()
+    assert stats is not None and stats.statistics is not None
+    mid = (stats.statistics.message_start_time + stats.statistics.message_end_time) // 2
+    found = {topic: latest_at(target, topic, mid) for topic in FOXGLOVE}
+    assert all(v is not None for v in found.values()), found
+    layout = {e.id: e for e in found["/foxglove/layout"][1].entities}  # type: ignore[index]
+    world = json.loads((seize_run / "world.json").read_text())
+    for z in world["zones"]:
+        zone = layout[f"zone/{z['name']}"]
+        assert [t.text for t in zone.texts] == [z["name"]]
+        (cube,) = zone.cubes
+        assert (cube.size.x, cube.size.y) == tuple(z["size"])
+    (outline,) = layout["walls"].lines  # box_pushing has no inner walls: the arena's outline
+    corners = {(p.x, p.y) for p in outline.points}
+    assert corners == {(0, 0), (8, 0), (8, 5), (0, 5)}
+
+    scene = load_scene(seize_run)
+    _, update = found["/foxglove/scene"]  # type: ignore[misc]
+    entities = {e.id: e for e in update.entities}
+    sim = _sim(entities["r2-left"])
+    assert abs(sim - scene.times[scene.frame_index(sim)]) < 1e-6
+    active = scene.active_at("r2-left", sim)
+    assert active is not None  # mid-run, a set is active
+    (cube,) = entities["r2-left"].cubes
+    colour = "#" + "".join(
+        f"{round(c * 255):02x}" for c in (cube.color.r, cube.color.g, cube.color.b)
+    )
+    assert colour == scene.colour_of_set(active)
+    assert entities["r2-left"].texts[0].text == f"r2-left: {active}"
+    assert "box" in entities and not entities["box"].texts
+
+    # the trail so far: the trails topic up to its last message, the scene from there on
+    _, trails = found["/foxglove/trails"]  # type: ignore[misc]
+    (old,) = [e for e in trails.entities if e.id == "r2-left/trail"]
+    recent = entities["r2-left/trail"]
+    joined = [*old.lines[0].points, *recent.lines[0].points[1:]] if recent.lines else []
+    assert len(old.lines[0].points) > 20 and joined
+    here = scene.frames[scene.frame_index(sim)]["r2-left"]
+    assert math.hypot(joined[-1].x - here.x, joined[-1].y - here.y) < 0.011
+    # IR rays: two points a ray (R-2: eight rays), from the body
+    _, rays = found["/foxglove/ir"]  # type: ignore[misc]
+    (ray_entity,) = [e for e in rays.entities if e.id == "r2-left/ir"]
+    assert len(ray_entity.lines[0].points) == 16
+    for p in ray_entity.lines[0].points[::2]:
+        assert math.hypot(p.x - here.x, p.y - here.y) < 0.3
 
 
 def _plain(x: Any) -> Any:
@@ -84,8 +234,6 @@ def _plain(x: Any) -> Any:
 
 
 def _channels(path: Path) -> int:
-    from mcap.reader import make_reader
-
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
