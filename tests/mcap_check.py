@@ -324,3 +324,18 @@ def latest_at(path: Path, topic: str, t_ns: int) -> tuple[int, Any] | None:
             assert schema is not None
             return message.log_time, _protobuf_class(schema).FromString(message.data)
     return None
+
+
+def assert_sound_export(run_dir: Path, target: Path, every: int = 1) -> Checked:
+    """Export a run and check the file: no structural error (the one warning: the profile
+    is this project's own), no message that does not fit its schema."""
+    from alliance_app.export import PROFILE, export
+
+    done = export(run_dir, target)
+    diagnosis = doctor(target)
+    assert diagnosis.errors == [], diagnosis.errors[:10]
+    assert diagnosis.warnings == [f"header profile {PROFILE!r} is not a well-known profile"]
+    checked = check_messages(target, every=every)
+    assert checked.violations == [], checked.violations[:10]
+    assert checked.json + checked.protobuf > done.messages // every
+    return checked

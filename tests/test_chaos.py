@@ -12,6 +12,7 @@ from alliance_net.missions import shipped
 from chaos.expectations import stopped_deciding
 from chaos.scenario import load_checked, load_scenario
 from tests.fleet_helpers import assert_no_fleet_process_left, chaos, check_shipped_run, run_app
+from tests.mcap_check import assert_sound_export
 from tests.test_replay import REPLAYED
 
 SHIPPED = [
@@ -42,6 +43,10 @@ LARGE = ["watch_storm"]
 BY_HAND = ["watch_nofault"]
 """Shipped and passing, run by hand (missions/area_watch/README.md), not in the suite: a
 minute and a half of a worker for what watch_storm, which the suite runs, shows too."""
+EXPORT_CHECKED = {"waste_mover_removed": 10}
+"""Runs whose MCAP export is checked too (box_seize's: tests/test_export.py): the file's
+structure, every Foxglove message, every n-th JSON message of a channel against its
+schema (about 6 s for waste_mover_removed; all of its 32,909 take 19 s)."""
 NOT_PASSING_YET: list[str] = []
 """Shipped, run by hand, and failing today (see the README): not in the must-pass list."""
 COMPARISON = [
@@ -262,6 +267,8 @@ def test_a_shipped_scenario_passes(tmp_path: Path, name: str) -> None:
     code, text = chaos(name, "--out", str(out))
     try:
         check_shipped_run(name, out, code, text)
+        if name in EXPORT_CHECKED:
+            assert_sound_export(out, tmp_path / f"{name}.mcap", every=EXPORT_CHECKED[name])
     finally:
         assert_no_fleet_process_left(out)
 
