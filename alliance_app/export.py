@@ -12,14 +12,18 @@ Every entry of the record goes in, in the record's order:
 - each membership change (a liveliness token appearing or going) on
   ``/<prefix>/membership``.
 
-Times: a message's log time and publish time are the wall-clock time at which the
-recorder received it (the record keeps no other wall time, and the MCAP specification
-asks for the log time when the publish time is unknown); its sim time stays in the message
-(``sim_time``, a trace's ``now``), as a ROS 2 bag recorded with ``use_sim_time`` keeps sim
-time in the message stamps.
+Times: a message's publish time is the wall-clock time at which the recorder received it.
+Its log time is its sim time (the message's own, ``sim_time`` or a trace's ``now``, else
+that of the last world clock message before it) counted from the wall-clock time of the
+record's first entry (``sim_epoch_ns`` in the file's ``alliance.run`` metadata), so that
+the file is dated by the run's wall clock while a player's timeline, playback speed and
+seeks follow sim time, as a ROS 2 bag recorded with ``use_sim_time`` does. The reason
+(docs/export.md): a lockstep run goes through sim time many times faster than wall time,
+and unevenly, and every other view of a run (report, figures, verdict, browser view)
+speaks sim time. Messages are written in log time order.
 
 Five topics are derived for Foxglove's 3D panel, all ``foxglove.*`` protobuf messages in
-the frame ``arena``, stamped with the wall time of the world snapshot they come from, each
+the frame ``arena``, stamped with the log time of the world snapshot they come from, each
 entity carrying its sim time in its metadata (``sim_time``):
 
 - ``/foxglove/layout`` (``SceneUpdate``), once, at the record's first entry: the arena's
@@ -72,7 +76,7 @@ from foxglove.messages import (
 from mcap.writer import CompressionType, Writer
 
 from alliance_app.scene import WORLD_FILE, Scene, layout, load_scene
-from alliance_net.messages import BodyState, SensorFrame, WorldState
+from alliance_net.messages import BodyState, Clock, MotivationTrace, SensorFrame, WorldState
 from alliance_net.record import Record
 
 PROFILE = "alliance"
@@ -167,7 +171,15 @@ class _Channels:
         return self.channels[key]
 
 
-Put = Callable[[int, float, bytes], None]
+Put = Callable[[int, float, float, bytes], None]
+"""Write a message: (channel, sim time, wall time received, data)."""
+
+
+def _sim_of(m: Any, clock: float) -> float:
+    if isinstance(m, MotivationTrace):
+        return float(m.trace.now)
+    t = getattr(m, "sim_time", None)
+    return float(t) if isinstance(t, int | float) else clock
 
 
 def export(directory: str | Path, out: str | Path) -> Exported:
@@ -176,30 +188,26 @@ def export(directory: str | Path, out: str | Path) -> Exported:
     rec = Record(d)
     scene = load_scene(d)
     result = Exported()
+    entries = list(rec.decoded())
+    epoch = _ns(entries[0][0].t) if entries else 0
+    """Log time of sim time 0: the record's first entry, on the wall clock."""
+    pending: list[tuple[int, int, int, int, bytes, int]] = []
+    seq: dict[int, int] = {}
+
+    def put(channel: int, sim: float, wall: float, data: bytes) -> None:
+        seq[channel] = seq.get(channel, 0) + 1
+        pending.append((epoch + _ns(sim), len(pending), channel, _ns(wall), data, seq[channel]))
+
     with open(out, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile=PROFILE, library=f"alliance-net {_version()}")
         ch = _Channels(writer)
-        seq: dict[int, int] = {}
-
-        def put(channel: int, wall: float, data: bytes) -> None:
-            seq[channel] = seq.get(channel, 0) + 1
-            writer.add_message(
-                channel_id=channel,
-                log_time=_ns(wall),
-                publish_time=_ns(wall),
-                data=data,
-                sequence=seq[channel],
-            )
-            result.messages += 1
-
-        fox = _Foxglove(scene, ch, put)
-        first_wall: float | None = None
+        fox = _Foxglove(scene, ch, put, epoch)
+        if entries:
+            fox.layout(entries[0][0].t)
+        clock = 0.0
         membership_topic = f"/{rec.keys.prefix}/membership"
-        for e, m in rec.decoded():
-            if first_wall is None:
-                first_wall = e.t
-                fox.layout(e.t)
+        for e, m in entries:
             if e.kind in ("join", "leave"):
                 sid = ch.schema(
                     "alliance.Membership",
@@ -212,7 +220,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
                 except ValueError:
                     role, member = "", ""
                 body = {"kind": e.kind, "key": e.key, "role": role, "id": member}
-                put(cid, e.t, msgspec.json.encode(body))
+                put(cid, clock, e.t, msgspec.json.encode(body))
                 result.from_record += 1
                 continue
             if e.kind != "msg":
@@ -220,10 +228,12 @@ def export(directory: str | Path, out: str | Path) -> Exported:
             topic = "/" + e.key
             if m is None:
                 cid = ch.channel(topic, "msgpack", 0)
-                put(cid, e.t, e.payload)
+                put(cid, clock, e.t, e.payload)
                 result.undecoded += 1
                 result.from_record += 1
                 continue
+            if isinstance(m, Clock) and m.sim_time >= clock:
+                clock = m.sim_time
             type_ = rec.type_of(e.key)
             sid = ch.schema(
                 f"alliance.{type(m).__name__}",
@@ -231,14 +241,26 @@ def export(directory: str | Path, out: str | Path) -> Exported:
                 lambda: msgspec.json.encode(json_schema(type_)),  # noqa: B023 - called at once
             )
             cid = ch.channel(topic, "json", sid)
-            put(cid, e.t, msgspec.json.encode(m))
+            put(cid, _sim_of(m, clock), e.t, msgspec.json.encode(m))
             result.from_record += 1
             if isinstance(m, SensorFrame):
                 fox.sense(m)
             elif isinstance(m, WorldState):
                 fox.snapshot(m, e.t)
+        # in log time order (a message's own sim time may precede the last clock's), the
+        # record's order among equal times
+        pending.sort(key=lambda p: (p[0], p[1]))
+        for log_time, _order, channel, publish_time, data, sequence in pending:
+            writer.add_message(
+                channel_id=channel,
+                log_time=log_time,
+                publish_time=publish_time,
+                data=data,
+                sequence=sequence,
+            )
+        result.messages = len(pending)
         result.derived = fox.count
-        _describe(writer, d, first_wall)
+        _describe(writer, d, epoch)
         writer.finish()  # type: ignore[no-untyped-call]
         result.channels = len(ch.channels)
     return result
@@ -251,11 +273,13 @@ def _version() -> str:
         return "unknown"
 
 
-def _describe(writer: Writer, d: Path, first_wall: float | None) -> None:
-    """The run's identity as an MCAP metadata record, and its world as an attachment."""
+def _describe(writer: Writer, d: Path, epoch: int) -> None:
+    """The run's identity and the file's times as an MCAP metadata record (``alliance.run``),
+    and the run's world as an attachment."""
     info: dict[str, str] = {
-        "log_time": "wall clock: when the recorder received the message",
-        "sim_time": "in each message (sim_time, a trace's now; scene entities' metadata)",
+        "sim_epoch_ns": str(epoch),
+        "log_time": "sim_epoch_ns + sim time (sim_epoch_ns: the record's first entry)",
+        "publish_time": "wall clock: when the recorder received the message",
     }
     meta = d / "fleet.json"
     if meta.exists():
@@ -267,10 +291,9 @@ def _describe(writer: Writer, d: Path, first_wall: float | None) -> None:
     writer.add_metadata(name="alliance.run", data=info)
     world = d / WORLD_FILE
     if world.exists():
-        t = _ns(first_wall or 0.0)
         writer.add_attachment(
-            create_time=t,
-            log_time=t,
+            create_time=epoch,
+            log_time=epoch,
             name=WORLD_FILE,
             media_type="application/json",
             data=world.read_bytes(),
@@ -286,10 +309,8 @@ def _color(hex_colour: str, a: float = 1.0) -> Color:
     return Color(r=int(h[0:2], 16) / 255, g=int(h[2:4], 16) / 255, b=int(h[4:6], 16) / 255, a=a)
 
 
-def _stamp(t: float) -> Timestamp:
-    sec = math.floor(t)
-    nsec = min(999_999_999, round((t - sec) * 1e9))
-    return Timestamp(sec=sec, nsec=nsec)
+def _stamp(ns: int) -> Timestamp:
+    return Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
 def _pose(x: float, y: float, z: float, heading: float = 0.0) -> Pose:
@@ -338,10 +359,11 @@ class _Trail:
 class _Foxglove:
     """The derived 3D topics, fed with the record's sensor frames and world snapshots."""
 
-    def __init__(self, scene: Scene, ch: _Channels, put: Put) -> None:
+    def __init__(self, scene: Scene, ch: _Channels, put: Put, epoch: int) -> None:
         self.scene = scene
         self.ch = ch
         self.put = put
+        self.epoch = epoch
         self.count = 0
         self.rays: dict[str, list[tuple[float, float, float, float]]] = {}
         self.ir: dict[str, tuple[float, ...]] = {}
@@ -352,13 +374,15 @@ class _Foxglove:
         self.colours: dict[str | None, str] = {}
         self.topics: dict[str, int] = {}
 
-    def _send(self, topic: str, wall: float, message: SceneUpdate | FrameTransforms) -> None:
+    def _send(
+        self, topic: str, sim: float, wall: float, message: SceneUpdate | FrameTransforms
+    ) -> None:
         cid = self.topics.get(topic)
         if cid is None:
             s = type(message).get_schema()
             sid = self.ch.schema(s.name, s.encoding, lambda: s.data)
             cid = self.topics[topic] = self.ch.channel(topic, s.encoding, sid)
-        self.put(cid, wall, message.encode())
+        self.put(cid, sim, wall, message.encode())
         self.count += 1
 
     def _colour_of_set(self, behavior_set: str | None) -> str:
@@ -372,7 +396,7 @@ class _Foxglove:
         if world is None:
             return
         lay = layout(world)
-        stamp = _stamp(wall)
+        stamp = _stamp(self.epoch)
         entities = []
         black = _color("#000000")
         walls = [
@@ -432,7 +456,7 @@ class _Foxglove:
                     ],
                 )
             )
-        self._send("/foxglove/layout", wall, SceneUpdate(entities=entities))
+        self._send("/foxglove/layout", 0.0, wall, SceneUpdate(entities=entities))
 
     def sense(self, m: SensorFrame) -> None:
         self.ir[m.robot] = m.ir
@@ -455,7 +479,7 @@ class _Foxglove:
             return  # a late copy (as the scene skips it)
         self.last_sim = sim = m.sim_time
         self.snapshots += 1
-        stamp = _stamp(wall)
+        stamp = _stamp(self.epoch + _ns(sim))
         meta = [KeyValuePair(key="sim_time", value=f"{sim:.3f}")]
         ids = {b.id for b in m.bodies}
         gone = sorted(self.present - ids)
@@ -490,7 +514,7 @@ class _Foxglove:
             trail.add(b.x, b.y, self._colour_of_set(self.scene.active_at(b.id, sim)))
             rays.append(self._ray_entity(b, stamp, meta))
         if self.snapshots % TRAIL_EVERY == 0 or left_with_trail:
-            self._trails(wall, stamp, meta)
+            self._trails(sim, wall, stamp, meta)
         for robot_id, trail in self.trails.items():
             recent = trail.points[max(0, trail.closed - 1) :]
             entities.append(
@@ -504,6 +528,7 @@ class _Foxglove:
             )
         self._send(
             "/foxglove/scene",
+            sim,
             wall,
             SceneUpdate(
                 deletions=delete([i for g in gone for i in (g, f"{g}/trail")]),
@@ -512,12 +537,13 @@ class _Foxglove:
         )
         self._send(
             "/foxglove/ir",
+            sim,
             wall,
             SceneUpdate(deletions=delete([f"{g}/ir" for g in gone]), entities=rays),
         )
-        self._send("/foxglove/tf", wall, FrameTransforms(transforms=transforms))
+        self._send("/foxglove/tf", sim, wall, FrameTransforms(transforms=transforms))
 
-    def _trails(self, wall: float, stamp: Timestamp, meta: list[KeyValuePair]) -> None:
+    def _trails(self, sim: float, wall: float, stamp: Timestamp, meta: list[KeyValuePair]) -> None:
         entities = []
         for robot_id, trail in self.trails.items():
             trail.closed = len(trail.points)
@@ -531,7 +557,9 @@ class _Foxglove:
                 )
             )
         everything = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)
-        self._send("/foxglove/trails", wall, SceneUpdate(deletions=[everything], entities=entities))
+        self._send(
+            "/foxglove/trails", sim, wall, SceneUpdate(deletions=[everything], entities=entities)
+        )
 
     def _body(
         self, b: BodyState, robot: bool, sim: float, stamp: Timestamp, meta: list[KeyValuePair]
@@ -613,17 +641,28 @@ class _Foxglove:
         )
 
 
-def read_back(path: str | Path) -> dict[str, list[tuple[int, str, bytes]]]:
-    """Every message of an MCAP file by topic: (log time ns, message encoding, data)."""
+def read_back(path: str | Path) -> dict[str, list[tuple[int, int, str, bytes]]]:
+    """Every message of an MCAP file by topic, in the order the recorder received them
+    (publish time, then each channel's sequence): (log time ns, publish time ns, message
+    encoding, data)."""
     from mcap.reader import make_reader
 
-    out: dict[str, list[tuple[int, str, bytes]]] = {}
+    got: dict[str, list[tuple[int, int, int, str, bytes]]] = {}
     with open(path, "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append(
-                (message.log_time, channel.message_encoding, message.data)
+            got.setdefault(channel.topic, []).append(
+                (
+                    message.publish_time,
+                    message.sequence,
+                    message.log_time,
+                    channel.message_encoding,
+                    message.data,
+                )
             )
-    return out
+    return {
+        topic: [(log, pub, enc, data) for pub, _seq, log, enc, data in sorted(items)]
+        for topic, items in got.items()
+    }
 
 
 def expected_payloads(directory: str | Path) -> dict[str, list[tuple[float, Any]]]:

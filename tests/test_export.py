@@ -48,7 +48,13 @@ def seize_mcap(seize_run: Path, tmp_path_factory: pytest.TempPathFactory) -> tup
     return target, proc.stdout
 
 
-def test_the_export_holds_every_entry_of_the_record_at_its_wall_time(
+def _epoch(path: Path) -> int:
+    with open(path, "rb") as f:
+        run = {m.name: m.metadata for m in make_reader(f).iter_metadata()}["alliance.run"]
+    return int(run["sim_epoch_ns"])
+
+
+def test_the_export_holds_every_entry_of_the_record_at_its_sim_and_wall_times(
     seize_run: Path, seize_mcap: tuple[Path, str]
 ) -> None:
     target, printed = seize_mcap
@@ -58,13 +64,16 @@ def test_the_export_holds_every_entry_of_the_record_at_its_wall_time(
     assert last == f"exported {total} messages on {_channels(target)} channels"
 
     want = expected_payloads(seize_run)
-    entries = sum(1 for _ in read_entries(seize_run))
-    assert sum(len(v) for v in want.values()) == entries
+    entries = list(read_entries(seize_run))
+    assert sum(len(v) for v in want.values()) == len(entries)
+    epoch = _epoch(target)  # sim time 0 on the wall clock: the record's first entry
+    assert epoch == round(entries[0].t * 1e9)
     timed = 0
     for topic, items in want.items():
         assert len(got.get(topic, [])) == len(items), topic
-        for (log_ns, encoding, data), (wall, item) in zip(got[topic], items, strict=True):
-            assert log_ns == round(wall * 1e9)  # the recorder's wall clock
+        for (log_ns, pub_ns, encoding, data), (wall, item) in zip(got[topic], items, strict=True):
+            assert pub_ns == round(wall * 1e9)  # when the recorder received it
+            assert log_ns >= epoch
             if isinstance(item, tuple):  # a membership change
                 body = json.loads(data)
                 assert (body["kind"], body["key"]) == item[1:]
@@ -72,39 +81,42 @@ def test_the_export_holds_every_entry_of_the_record_at_its_wall_time(
                 assert encoding == "msgpack" and data == item
             else:
                 assert encoding == "json"
-                body = json.loads(data)
-                assert body == _plain(msgspec.to_builtins(item))
+                assert json.loads(data) == _plain(msgspec.to_builtins(item))
                 sim = item.trace.now if isinstance(item, MotivationTrace) else None
                 sim = getattr(item, "sim_time", sim)
-                if isinstance(sim, int | float) and sim > 0:
-                    # the sim time stays in the message; the log time is not it
-                    assert body.get("sim_time", body.get("trace", {}).get("now")) == sim
-                    assert log_ns != round(sim * 1e9)
+                if isinstance(sim, int | float):
+                    assert log_ns == epoch + round(sim * 1e9)
                     timed += 1
-    assert timed > entries / 2  # most messages carry their own sim time
+    assert timed > len(entries) / 2  # most messages carry their own sim time
 
     meta = json.loads((seize_run / "fleet.json").read_text())
     started = min(p["started"] for p in meta["processes"])
+    ended = (seize_run / "record.bin").stat().st_mtime
+    scene = load_scene(seize_run)
     with open(target, "rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == PROFILE
         times = [(m.log_time, m.publish_time) for _s, _c, m in reader.iter_messages()]
         run = {m.name: m.metadata for m in reader.iter_metadata()}["alliance.run"]
         attached = {a.name: a.data for a in reader.iter_attachments()}
-    assert all(log == publish for log, publish in times)  # no publish time but the log time
-    # the run's own wall clock: from its start to the record's last write
-    ended = (seize_run / "record.bin").stat().st_mtime
-    assert started - 1 <= times[0][0] / 1e9 <= times[-1][0] / 1e9 <= ended + 1
+    # dated by the run's wall clock (not 1970), running on sim time
+    assert all(started - 1 <= pub / 1e9 <= ended + 1 for _, pub in times)
+    assert times[0][0] == epoch
+    assert abs(times[-1][0] - (epoch + scene.end * 1e9)) < 1e9
+    assert [t for t, _ in times] == sorted(t for t, _ in times)
     assert (run["mission"], run["scenario"]) == ("box_pushing", "box_seize")
     assert attached["world.json"] == (seize_run / "world.json").read_bytes()
 
     # the Foxglove channels: a scene, IR rays and transforms per world snapshot
-    scene = load_scene(seize_run)
     assert len(got["/foxglove/scene"]) == len(scene.frames) > 100
     assert len(got["/foxglove/ir"]) == len(got["/foxglove/tf"]) == len(scene.frames)
     assert len(got["/foxglove/layout"]) == 1
     assert len(scene.frames) // 25 <= len(got["/foxglove/trails"]) <= len(scene.frames) // 25 + 2
-    assert {enc for t in FOXGLOVE for _, enc, _ in got[t]} == {"protobuf"}
+    assert {enc for t in FOXGLOVE for _, _, enc, _ in got[t]} == {"protobuf"}
+    # each at the sim time of its world snapshot
+    assert [log for log, _, _, _ in got["/foxglove/scene"]] == [
+        epoch + round(t * 1e9) for t in scene.times
+    ]
 
 
 def test_the_export_is_well_formed_and_every_message_fits_its_schema(
@@ -117,7 +129,9 @@ def test_the_export_is_well_formed_and_every_message_fits_its_schema(
     assert diagnosis.warnings == [f"header profile {PROFILE!r} is not a well-known profile"]
     checked = check_messages(target)
     assert checked.violations == []
-    json_messages = sum(1 for v in read_back(target).values() for _, enc, _ in v if enc == "json")
+    json_messages = sum(
+        1 for v in read_back(target).values() for _, _, enc, _ in v if enc == "json"
+    )
     assert checked.json == json_messages > 5000
     assert checked.protobuf > 1500
 
@@ -157,7 +171,7 @@ def test_a_seized_robot_is_deleted_from_the_scene_at_the_seize(
     sim = _sim(update.entities[0])
     assert fault["sim_time"] <= sim <= fault["sim_time"] + 0.5  # the first snapshot after it
     assert _sim(scene[at - 1][1].entities[0]) < fault["sim_time"]
-    assert log_ns >= round(fault["wall"] * 1e9)
+    assert log_ns == _epoch(target) + round(sim * 1e9)
     # its IR rays go at the same snapshot, its trail at once from the trails topic
     rays = dict(decoded(target, "/foxglove/ir"))[log_ns]
     assert [(d.type, d.id) for d in rays.deletions] == [(matching, "r2-right/ir")]
@@ -195,22 +209,15 @@ def test_a_seek_to_the_middle_finds_the_layout_the_robots_their_trails_and_rays(
     entities = {e.id: e for e in update.entities}
     sim = _sim(entities["r2-left"])
     assert abs(sim - scene.times[scene.frame_index(sim)]) < 1e-6
-    active = scene.active_at("r2-left", sim)
-    assert active is not None  # mid-run, a set is active
-    (cube,) = entities["r2-left"].cubes
-    colour = "#" + "".join(
-        f"{round(c * 255):02x}" for c in (cube.color.r, cube.color.g, cube.color.b)
-    )
-    assert colour == scene.colour_of_set(active)
-    assert entities["r2-left"].texts[0].text == f"r2-left: {active}"
+    assert sim > 30.0  # the middle of the sim time, after the seize
     assert "box" in entities and not entities["box"].texts
 
     # the trail so far: the trails topic up to its last message, the scene from there on
     _, trails = found["/foxglove/trails"]  # type: ignore[misc]
     (old,) = [e for e in trails.entities if e.id == "r2-left/trail"]
     recent = entities["r2-left/trail"]
-    joined = [*old.lines[0].points, *recent.lines[0].points[1:]] if recent.lines else []
-    assert len(old.lines[0].points) > 20 and joined
+    joined = [*old.lines[0].points, *(recent.lines[0].points[1:] if recent.lines else [])]
+    assert len(old.lines[0].points) > 20
     here = scene.frames[scene.frame_index(sim)]["r2-left"]
     assert math.hypot(joined[-1].x - here.x, joined[-1].y - here.y) < 0.011
     # IR rays: two points a ray (R-2: eight rays), from the body
@@ -219,6 +226,28 @@ def test_a_seek_to_the_middle_finds_the_layout_the_robots_their_trails_and_rays(
     assert len(ray_entity.lines[0].points) == 16
     for p in ray_entity.lines[0].points[::2]:
         assert math.hypot(p.x - here.x, p.y - here.y) < 0.3
+
+
+def _hex(c: Any) -> str:
+    return "#" + "".join(f"{round(v * 255):02x}" for v in (c.r, c.g, c.b))
+
+
+def test_each_robot_has_the_colour_and_label_of_its_active_set(
+    seize_run: Path, seize_mcap: tuple[Path, str]
+) -> None:
+    target, _ = seize_mcap
+    scene = load_scene(seize_run)
+    seen = set()
+    for _, update in decoded(target, "/foxglove/scene"):
+        for e in update.entities:
+            if e.id not in scene.sets:  # an object, a trail
+                continue
+            active = scene.active_at(e.id, _sim(e))
+            assert _hex(e.cubes[0].color) == scene.colour_of_set(active), (e.id, active)
+            assert e.texts[0].text == f"{e.id}: {active or '-'}"
+            seen.add(active)
+    assert len(seen - {None}) >= 2 and None in seen  # sets of two tasks, and idle
+    assert len({scene.colour_of_set(a) for a in seen}) == len(seen)
 
 
 def _plain(x: Any) -> Any:
@@ -257,7 +286,8 @@ def test_an_export_of_a_record_with_a_malformed_message_keeps_its_bytes(
     w.close()
     done = export(copy, tmp_path / "bad.mcap")
     assert done.undecoded == 1
-    raw = [d for _, enc, d in read_back(tmp_path / "bad.mcap")["/" + bad_key] if enc == "msgpack"]
+    got = read_back(tmp_path / "bad.mcap")["/" + bad_key]
+    raw = [d for _, _, enc, d in got if enc == "msgpack"]
     assert raw == [b"\xc1 not msgpack"]
 
 
