@@ -1,6 +1,6 @@
 """A run's record as an MCAP file that Foxglove and the other MCAP tools open.
 
-Every entry of the record goes in, in the record's order:
+Every entry of the record goes in:
 
 - each message on the channel of its key (topic ``/`` + the key), JSON-encoded, with a
   JSON schema per message type (``alliance.<Type>``) made from the message definitions;
@@ -36,7 +36,7 @@ entity carrying its sim time in its metadata (``sim_time``):
   first snapshot without it;
 - ``/foxglove/trails`` (``SceneUpdate``), every :data:`TRAIL_EVERY` snapshots and when a
   robot leaves: each robot's whole trail up to then, coloured by the set it had active
-  there (each message replaces all the topic's entities, so the latest one is the whole
+  there, and the deletion of a trail whose robot left (so the latest message is the whole
   picture);
 - ``/foxglove/ir`` (``SceneUpdate``), per snapshot: each robot's IR rays from its latest
   sensor reading, red to what a ray sees, grey to its range when it sees nothing;
@@ -189,8 +189,7 @@ def export(directory: str | Path, out: str | Path) -> Exported:
     scene = load_scene(d)
     result = Exported()
     entries = list(rec.decoded())
-    epoch = _ns(entries[0][0].t) if entries else 0
-    """Log time of sim time 0: the record's first entry, on the wall clock."""
+    epoch = _ns(entries[0][0].t) if entries else 0  # sim time 0: the first entry's wall time
     pending: list[tuple[int, int, int, int, bytes, int]] = []
     seq: dict[int, int] = {}
 
@@ -311,6 +310,14 @@ def _color(hex_colour: str, a: float = 1.0) -> Color:
 
 def _stamp(ns: int) -> Timestamp:
     return Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def _delete(stamp: Timestamp, ids: list[str]) -> list[SceneEntityDeletion]:
+    """Deletions by id (a player applies them before the entities of the same update)."""
+    return [
+        SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.MatchingId, id=i)
+        for i in ids
+    ]
 
 
 def _pose(x: float, y: float, z: float, heading: float = 0.0) -> Pose:
@@ -484,16 +491,11 @@ class _Foxglove:
         ids = {b.id for b in m.bodies}
         gone = sorted(self.present - ids)
         self.present = ids
-        left_with_trail = False
+        sent = []  # the gone robots whose trails are on the trails topic: deleted at once
         for g in gone:
             trail = self.trails.pop(g, None)
-            left_with_trail = left_with_trail or (trail is not None and trail.closed > 0)
-
-        def delete(ids: list[str]) -> list[SceneEntityDeletion]:
-            return [
-                SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.MatchingId, id=i)
-                for i in ids
-            ]
+            if trail is not None and trail.closed > 0:
+                sent.append(g)
 
         entities, rays, transforms = [], [], []
         for b in m.bodies:
@@ -513,8 +515,8 @@ class _Foxglove:
             trail = self.trails.setdefault(b.id, _Trail())
             trail.add(b.x, b.y, self._colour_of_set(self.scene.active_at(b.id, sim)))
             rays.append(self._ray_entity(b, stamp, meta))
-        if self.snapshots % TRAIL_EVERY == 0 or left_with_trail:
-            self._trails(sim, wall, stamp, meta)
+        if self.snapshots % TRAIL_EVERY == 0 or sent:
+            self._trails(sim, wall, stamp, meta, [f"{g}/trail" for g in sent])
         for robot_id, trail in self.trails.items():
             recent = trail.points[max(0, trail.closed - 1) :]
             entities.append(
@@ -531,7 +533,7 @@ class _Foxglove:
             sim,
             wall,
             SceneUpdate(
-                deletions=delete([i for g in gone for i in (g, f"{g}/trail")]),
+                deletions=_delete(stamp, [i for g in gone for i in (g, f"{g}/trail")]),
                 entities=entities,
             ),
         )
@@ -539,11 +541,20 @@ class _Foxglove:
             "/foxglove/ir",
             sim,
             wall,
-            SceneUpdate(deletions=delete([f"{g}/ir" for g in gone]), entities=rays),
+            SceneUpdate(deletions=_delete(stamp, [f"{g}/ir" for g in gone]), entities=rays),
         )
         self._send("/foxglove/tf", sim, wall, FrameTransforms(transforms=transforms))
 
-    def _trails(self, sim: float, wall: float, stamp: Timestamp, meta: list[KeyValuePair]) -> None:
+    def _trails(
+        self,
+        sim: float,
+        wall: float,
+        stamp: Timestamp,
+        meta: list[KeyValuePair],
+        deleted: list[str],
+    ) -> None:
+        """Every robot's whole trail (each replaces its predecessor by id), and the
+        deletion of those of robots gone since the last time."""
         entities = []
         for robot_id, trail in self.trails.items():
             trail.closed = len(trail.points)
@@ -556,9 +567,11 @@ class _Foxglove:
                     lines=_Trail.line(trail.points),
                 )
             )
-        everything = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)
         self._send(
-            "/foxglove/trails", sim, wall, SceneUpdate(deletions=[everything], entities=entities)
+            "/foxglove/trails",
+            sim,
+            wall,
+            SceneUpdate(deletions=_delete(stamp, deleted), entities=entities),
         )
 
     def _body(

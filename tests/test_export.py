@@ -178,9 +178,10 @@ def test_a_seized_robot_is_deleted_from_the_scene_at_the_seize(
     assert "r2-right/ir" not in {e.id for e in rays.entities}
     trails = [(t, m) for t, m in decoded(target, "/foxglove/trails") if t >= log_ns]
     assert trails[0][0] == log_ns
+    assert [(d.type, d.id) for d in trails[0][1].deletions] == [(matching, "r2-right/trail")]
     for _t, m in trails:
         assert "r2-right/trail" not in {e.id for e in m.entities}
-        assert [d.type for d in m.deletions] == [type(m.deletions[0]).ALL]
+    assert all(not m.deletions for _t, m in trails[1:])
 
 
 def test_a_seek_to_the_middle_finds_the_layout_the_robots_their_trails_and_rays(
