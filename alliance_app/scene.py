@@ -24,6 +24,7 @@ from alliance_net.messages import (
     BodyState,
     Clock,
     Message,
+    MissionEvent,
     MotivationTrace,
     SensorFrame,
     WorldState,
@@ -81,6 +82,8 @@ class Scene:
     faults: list[dict[str, Any]] = field(default_factory=list)
     membership: list[tuple[float, str, str, str]] = field(default_factory=list)
     """(sim time, "join"/"leave", role, id)."""
+    mission_events: list[tuple[float, str, str, dict[str, Any]]] = field(default_factory=list)
+    """(sim time, robot, kind, data) of every mission event, each once (copies dropped)."""
 
     @property
     def tasks(self) -> list[str]:
@@ -187,6 +190,7 @@ class SceneBuilder:
         self._ir: dict[str, tuple[float, ...]] = {}
         self._bodies: set[str] = set()
         self._faults_seen = 0
+        self._events_seen: set[tuple[str, int, float]] = set()
         if scene.world is not None:
             self.events.append({"k": "layout", **layout(scene.world)})
 
@@ -222,7 +226,7 @@ class SceneBuilder:
         if kind != "msg":
             return
         type_ = self.decoder.type_of(key)
-        if type_ not in (WorldState, MotivationTrace, WorldTruth, Clock, SensorFrame):
+        if type_ not in (WorldState, MotivationTrace, WorldTruth, Clock, SensorFrame, MissionEvent):
             return
         m = decoded if decoded is not None else self.decoder.decode(key, payload)
         if isinstance(m, Clock):
@@ -238,6 +242,19 @@ class SceneBuilder:
             self.events.append({"k": "truth", "t": m.sim_time, "progress": dict(m.progress)})
         elif isinstance(m, MotivationTrace):
             self._trace(m)
+        elif isinstance(m, MissionEvent):
+            self._mission_event(m)
+
+    def _mission_event(self, m: MissionEvent) -> None:
+        ident = (m.robot, m.seq, m.sim_time)  # a copy (event_copies) is the same event
+        if ident in self._events_seen:
+            return
+        self._events_seen.add(ident)
+        data = dict(m.data)
+        self.scene.mission_events.append((m.sim_time, m.robot, m.kind, data))
+        self.events.append(
+            {"k": "mission", "t": m.sim_time, "robot": m.robot, "kind": m.kind, "data": data}
+        )
 
     def _state(self, m: WorldState) -> None:
         scene = self.scene
@@ -304,7 +321,12 @@ class SceneBuilder:
         self.scene.faults = list(faults)
         for f in faults[self._faults_seen :]:
             self.events.append(
-                {"k": "fault", "t": float(f.get("sim_time", 0.0)), "label": _fault_label(f)}
+                {
+                    "k": "fault",
+                    "t": float(f.get("sim_time", 0.0)),
+                    "label": fault_label(f),
+                    "id": str(f.get("id", "")),
+                }
             )
         self._faults_seen = max(self._faults_seen, len(faults))
 
@@ -391,5 +413,24 @@ def layout(world: WorldSpec | None) -> dict[str, Any]:
     }
 
 
-def _fault_label(f: dict[str, Any]) -> str:
-    return " ".join(str(f[k]) for k in ("kind", "robot", "id") if f.get(k)).strip()
+def fault_label(f: dict[str, Any]) -> str:
+    """A fault of the controller's log in words, without its id: ``seize r2-right``,
+    ``replace r1 by r5``, ``partition on the bus``, ``heal split``."""
+    kind = str(f.get("kind", "fault"))
+    robot = str(f.get("robot") or "")
+    if kind == "replace":
+        text = f"replace {robot} by {f.get('by', '?')}"
+    elif kind == "transport":
+        directive = f.get("directive") or {}
+        text = f"{directive.get('kind', 'transport fault')} on the bus"
+    elif kind == "world":
+        world = f.get("world") or {}
+        text = " ".join(str(w) for w in ("world", world.get("kind"), world.get("robot")) if w)
+    elif kind == "heal":
+        heals = [str(h) for h in f.get("heals") or ()]
+        text = "heal " + (", ".join(heals) if heals else "all")
+    else:
+        text = f"{kind} {robot}".strip()
+    if f.get("effect"):
+        text += f" ({f['effect']})"
+    return text

@@ -7,9 +7,18 @@ fetched from elsewhere, so it works offline) and the run as an append-only list 
 world snapshot with the robots' IR readings, each change of active behavior set, each
 decision tick's motivations, the ground truth, faults and membership changes.
 
-- ``GET /events?since=N`` answers ``{"live": bool, "next": M, "events": [...]}``, the
-  events from N on (at most :data:`PAGE` of them); the page asks again from ``next``.
+- ``GET /events?since=N`` answers ``{"live": bool, "next": M, "more": bool, "events":
+  [...], "colours": {...}}``, the events from N on (at most :data:`PAGE` of them; ``more``:
+  whether more are waiting), and the colours to draw them in; the page asks again from
+  ``next``. With ``&wait=S`` (live), an answer that would have no events waits up to S
+  seconds (at most :data:`MAX_WAIT`) for the next one, so that a frame reaches the page as
+  soon as the server has it.
 - ``GET /status`` answers ``{"live", "events", "frames", "t"}``.
+
+The colours are the ones every figure of the report uses (:mod:`alliance_app.colours`,
+through :class:`~alliance_app.scene.Scene`): ``sets`` (behavior set → colour), ``tasks``
+(task → its base colour), ``idle`` (no set active), ``unknown``, and ``named`` (robot →
+the colour it is named after, for robots named so). The page never computes a colour.
 
 A replay reads the record once. With ``attach`` the server joins the fleet's Zenoh
 network as an observer (faults off, not a member anyone sees), described by the run
@@ -21,6 +30,7 @@ controller's fault log is read again from ``fleet.json`` every second. It stays 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import threading
 import time
@@ -32,6 +42,7 @@ from urllib.parse import parse_qs, urlparse
 
 import msgspec
 
+from alliance_app.colours import IDLE_COLOUR, UNKNOWN_COLOUR, named_colour
 from alliance_app.scene import Scene, SceneBuilder, build_scene, faults_of, load_run_world
 from alliance_net.keys import Keys
 
@@ -39,6 +50,8 @@ log = logging.getLogger(__name__)
 
 PAGE = 20000
 """Most events in one answer."""
+MAX_WAIT = 5.0
+"""Longest wall time, seconds, an answer waits for new events (``wait``)."""
 
 STATIC = {
     "/": ("index.html", "text/html; charset=utf-8"),
@@ -53,12 +66,49 @@ class Source:
     def __init__(self, builder: SceneBuilder) -> None:
         self.builder = builder
         self.lock = threading.Lock()
+        self.grew = threading.Condition(self.lock)
+        """Notified whenever events may have been added (and when the source stops)."""
         self.live = False
+        self._robots: set[str] = set()
+        self._scanned = 0
 
-    def page(self, since: int) -> dict[str, Any]:
-        with self.lock:
-            events = self.builder.events[since : since + PAGE]
-            return {"live": self.live, "next": since + len(events), "events": events}
+    def page(self, since: int, wait: float = 0.0) -> dict[str, Any]:
+        """The events from ``since`` on; with ``wait`` (seconds), while live and there are
+        none yet, wait that long at most for some."""
+        deadline = time.monotonic() + min(max(wait, 0.0), MAX_WAIT)
+        with self.grew:
+            while self.live and len(self.builder.events) <= since:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self.grew.wait(left)
+            all_events = self.builder.events
+            events = all_events[since : since + PAGE]
+            end = since + len(events)
+            return {
+                "live": self.live,
+                "next": end,
+                "more": end < len(all_events),
+                "events": events,
+                "colours": self.colours(),
+            }
+
+    def colours(self) -> dict[str, Any]:
+        """The colours of the scene as it stands (call with the lock held)."""
+        scene = self.builder.scene
+        events = self.builder.events
+        for e in events[self._scanned :]:
+            if e["k"] == "body" and e["robot"]:
+                self._robots.add(e["id"])
+        self._scanned = len(events)
+        robots = set(scene.sets) | self._robots
+        return {
+            "sets": scene.set_colours,
+            "tasks": {t: scene.colour_of_task(t) for t in scene.tasks},
+            "idle": IDLE_COLOUR,
+            "unknown": UNKNOWN_COLOUR,
+            "named": {r: c for r in sorted(robots) if (c := named_colour(r)) is not None},
+        }
 
     def status(self) -> dict[str, Any]:
         with self.lock:
@@ -125,16 +175,21 @@ class Live(Source):
         self._thread.start()
 
     def _on_message(self, key: str, payload: bytes, _sender: str) -> None:
-        with self.lock:
+        with self.grew:
+            before = len(self.builder.events)
             self.builder.feed("msg", key, payload, time.time())
+            if len(self.builder.events) > before:
+                self.grew.notify_all()
 
     def _on_join(self, role: str, member: str) -> None:
-        with self.lock:
+        with self.grew:
             self.builder.feed("join", self.builder.keys.alive(role, member), b"", time.time())
+            self.grew.notify_all()
 
     def _on_leave(self, role: str, member: str) -> None:
-        with self.lock:
+        with self.grew:
             self.builder.feed("leave", self.builder.keys.alive(role, member), b"", time.time())
+            self.grew.notify_all()
 
     def _run(self) -> None:
         next_meta = 0.0
@@ -155,11 +210,15 @@ class Live(Source):
             data = read_meta(self.directory)
         except (OSError, ValueError):  # not written yet, or mid-write: next second
             return
-        with self.lock:
+        with self.grew:
             self.builder.faults(faults_of(self.directory))
             self.live = data.get("state") in (None, "starting", "running")
+            self.grew.notify_all()
 
     def close(self) -> None:
+        with self.grew:
+            self.live = False  # (an answer waiting for events returns now)
+            self.grew.notify_all()
         self._stop.set()
         self._thread.join(timeout=5)
         self.bus.close()
@@ -192,7 +251,16 @@ def _handler(source: Source) -> type[BaseHTTPRequestHandler]:
                     error = b'{"error": "since: expected a whole number"}'
                     self._send(error, "application/json", 400)
                     return
-                self._send(msgspec.json.encode(source.page(since)), "application/json")
+                try:
+                    wait = float(query.get("wait", ["0"])[0])
+                    if not math.isfinite(wait):
+                        raise ValueError
+                except ValueError:
+                    error = b'{"error": "wait: expected seconds, such as 1 or 0.5"}'
+                    self._send(error, "application/json", 400)
+                    return
+                page = source.page(since, wait)
+                self._send(msgspec.json.encode(page), "application/json")
             elif url.path == "/status":
                 self._send(msgspec.json.encode(source.status()), "application/json")
             else:

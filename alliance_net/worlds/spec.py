@@ -107,7 +107,8 @@ class Physics(Strict, frozen=True, forbid_unknown_fields=True):
     """Rolling friction coefficient of a robot whose drive is off (no commands): it
     stops, and another robot can shove it."""
     clock_rate: Positive = 10.0
-    state_rate: Positive = 5.0
+    state_rate: Positive = 10.0
+    """World snapshots a sim second (what the view and the report draw the arena from)."""
     truth_rate: Positive = 2.0
 
 
