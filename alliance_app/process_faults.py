@@ -75,7 +75,9 @@ class ProcessFaults:
         """Tell the world which agents were stopped (``gone``), thawed (``back``) or started
         (``started``) on purpose, so that the lockstep barrier stops or starts waiting for
         them at this very step."""
-        self.bus.publish(self.keys.world_control, WorldControl(**what))  # type: ignore[arg-type]
+        control = WorldControl(**what)  # type: ignore[arg-type]
+        self.bus.publish(self.keys.world_control, control)
+        self.state.on_control(control)  # (at once: the token's end may come before the echo)
 
     def _world(self, directive: WorldFault | WorldHeal, event: str) -> None:
         """Send a world directive; the controller waits for the world's word on it before

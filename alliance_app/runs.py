@@ -3,9 +3,12 @@ on, the one controller loop, then the summary, the verdict and the report."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
+from alliance_app.colours import named_colour, set_colours
 from alliance_app.progress import run_bar
 from alliance_app.report import draw
 from alliance_app.report_text import summarize
@@ -34,7 +37,16 @@ def execute(
     the browser)."""
     server = _start_view(fleet, echo) if view else None
     try:
-        with run_bar(scenario.name, echo) as (say, progress):
+        with (
+            run_bar(
+                scenario.name,
+                echo,
+                duration=scenario.duration,
+                ends_on_complete=scenario.stop_on_complete,
+                colours=terminal_colours(mission),
+            ) as (say, progress),
+            _echo_through(fleet, say),
+        ):
             verdict = Controller(scenario, fleet, say, mission.name, rerun, progress).run()
     finally:
         if server is not None:
@@ -67,6 +79,30 @@ def execute(
     else:
         echo(f"report: not drawn (alliance report {out} draws it)")
     return verdict
+
+
+def terminal_colours(mission: Mission) -> dict[str, str]:
+    """The colour of each behavior set (as the report and the view draw it) and of each
+    robot named after a colour, for what the terminal prints."""
+    robots = mission.starting_robots
+    out = set_colours({r: [(s.name, s.task) for s in mission.sets_of(r)] for r in robots})
+    out.update({r: c for r in robots if (c := named_colour(r)) is not None})
+    return out
+
+
+@contextlib.contextmanager
+def _echo_through(fleet: Any, say: Callable[[str], None]) -> Iterator[None]:
+    """While the bar is up, what the fleet itself prints (its faults, crashes, restarts)
+    goes through the bar's console too, above the bar."""
+    before = getattr(fleet, "echo", None)
+    if before is None:
+        yield
+        return
+    fleet.echo = say
+    try:
+        yield
+    finally:
+        fleet.echo = before
 
 
 def _start_view(fleet: Fleet, echo: Callable[[str], None]) -> ViewServer:

@@ -1,5 +1,6 @@
-"""What a fleet's observer follows: sim time, ground truth, who works on what, bodies, world
-events. The launcher, an attached chaos controller and viewers keep one each."""
+"""What a fleet's observer follows: sim time, ground truth, who works on what, who is on the
+bus, bodies, world events. The launcher, an attached chaos controller and viewers keep one
+each."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from alliance_net.messages import (
     AgentCrash,
     BusStats,
     Clock,
+    WorldControl,
     WorldEvent,
     WorldState,
     WorldTruth,
@@ -23,6 +25,8 @@ seen; one stamped later (forged, or a broken clock) shows as unknown, not as wor
 STALE = 2.5
 """Sim seconds after a robot's last activity broadcast that the status line shows it idle
 (a robot broadcasts about once a second: one late or lost broadcast is not idleness)."""
+FLEET_ROLES = ("agent", "world", "recorder", "dispatcher")
+"""The members whose leaving (and coming back) an observer reports: not the observers."""
 
 
 class FleetWatch:
@@ -37,6 +41,15 @@ class FleetWatch:
         self.truth: WorldTruth | None = None
         self.active: dict[str, tuple[str, float]] = {}
         """robot → (task, sim time of its last broadcast about it)."""
+        self.sets: dict[str, str] = {}
+        """robot → the behavior set its last broadcast named."""
+        self.left: dict[tuple[str, str], float] = {}
+        """(role, id) → the sim time its liveliness token went, while it is gone."""
+        self.stopped: set[str] = set()
+        """Robots whose agents the launcher stopped on purpose (a kill, a seize, a freeze:
+        ``WorldControl.gone``), until started or thawed again."""
+        self._seen: set[tuple[str, str]] = set()
+        self._news: list[str] = []
         self.events: list[WorldEvent] = []
         self.bodies: dict[str, tuple[float, float, float]] = {}
         self.held_at: float | None = None
@@ -63,6 +76,63 @@ class FleetWatch:
         bus.subscribe(keys.world_state, WorldState, lambda _k, w, _s: self.on_state(w))
         bus.subscribe(keys.key("stats/*/*"), BusStats, lambda _k, s, _s: self.on_stats(s))
         bus.subscribe(keys.crashes, AgentCrash, lambda _k, c, _s: self.on_crash(c))
+        bus.subscribe(keys.world_control, WorldControl, lambda _k, c, _s: self.on_control(c))
+        bus.watch_members(self.on_join, self.on_leave)
+
+    def on_control(self, c: WorldControl) -> None:
+        self.stopped.update(c.gone)
+        self.stopped.difference_update(c.started + c.back)
+
+    def on_join(self, role: str, member: str) -> None:
+        if role not in FLEET_ROLES:
+            return
+        if (role, member) in self.left:
+            del self.left[(role, member)]
+            self._news.append(f"{self.at()} {self._name(role, member)} is back on the bus")
+        self._seen.add((role, member))
+
+    def on_leave(self, role: str, member: str) -> None:
+        if role not in FLEET_ROLES or (role, member) in self.left:
+            return
+        self.left[(role, member)] = self.sim_time
+        why = (
+            " (stopped by a fault)"
+            if member in self.stopped
+            else ": cut off, or its process ended (its liveliness token is gone)"
+        )
+        self._news.append(f"{self.at()} {self._name(role, member)} left the bus{why}")
+
+    @staticmethod
+    def _name(role: str, member: str) -> str:
+        return member if role == "agent" or role == member else f"{role} {member}"
+
+    def news(self) -> list[str]:
+        """The lines to print about members that left or came back since the last call."""
+        out, self._news = self._news, []
+        return out
+
+    def doing(self, robot: str) -> str:
+        """What the status line says of a robot: its behavior set (and the set's task when
+        that has another name), ``idle``, ``gone`` (stopped by a fault, or its token gone
+        with it), ``cut off`` (its token gone, nothing said of an end), ``stopped`` (by a
+        fault, its token still there), ``CRASHED``, or ``?`` (a broadcast from the
+        future)."""
+        if any(c.robot == robot and not c.restarted for c in self.crashes):
+            return "CRASHED"
+        if any(m == robot for role, m in self.left if role in ("agent", "dispatcher")):
+            return "gone" if robot in self.stopped else "cut off"
+        if robot in self.stopped:
+            return "stopped"
+        if robot not in self.active:
+            return "idle"
+        task, at = self.active[robot]
+        age = self.sim_time - at
+        if age < -FUTURE_TOLERANCE:
+            return "?"
+        if age >= STALE:
+            return "idle"
+        behavior_set = self.sets.get(robot, task)
+        return behavior_set if behavior_set == task else f"{behavior_set} ({task})"
 
     def on_crash(self, c: AgentCrash) -> None:
         if c not in self.crashes:  # the launcher's own, also delivered to it by the bus
@@ -90,23 +160,20 @@ class FleetWatch:
         if self.robots is not None and a.robot not in self.robots:
             return  # a robot of no one's: it would show as working for ever
         self.active[a.robot] = (a.task, a.sim_time)
+        self.sets[a.robot] = a.behavior_set
 
     def at(self) -> str:
         """``[sim  12.30 s]``: the prefix of what an observer prints."""
         return f"[sim {self.sim_time:7.2f} s]"
 
     def status(self) -> str:
-        """One line: sim time, each robot's task (or idle), the mission's progress."""
-        robots = []
+        """One line: sim time, what each robot does (:meth:`doing`), the mission's progress."""
         crashed = {c.robot for c in self.crashes if not c.restarted}
-        for r in sorted(set(self.active) | crashed):
-            if r in crashed:
-                robots.append(f"{r}: CRASHED")
-                continue
-            task, at = self.active[r]
-            age = self.sim_time - at
-            doing = "?" if age < -FUTURE_TOLERANCE else task if age < STALE else "idle"
-            robots.append(f"{r}: {doing}")
+        left = {m for role, m in self.left if role in ("agent", "dispatcher")}
+        known = set(self.active) | crashed | left | self.stopped
+        if self.robots is not None:
+            known &= self.robots
+        robots = [f"{r}: {self.doing(r)}" for r in sorted(known)]
         progress = ""
         if self.truth is not None:
             shown = self.status_keys or tuple(sorted(self.truth.progress))

@@ -340,6 +340,8 @@ class Controller:
         if self.progress is not None:
             truth = fr.state.truth
             self.progress(fr.sim_time, self.scenario.duration, truth.progress if truth else {})
+        for line in fr.state.news():  # members that left the bus, or came back
+            self.echo(line)
         if now - self._last_status >= 1.0:
             self._last_status = now
             self.echo(fr.state.status())
