@@ -29,9 +29,11 @@ const S = {
 function esc(s) {
   return String(s).replace(/[&<>"]/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
 }
+const RANK = { fault: 0, member: 1, mission: 2 }; // at one time: the fault, then its effects
 function inOrder(list, e) { // kept in time order: the sources are not in step
+  const after = (a, b) => a.t > b.t || (a.t === b.t && (RANK[a.cls] || 0) > (RANK[b.cls] || 0));
   let i = list.length;
-  while (i > 0 && list[i - 1].t > e.t) i--;
+  while (i > 0 && after(list[i - 1], e)) i--;
   list.splice(i, 0, e);
 }
 function goneAt(robot, t) {
@@ -489,7 +491,7 @@ function render() {
   document.getElementById("view-state").textContent = JSON.stringify({
     loaded: S.loaded, live: S.live, events: S.next, t: S.t, frame: i, frame_t: i >= 0 ? S.times[i] : null,
     frames: S.times.length, robots, labels, selected: S.selected, playing: S.playing,
-    button: playButton.textContent, follow_shown: S.live, fills: S.fills, drawn_labels: S.drawnLabels,
+    button: playButton.textContent, follow_shown: !document.getElementById("follow-label").hidden, fills: S.fills, drawn_labels: S.drawnLabels,
     canvas: [arena.width, arena.height], set_colours: S.colours.sets, chart_legends: chartLegends,
     log: lines.map(x => ({ t: x.t, cls: x.cls, text: x.text, count: x.count })),
     kinds_shown: Object.fromEntries(Object.keys(S.kindCount).map(k => [k, kindShown(k)])),
