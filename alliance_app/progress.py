@@ -37,7 +37,7 @@ def colourer(colours: Mapping[str, str]) -> Callable[[str], Text]:
     """A line as rich text, each of the names of ``colours`` (behavior sets, robots) in its
     colour wherever it stands as a whole name, and the words of :data:`WORD_STYLES`."""
     styles = {name: c for name, c in colours.items() if name}
-    names = sorted(styles, key=len, reverse=True)  # push-left-far before push-left
+    names = sorted(styles, key=len, reverse=True)  # a longer name first: "a-far" before "a"
     either = "|".join(map(re.escape, names)) or "(?!)"
     pattern = re.compile(r"(?<![\w.-])(" + either + r")(?![\w-])")
     said = re.compile(r"(?<=: )(" + "|".join(map(re.escape, WORD_STYLES)) + r")(?= \||$)")

@@ -414,7 +414,7 @@ def layout(world: WorldSpec | None) -> dict[str, Any]:
 
 
 def fault_label(f: dict[str, Any]) -> str:
-    """A fault of the controller's log in words, without its id: ``seize r2-right``,
+    """A fault of the controller's log in words, without its id: ``seize r1``,
     ``replace r1 by r5``, ``partition on the bus``, ``heal split``."""
     kind = str(f.get("kind", "fault"))
     robot = str(f.get("robot") or "")

@@ -192,7 +192,7 @@ function drawArena(i, t) { // frame i, robots coloured and labelled as at time t
   const drawn = {}, boxes = {};
   const entries = Object.entries(frame.bodies);
   const isRobot = id => S.bodies[id] && S.bodies[id].robot;
-  // robots first, then objects on top (a baton a robot holds stays in sight)
+  // robots first, then objects on top (a small object a robot holds stays in sight)
   for (const [id, p] of entries.filter(([id]) => isRobot(id))) {
     const b = S.bodies[id];
     const [x, y, h] = p;
