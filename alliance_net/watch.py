@@ -48,7 +48,6 @@ class FleetWatch:
         self.stopped: set[str] = set()
         """Robots whose agents the launcher stopped on purpose (a kill, a seize, a freeze:
         ``WorldControl.gone``), until started or thawed again."""
-        self._seen: set[tuple[str, str]] = set()
         self._news: list[str] = []
         self.events: list[WorldEvent] = []
         self.bodies: dict[str, tuple[float, float, float]] = {}
@@ -89,7 +88,6 @@ class FleetWatch:
         if (role, member) in self.left:
             del self.left[(role, member)]
             self._news.append(f"{self.at()} {self._name(role, member)} is back on the bus")
-        self._seen.add((role, member))
 
     def on_leave(self, role: str, member: str) -> None:
         if role not in FLEET_ROLES or (role, member) in self.left:
@@ -113,8 +111,8 @@ class FleetWatch:
 
     def doing(self, robot: str) -> str:
         """What the status line says of a robot: its behavior set (and the set's task when
-        that has another name), ``idle``, ``gone`` (stopped by a fault, or its token gone
-        with it), ``cut off`` (its token gone, nothing said of an end), ``stopped`` (by a
+        that has another name), ``idle``, ``gone`` (stopped by a fault, and its token
+        gone), ``cut off`` (its token gone, nothing said of an end), ``stopped`` (by a
         fault, its token still there), ``CRASHED``, or ``?`` (a broadcast from the
         future)."""
         if any(c.robot == robot and not c.restarted for c in self.crashes):
