@@ -83,7 +83,7 @@ MISSION_WORDS = re.compile(
 push_force...), the R-2 (``R-2``, and ``r2`` as in r2-left) and Genghis-II; baton
 passing's baton, dock, dispenser and bay; hazardous waste's spill; patrol. ``_``
 and ``-`` separate words here, so ``push_box`` and ``create_box`` count while ``heappush``,
-``inbox`` and ``bayesian`` do not. ALLIANCE's reading R2 (ALLIANCE.md section 4) is another
+``inbox`` and ``bayesian`` do not. ALLIANCE's reading R2 (docs/model.md section 4) is another
 word."""
 
 LEGACY = re.compile(r"#\s*legacy spelling, still accepted")

@@ -1,4 +1,4 @@
-"""Tick-by-tick tables, one per clause of the motivation formula (ALLIANCE.md §3, §4).
+"""Tick-by-tick tables, one per clause of the motivation formula (docs/model.md §3, §4).
 
 Each table lists, per tick: the time, the sensory feedback, what was heard just before
 the tick, and the motivation, rate and activity the core must report. Rates and dt are

@@ -67,7 +67,7 @@ class Allocator(Protocol):
 
 class AllianceAllocator:
     """ALLIANCE: the motivation core decides, and the robot broadcasts the task it works
-    on at rate ρ while a set is active (ALLIANCE.md sections 3 and 4)."""
+    on at rate ρ while a set is active (docs/model.md sections 3 and 4)."""
 
     name = "alliance"
 

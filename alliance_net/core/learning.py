@@ -1,4 +1,4 @@
-"""L-ALLIANCE: learning the ALLIANCE parameters from observed performance (ALLIANCE.md §5).
+"""L-ALLIANCE: learning the ALLIANCE parameters from observed performance (docs/model.md §5).
 
 Robot r_i keeps, for every task one of its behavior sets serves, a monitor of the
 trials of any robot r_k (r_i included) that performs it: the time from the start of

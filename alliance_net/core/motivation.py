@@ -1,4 +1,4 @@
-"""The motivational behaviors of one robot: ALLIANCE.md sections 3 and 4.
+"""The motivational behaviors of one robot: docs/model.md sections 3 and 4.
 
 :class:`MotivationCore` holds the motivation m_ij of every behavior set of robot r_i
 and decides, tick by tick, which set (at most one) is active. It does no I/O and
@@ -30,7 +30,7 @@ from alliance_net.core.trace import EndReason, RateKind, SetTrace, TickTrace
 
 
 class LearnedRates(msgspec.Struct, frozen=True):
-    """Parameters of one behavior set derived by L-ALLIANCE (ALLIANCE.md section 5).
+    """Parameters of one behavior set derived by L-ALLIANCE (docs/model.md section 5).
 
     ``None`` (or a missing teammate) keeps the configured value.
     """

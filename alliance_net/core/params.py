@@ -1,4 +1,4 @@
-"""Parameters of ALLIANCE motivational behaviors (ALLIANCE.md section 2).
+"""Parameters of ALLIANCE motivational behaviors (docs/model.md section 2).
 
 Every rate is per second of (simulated) time and every duration is in seconds.
 Values are msgspec Structs; :func:`robot_params` decodes and validates them from
@@ -67,7 +67,7 @@ class BehaviorSetParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True)
 
 
 class Extensions(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """Behavior beyond the papers (ALLIANCE.md R4, R5). Off means the paper's behavior."""
+    """Behavior beyond the papers (docs/model.md R4, R5). Off means the paper's behavior."""
 
     tie_break: bool = False
     """R4: when two robots activate the same task at about the same time (within two

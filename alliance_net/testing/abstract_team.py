@@ -9,7 +9,7 @@ lost at random), exactly as the decision core expects. A robot may fail at a set
 makes no progress).
 
 Nothing here is used by the distributed runtime; it exists to check the decision core
-against the guarantees of ALLIANCE.md sections 5 and 6 without processes or physics.
+against the guarantees of docs/model.md sections 5 and 6 without processes or physics.
 """
 
 from __future__ import annotations

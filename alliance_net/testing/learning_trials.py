@@ -4,7 +4,7 @@ Three robots, three tasks; each robot is the fastest at exactly one task (true t
 times below). The first trials explore: the robots run with their configured (randomly
 spread) parameters and only observe, so that the monitors gather trials of every robot
 at several tasks. The following trials exploit: each robot applies the parameters that
-its knowledge implies (ALLIANCE.md §5). Knowledge carries over from trial to trial,
+its knowledge implies (docs/model.md §5). Knowledge carries over from trial to trial,
 as between missions of a real team.
 """
 

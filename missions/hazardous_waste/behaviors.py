@@ -19,7 +19,7 @@ The sensory feedback of each set, and the reading this mission takes of it:
   that found nothing, the robot's own or a teammate's, is believed for ``recheck`` s), and
   the robot does not hold an object of the other site. A teammate's ``delivered`` for the
   site is one instance of the task done: the feedback drops for that tick, so that a new
-  need cycle starts (ALLIANCE.md R1: a mover's claim is aged per object, not per spill),
+  need cycle starts (docs/model.md R1: a mover's claim is aged per object, not per spill),
   and the learner sees the teammate's trial end.
 - report-progress: no report, the robot's own or a teammate's, for ``report_lead`` s.
 """
