@@ -280,6 +280,27 @@ def test_truth_reports_box_progress_and_completion() -> None:
     t = w.truth()
     assert t.progress["box.displacement"] == pytest.approx(2.1)
     assert t.complete
+    assert t.progress["box.progress"] == 1.0  # bounded: not 105 %
+
+
+def test_box_progress_is_whole_exactly_when_the_box_is_delivered_into_the_goal() -> None:
+    """Progress and completion say one thing: 100 % is complete, and a complete box lies
+    in the goal zone the report draws; short of it, the progress is the share of the way."""
+    w = World(find_world("box_pushing"))
+    box = w.objects["box"].body
+    seen = []
+    for x, turned in ((3.0, 0.0), (3.9, 0.0), (4.05, 0.0), (5.5, 0.0), (1.5, 0.0), (4.5, 40.0)):
+        box.position = (x, 2.5)
+        box.angle = math.radians(90.0 + turned)
+        t = w.truth()
+        seen.append((t.progress["box.progress"], t.complete, w.in_zone((x, 2.5), "goal")))
+    assert seen[0][0] == pytest.approx(0.5) and not seen[0][1] and not seen[0][2]
+    assert seen[1][0] == pytest.approx(0.95) and not seen[1][1] and not seen[1][2]
+    assert seen[2] == (1.0, True, True)
+    assert seen[3] == (1.0, True, True)  # pushed beyond the distance: still 100 %
+    assert seen[4][0] == 0.0 and not seen[4][1]  # pushed back: not negative
+    # far enough but turned more than the objective allows: not complete, not 100 %
+    assert seen[5][0] < 1.0 and not seen[5][1]
 
 
 # -- the world file -------------------------------------------------------------------------------

@@ -7,7 +7,9 @@
 - ``report``: a robot standing in a zone broadcasts a mission event of a kind (the world
   hears it as a referee would, whatever the transport faults do to the robots' radio).
 
-A mission's own kinds register the same way (:mod:`alliance_net.worlds.parts`).
+Each reports ``progress``, from 0 to 1, and it is 1 exactly when the objective is met: a
+reader (a progress bar, the report) can take 100 % for "done" and anything less for not
+yet. A mission's own kinds register the same way (:mod:`alliance_net.worlds.parts`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,18 @@ def _zone_names(world: WorldSpec) -> list[str]:
 
 def _matches(kind_or_prefix: str, name: str, kind: str) -> bool:
     return kind == kind_or_prefix or name.startswith(kind_or_prefix)
+
+
+ALMOST = 0.99
+"""The most progress an objective that is not met reports (one whose measure has reached
+its target while another condition fails: a box pushed far enough, but turned too far)."""
+
+
+def progress(fraction: float, met: bool) -> float:
+    """A fraction of the way, bounded to 0..1, and 1 exactly when the objective is met."""
+    if met:
+        return 1.0
+    return min(ALMOST, max(0.0, fraction))
 
 
 @objective("displace")
@@ -69,9 +83,16 @@ class _Displace(ObjectivePart):
         x, y = o.position
         disp = (x - o.start[0]) * self.unit[0] + (y - o.start[1]) * self.unit[1]
         err = math.degrees(_wrap(o.angle - o.start_angle))
+        met = disp >= s.distance and abs(err) <= s.max_heading_error
         frac = disp / s.distance if s.distance > 0 else 1.0
-        values = {"displacement": disp, "heading_error": err, "x": x, "y": y, "progress": frac}
-        return values, disp >= s.distance and abs(err) <= s.max_heading_error
+        values = {
+            "displacement": disp,
+            "heading_error": err,
+            "x": x,
+            "y": y,
+            "progress": progress(frac, met),
+        }
+        return values, met
 
 
 @objective("deliver")
@@ -108,7 +129,7 @@ class _Deliver(ObjectivePart):
         values = {
             "delivered": float(inside),
             "total": float(total),
-            "progress": inside / total if total else 1.0,
+            "progress": progress(inside / total if total else 1.0, inside == total),
         }
         return values, inside == total
 
@@ -119,6 +140,8 @@ class Coverage(ObjectiveSpec, frozen=True, forbid_unknown_fields=True, kw_only=T
     """Which zone (empty: the whole arena)."""
     cell: Positive = 0.5
     fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 1.0
+    """The share of the zone's cells the robots must visit."""
+    keys: ClassVar[tuple[str, ...]] = ("covered", "progress")
 
     def check(self, world: WorldSpec, fail: Fail) -> None:
         if self.zone and self.zone not in _zone_names(world):
@@ -150,7 +173,9 @@ class _Coverage(ObjectivePart):
                 w, h = world.spec.arena.width, world.spec.arena.height
             self.cells = max(1, math.ceil(w / s.cell)) * max(1, math.ceil(h / s.cell))
         frac = min(1.0, len(self.visited) / self.cells)
-        return {"progress": frac}, frac >= s.fraction
+        met = frac >= s.fraction
+        # progress towards the fraction asked for, not of the whole zone
+        return {"covered": frac, "progress": progress(frac / s.fraction, met)}, met
 
 
 @objective("travel")
@@ -194,8 +219,9 @@ class _Travel(ObjectivePart):
 
     def truth(self, world: WorldView) -> tuple[dict[str, float], bool]:
         far = self.far
-        values = {"distance": far, "progress": min(1.0, far / self.spec.distance)}
-        return values, far >= self.spec.distance
+        met = far >= self.spec.distance
+        values = {"distance": far, "progress": progress(far / self.spec.distance, met)}
+        return values, met
 
 
 @objective("report")
