@@ -1,21 +1,32 @@
 """Figures of a run in the style of the papers, drawn from its record.
 
+- ``arena.png`` and ``arena.gif``: the arena from above (:mod:`alliance_app.arena`);
 - ``activity.png``: per robot, the behavior set active over time (one row per behavior
-  set, coloured by its task; sim time on the horizontal), with the fault times marked;
+  set; sim time on the horizontal), with the faults marked;
 - ``motivation-<robot>.png``: the motivation of each behavior set over time, drawn up to
   a little above the threshold θ (dashed) as the papers draw it, each set's active
   intervals shaded, impatience resets and acquiescence marked;
-- ``progress.png``: the ground truth (the objectives' progress values) over time;
-- ``report.html``: the figures, the fault log, the verdict and the summary on one page
-  that opens in a browser without a server.
+- ``progress.png``: the ground truth (the objectives' measures, with their units and
+  targets) over time;
+- ``objects.png``: where the objects that moved were;
+- ``report.html``: the verdict (each expectation as a sentence with its figures), the
+  fault log, the figures and the summary on one page that opens in a browser without a
+  server.
+
+Every figure of a run colours a behavior set alike (:attr:`Scene.set_colours`, from
+:mod:`alliance_app.colours`), names it alike (its abbreviation, with a key), runs its time
+axis from 0 to the run's end, and numbers the faults with a key in words
+(:mod:`alliance_app.report_style`).
 """
 
 from __future__ import annotations
 
 import html
+import itertools
 import json
 from collections import defaultdict
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,41 +35,129 @@ import msgspec
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from alliance_app import arena
+from alliance_app.report_style import (
+    ABSENT_COLOUR,
+    FAULT_COLOUR,
+    Style,
+    colours_in,
+    label_colour,
+    tag,
+)
 from alliance_app.scene import faults_of, load_scene
 from alliance_net.messages import BusStats, Clock, MotivationTrace, WorldTruth
 from alliance_net.record import Record
+from alliance_net.worlds.spec import WorldSpec
+from chaos.say import facts, number, sentence
 
-
-def _mark_faults(ax: Any, faults: list[dict[str, Any]], labels: bool = True) -> None:
-    for f in faults:
-        t = float(f.get("sim_time", 0.0))
-        ax.axvline(t, color="crimson", linestyle=":", linewidth=1.2)
-        if not labels:
-            continue
-        label = f"{f.get('kind')} {f.get('robot', '')}".strip()
-        ax.text(
-            t,
-            1.0,
-            " " + label,
-            color="crimson",
-            fontsize=7,
-            va="top",
-            rotation=90,
-            transform=ax.get_xaxis_transform(),
-        )
-
-
+DPI = 110
+TIME_LABEL = "sim time (s)"
 LARGE_TEAM = 12
 """Above this many robots the activity figure gives each robot one row (its active set's
 colour), and motivation figures are drawn for this many robots only: those a fault hit,
 then those that finished a task, then the rest by name."""
+ABSENT_GAP = 1.5
+"""Sim seconds without a decision after which a robot's agent counts as not running."""
+OBJECT_COLOURS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d")
+"""Objects and objectives (not behavior sets: another palette)."""
+
+
+# -- faults and absences, on every time axis --------------------------------------------------
+
+
+def mark_faults(ax: Any, style: Style, numbers: bool = True) -> None:
+    """A dotted line at each fault; with ``numbers``, its number just above the axes
+    (raised a row when it would touch the one before), the key in :func:`fault_key`."""
+    last_x, level = -1.0, 0
+    span = style.end or 1.0
+    for n, f in enumerate(style.faults, 1):
+        t = float(f.get("sim_time", 0.0))
+        ax.axvline(t, color=FAULT_COLOUR, linestyle=":", linewidth=1.1, zorder=1.5)
+        if not numbers:
+            continue
+        x = t / span
+        level = level + 1 if x - last_x < 0.025 else 0
+        last_x = x
+        ax.annotate(
+            str(n),
+            xy=(t, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(0, 3 + 12 * level),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color=FAULT_COLOUR,
+            bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": FAULT_COLOUR, "lw": 0.7},
+            annotation_clip=False,
+        )
+
+
+def fault_key(fig: Figure, style: Style) -> None:
+    """The faults in words, numbered as :func:`mark_faults` numbers them, under the figure."""
+    if not style.faults:
+        return
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=FAULT_COLOUR,
+            linestyle="",
+            marker=f"${n}$",
+            markersize=7,
+            label=f"{float(f.get('sim_time', 0.0)):.1f} s: {style.fault_words(f)}",
+        )
+        for n, f in enumerate(style.faults, 1)
+    ]
+    fig.legend(
+        handles=handles,
+        loc="outside lower center",
+        ncol=min(3, len(handles)),
+        fontsize=7,
+        title="faults (dotted lines)",
+        title_fontsize=7,
+        frameon=False,
+    )
+
+
+def absences(ms: Sequence[MotivationTrace], end: float) -> list[tuple[float, float]]:
+    """(start, end) of each stretch of the run in which a robot's agent made no decision:
+    before its first, between two more than :data:`ABSENT_GAP` apart, after its last."""
+    times = [m.trace.now for m in ms]
+    if not times:
+        return [(0.0, end)]
+    out = [(0.0, times[0])] if times[0] > ABSENT_GAP else []
+    out += [(a, b) for a, b in itertools.pairwise(times) if b - a > ABSENT_GAP]
+    if end - times[-1] > ABSENT_GAP:
+        out.append((times[-1], end))
+    return out
+
+
+ABSENT_LOOK: dict[str, Any] = {
+    "facecolor": ABSENT_COLOUR,
+    "edgecolor": "#c4c4c4",
+    "hatch": "//",
+    "linewidth": 0,
+}
+
+
+def _shade_absent(ax: Any, gaps: list[tuple[float, float]]) -> None:
+    for a, b in gaps:
+        ax.axvspan(a, b, zorder=0, **ABSENT_LOOK)
+
+
+ABSENT_HANDLE = Patch(label="agent not running", **ABSENT_LOOK)
+
+
+# -- the figures --------------------------------------------------------------------------
 
 
 def _worth_showing(
-    robots: list[str], traces: dict[str, list[MotivationTrace]], faults: list[dict[str, Any]]
+    robots: list[str], traces: dict[str, list[MotivationTrace]], faults: Sequence[Any]
 ) -> list[str]:
     hit = {str(f.get("robot", "")) for f in faults}
     finished = {
@@ -71,165 +170,232 @@ def _worth_showing(
     return sorted(robots, key=lambda r: (r not in hit, r not in finished, r))[:LARGE_TEAM]
 
 
-def draw(directory: str | Path) -> Path:
-    """Draw every figure of the run in ``directory``; returns the HTML page's path."""
-    d = Path(directory)
-    rec = Record(d)
-    faults = faults_of(d)
-    label = _labels(d)
-    traces: dict[str, list[MotivationTrace]] = defaultdict(list)
-    truths: list[WorldTruth] = []
-    stats: dict[tuple[str, str], BusStats] = {}  # each member's last counters
-    for _e, m in rec.messages(MotivationTrace, WorldTruth, BusStats):
-        if isinstance(m, MotivationTrace):
-            traces[m.robot].append(m)
-        elif isinstance(m, WorldTruth):
-            truths.append(m)
-        elif isinstance(m, BusStats):
-            stats[(m.role, m.id)] = m
-    figures: list[tuple[str, str]] = []
-
-    # activity: which behavior set each robot had active, over time
+def activity_figure(traces: Mapping[str, list[MotivationTrace]], style: Style) -> Figure | None:
+    """Which behavior set each robot had active, over time; a key of the sets' colours
+    and abbreviations on the right, the faults' under the figure."""
     robots = sorted(traces)
-    if robots:
-        tasks = sorted({s.task for r in robots for m in traces[r] for s in m.trace.sets})
-        colour = {task: f"C{i}" for i, task in enumerate(tasks)}
-        large = len(robots) > LARGE_TEAM
-        rows = 1 if large else max(len(traces[r][0].trace.sets) for r in robots)
-        fig, axes = plt.subplots(
-            len(robots),
-            1,
-            figsize=(10, 1.2 + (0.35 * len(robots) if large else 1.1 * len(robots) * rows / 2)),
-            sharex=True,
-            squeeze=False,
-        )
-        for ax, robot in zip(axes[:, 0], robots, strict=True):
-            sets = [(bs.name, bs.task) for bs in traces[robot][0].trace.sets]
-            spans = _active_spans(traces[robot])
-            for i, (name, task) in enumerate(sets):
-                row = 0 if large else i
-                ax.broken_barh(spans.get(name, []), (row - 0.35, 0.7), color=colour[task])
-            if large:
-                ax.set_yticks([])
-                ax.set_ylim(-0.6, 0.6)
-            else:
-                ax.set_yticks(range(len(sets)), [label(name) for name, _ in sets], fontsize=8)
-                ax.set_ylim(-0.6, len(sets) - 0.4)
-            ax.set_ylabel(robot, rotation=0, ha="right", va="center")
-            # a large team's rows are too low for the labels: only the top row has them
-            _mark_faults(ax, faults, labels=not large or robot == robots[0])
-            ax.grid(axis="x", alpha=0.3)
-        axes[-1, 0].set_xlabel("sim time (s)")
-        if large:
-            handles = [Patch(color=colour[t], label=label(t)) for t in tasks]
-            fig.legend(handles=handles, loc="upper right", fontsize=7, ncol=min(5, len(tasks)))
-        fig.suptitle("active behavior set per robot")
-        fig.tight_layout()
-        fig.savefig(d / "activity.png", dpi=110)
-        plt.close(fig)
-        figures.append(
-            ("activity.png", "Active behavior set per robot over time; dotted lines: faults.")
-        )
-
-    # motivation per behavior set, threshold dashed
-    for robot in robots if len(robots) <= LARGE_TEAM else _worth_showing(robots, traces, faults):
-        ms = traces[robot]
-        names = [s.name for s in ms[0].trace.sets]
-        theta = ms[0].trace.theta
-        top = theta * 1.15  # the papers plot up to the threshold
-        fig, ax = plt.subplots(figsize=(10, 3.4))
-        times = [m.trace.now for m in ms]
-        spans = _active_spans(ms)
-        for i, name in enumerate(names):
-            ys = [min(top, next(s.motivation for s in m.trace.sets if s.name == name)) for m in ms]
-            ax.plot(times, ys, label=label(name), color=f"C{i}", linewidth=1)
-            for start, length in spans.get(name, []):
-                ax.axvspan(start, start + length, color=f"C{i}", alpha=0.12, linewidth=0)
-            resets = [
-                m.trace.now for m in ms for s in m.trace.sets if s.name == name and s.reset_by
-            ]
-            if resets:
-                ax.scatter(resets, [top * 0.03] * len(resets), marker="v", color=f"C{i}", s=30)
-        quits = [
-            m.trace.now
-            for m in ms
-            if m.trace.end_reason is not None
-            and m.trace.end_reason.value.startswith(("acquiesce", "tie"))
-        ]
-        for q in quits:
-            ax.axvline(q, color="black", linestyle="-.", linewidth=1.0)
-            ax.text(q, top, " gives up", fontsize=7, va="top", rotation=90)
-        ax.axhline(theta, color="black", linestyle="--", linewidth=1, label="θ")
-        ax.set_ylim(0, top)
-        _mark_faults(ax, faults)
-        ax.set_xlabel("sim time (s)")
-        ax.set_ylabel("motivation")
-        ax.set_title(
-            f"{robot}: motivations up to θ (shaded: active; ▼ impatience reset; -. gives up)"
-        )
-        ax.legend(loc="upper right", fontsize=7)
-        fig.tight_layout()
-        fig.savefig(d / f"motivation-{robot}.png", dpi=110)
-        plt.close(fig)
-        figures.append(
-            (f"motivation-{robot}.png", f"Motivation of each behavior set of {robot}; θ dashed.")
-        )
-
-    # ground truth
-    if truths:
-        keys = sorted(
-            {
-                k
-                for t in truths
-                for k in t.progress
-                if k.endswith(("displacement", "heading_error", "distance", "progress"))
-            }
-        )
-        fig, axes = plt.subplots(
-            len(keys), 1, figsize=(10, 1.6 * len(keys) + 0.6), sharex=True, squeeze=False
-        )
-        ts = [t.sim_time for t in truths]
-        for ax, key in zip(axes[:, 0], keys, strict=True):
-            ax.plot(ts, [t.progress.get(key, float("nan")) for t in truths], color="C0")
-            ax.set_ylabel(key, fontsize=8)
-            _mark_faults(ax, faults)
-            ax.grid(alpha=0.3)
-        axes[-1, 0].set_xlabel("sim time (s)")
-        fig.tight_layout()
-        fig.savefig(d / "progress.png", dpi=110)
-        plt.close(fig)
-        figures.append(("progress.png", "Ground truth of the mission's progress."))
-
-    # the arena: snapshots at the moments that matter, and an animation of the whole run
-    scene = load_scene(d)
-    if _object_tracks(scene, faults, d / "objects.png"):
-        figures.append(
-            (
-                "objects.png",
-                "Where the objects that moved were (x and y over time): what the robots "
-                "carried or shoved on their way.",
+    if not robots:
+        return None
+    large = len(robots) > LARGE_TEAM
+    rows = 1 if large else max(len(traces[r][0].trace.sets) for r in robots)
+    per_robot = 0.35 if large else 0.55 * rows
+    fig, axes = plt.subplots(
+        len(robots),
+        1,
+        figsize=(11, 1.6 + per_robot * len(robots) + 0.25 * len(style.faults)),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
+    )
+    shown: list[str] = []
+    absent = False
+    for ax, robot in zip(axes[:, 0], robots, strict=True):
+        sets = [bs.name for bs in traces[robot][0].trace.sets]
+        spans = _active_spans(traces[robot])
+        gaps = absences(traces[robot], style.end)
+        absent = absent or bool(gaps)
+        _shade_absent(ax, gaps)
+        for i, name in enumerate(sets):
+            row = 0 if large else i
+            bars = ax.broken_barh(
+                spans.get(name, []), (row - 0.35, 0.7), color=style.colour(name), zorder=2
             )
+            tag(bars, name)
+            if name not in shown:
+                shown.append(name)
+        if large:
+            ax.set_yticks([])
+            ax.set_ylim(-0.6, 0.6)
+        else:
+            ax.set_yticks(range(len(sets)), [style.short(s) for s in sets], fontsize=8)
+            ax.set_ylim(-0.6, len(sets) - 0.4)
+        ax.set_ylabel(
+            robot, rotation=0, ha="right", va="center", color=label_colour(robot), weight="bold"
         )
-    if arena.snapshots(scene, d / "arena.png") is not None:
-        figures.insert(
-            0,
-            (
-                "arena.png",
-                "The arena from above at the start, at faults and takeovers, and at the end; "
-                "each robot's trail is coloured by the task of its active behavior set.",
-            ),
+        mark_faults(ax, style, numbers=robot == robots[0])
+        ax.grid(axis="x", alpha=0.3)
+    axes[-1, 0].set_xlim(0, style.end)
+    axes[-1, 0].set_xlabel(TIME_LABEL)
+    handles: list[Any] = [tag(Patch(color=style.colour(s), label=style.long(s)), s) for s in shown]
+    if absent:
+        handles.append(ABSENT_HANDLE)
+    fig.legend(
+        handles=handles,
+        loc="outside right upper",
+        fontsize=8,
+        title="behavior sets",
+        title_fontsize=8,
+    )
+    fault_key(fig, style)
+    fig.suptitle("active behavior set per robot")
+    return fig
+
+
+def motivation_figure(robot: str, ms: list[MotivationTrace], style: Style) -> Figure:
+    """The motivation of each of a robot's behavior sets, up to a little above θ."""
+    names = [s.name for s in ms[0].trace.sets]
+    theta = ms[0].trace.theta
+    top = theta * 1.15  # the papers plot up to the threshold
+    fig, ax = plt.subplots(figsize=(11, 3.6 + 0.2 * len(style.faults)), layout="constrained")
+    times = [m.trace.now for m in ms]
+    spans = _active_spans(ms)
+    gaps = absences(ms, style.end)
+    _shade_absent(ax, gaps)
+    handles: list[Any] = []
+    for name in names:
+        colour = style.colour(name)
+        ys = [min(top, next(s.motivation for s in m.trace.sets if s.name == name)) for m in ms]
+        (line,) = ax.plot(times, ys, label=style.long(name), color=colour, linewidth=1)
+        handles.append(tag(line, name))
+        for start, length in spans.get(name, []):
+            span = ax.axvspan(start, start + length, color=colour, alpha=0.12, linewidth=0)
+            tag(span, name)
+        resets = [m.trace.now for m in ms for s in m.trace.sets if s.name == name and s.reset_by]
+        if resets:
+            dots = ax.scatter(resets, [top * 0.03] * len(resets), marker="v", color=colour, s=30)
+            tag(dots, name)
+    quits = [
+        m.trace.now
+        for m in ms
+        if m.trace.end_reason is not None
+        and m.trace.end_reason.value.startswith(("acquiesce", "tie"))
+    ]
+    for q in quits:
+        ax.axvline(q, color="#777777", linestyle="-.", linewidth=1.0)
+    ax.axhline(theta, color="black", linestyle="--", linewidth=1)
+    handles.append(Line2D([], [], color="black", linestyle="--", label="θ (threshold)"))
+    handles.append(Patch(color="#999999", alpha=0.3, label="shaded: while the set is active"))
+    if any(s.reset_by for m in ms for s in m.trace.sets):
+        handles.append(
+            Line2D([], [], color="#555555", marker="v", linestyle="", label="impatience reset")
         )
-    if arena.animation(scene, d / "arena.gif") is not None:
-        figures.insert(1, ("arena.gif", "The whole run from above (animated)."))
+    if quits:
+        handles.append(Line2D([], [], color="#777777", linestyle="-.", label="gives up"))
+    if gaps:
+        handles.append(ABSENT_HANDLE)
+    ax.set_ylim(0, top)
+    ax.set_xlim(0, style.end)
+    mark_faults(ax, style)
+    ax.set_xlabel(TIME_LABEL)
+    ax.set_ylabel("motivation")
+    ax.set_title(f"{robot}: the motivation of each behavior set, up to θ", pad=16)
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8)
+    fault_key(fig, style)
+    return fig
 
-    page = d / "report.html"
-    page.write_text(_html(d, figures, faults, stats, foreign_control(rec)))
-    return page
+
+def _unit_of(world: WorldSpec | None) -> Any:
+    kinds = {o.name: o for o in world.objectives} if world is not None else {}
+
+    def unit(key: str) -> str:
+        name, _, k = key.rpartition(".")
+        ob = kinds.get(name)
+        if ob is None:
+            return "%" if k == "progress" else ""
+        return str(ob.units.get(k, ""))
+
+    return unit
 
 
-def _object_tracks(scene: Any, faults: list[dict[str, Any]], path: Path) -> bool:
-    """Draw x and y over time of every object (not robot) that moved 20 cm or more, at
-    most 12 of them; False when none did."""
+def _axis_label(key: str, unit: str) -> str:
+    name, _, k = key.rpartition(".")
+    what = f"{name}: {k.replace('_', ' ')}"
+    return f"{what} ({unit})" if unit else what
+
+
+def progress_figure(
+    truths: list[WorldTruth], world: WorldSpec | None, style: Style
+) -> Figure | None:
+    """The objectives over time: every one's progress (%) on one axis, then the measures
+    behind them (displacement, heading error, distance, delivered), each with its unit
+    and, where the world gives it, its target; the completion marked."""
+    if not truths:
+        return None
+    have = {k for t in truths for k in t.progress}
+    unit = _unit_of(world)
+    progress = [k for k in sorted(have) if k.endswith(".progress")]
+    measures = [
+        k
+        for k in sorted(have)
+        if k.rpartition(".")[2] in ("displacement", "heading_error", "distance", "delivered")
+    ]
+    if not progress and not measures:
+        return None
+    targets = _targets(world)
+    panels = ([progress] if progress else []) + [[k] for k in measures]
+    fig, axes = plt.subplots(
+        len(panels),
+        1,
+        figsize=(11, 1.8 * len(panels) + 1.0 + 0.2 * len(style.faults)),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
+    )
+    ts = [t.sim_time for t in truths]
+    done = next((t.sim_time for t in truths if t.complete), None)
+    for n, (ax, keys) in enumerate(zip(axes[:, 0], panels, strict=True)):
+        for i, key in enumerate(keys):
+            u = unit(key)
+            scale = 100.0 if u == "%" else 1.0
+            ys = [scale * t.progress.get(key, float("nan")) for t in truths]
+            colour = OBJECT_COLOURS[i % len(OBJECT_COLOURS)] if len(keys) > 1 else "#1f1f1f"
+            label = key.rpartition(".")[0] if keys is progress else None
+            ax.plot(ts, ys, color=colour, label=label, linewidth=1.3)
+        if keys is progress:
+            whose = f"{keys[0].rpartition('.')[0]}: " if len(keys) == 1 else ""
+            ax.set_ylabel(f"{whose}progress (%)", fontsize=8)
+            ax.set_ylim(-3, 105)
+            ax.axhline(100, color="#3f7f30", linestyle="--", linewidth=0.9)
+            if len(keys) > 1:
+                ax.legend(
+                    loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, title="objective"
+                )
+        else:
+            key = keys[0]
+            ax.set_ylabel(_axis_label(key, unit(key)), fontsize=8)
+            for lo, hi, what in targets.get(key, []):
+                for y in (lo, hi):
+                    if y is not None:
+                        ax.axhline(y, color="#3f7f30", linestyle="--", linewidth=0.9)
+                ax.text(
+                    1.0,
+                    hi if hi is not None else lo,
+                    f" {what}",
+                    transform=ax.get_yaxis_transform(),
+                    fontsize=7,
+                    color="#3f7f30",
+                    va="center",
+                )
+        if done is not None:
+            ax.axvline(done, color="#3f7f30", linewidth=1.2)
+        mark_faults(ax, style, numbers=n == 0)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlim(0, style.end)
+    axes[-1, 0].set_xlabel(TIME_LABEL)
+    said = f"complete at {done:.1f} s (solid green line)" if done is not None else "not complete"
+    fig.suptitle(f"the mission's ground truth: {said}; dashed green: the objective's target")
+    fault_key(fig, style)
+    return fig
+
+
+def _targets(world: WorldSpec | None) -> dict[str, list[tuple[float | None, float | None, str]]]:
+    """Key → (low, high, words) of each bound an objective of the world puts on it."""
+    out: dict[str, list[tuple[float | None, float | None, str]]] = {}
+    for ob in world.objectives if world is not None else []:
+        kind = getattr(ob, "kind", "")
+        if kind == "displace":
+            out[f"{ob.name}.displacement"] = [(None, ob.distance, f"goal {ob.distance:g} m")]
+            if ob.max_heading_error < 180:
+                bound = ob.max_heading_error
+                out[f"{ob.name}.heading_error"] = [(-bound, bound, f"within ±{bound:g}°")]
+        elif kind == "travel":
+            out[f"{ob.name}.distance"] = [(None, ob.distance, f"goal {ob.distance:g} m")]
+    return out
+
+
+def objects_figure(scene: Any, style: Style) -> Figure | None:
+    """x and y over time of every object (not robot) that moved 20 cm or more, at most 12
+    of them; None when none did. The key stands beside the axes."""
     robots = {r.id for r in scene.world.robots} if scene.world is not None else set()
     tracks: dict[str, list[tuple[float, float, float]]] = defaultdict(list)
     for t, frame in zip(scene.times, scene.frames, strict=False):
@@ -243,40 +409,182 @@ def _object_tracks(scene: Any, faults: list[dict[str, Any]], path: Path) -> bool
     ]
     moved = sorted(moved)[:12]
     if not moved:
-        return False
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.2), sharex=True)
+        return None
+    fig, axes = plt.subplots(
+        2, 1, figsize=(11, 5.4 + 0.2 * len(style.faults)), sharex=True, layout="constrained"
+    )
     for i, name in enumerate(moved):
         pts = tracks[name]
+        colour = OBJECT_COLOURS[i % len(OBJECT_COLOURS)]
+        style_ = "-" if i < len(OBJECT_COLOURS) else "--"
         for ax, k in zip(axes, (1, 2), strict=True):
-            ax.plot([p[0] for p in pts], [p[k] for p in pts], label=name, color=f"C{i % 10}")
-    for ax, label in zip(axes, ("x (m)", "y (m)"), strict=True):
+            ax.plot([p[0] for p in pts], [p[k] for p in pts], label=name, color=colour, ls=style_)
+    for n, (ax, label) in enumerate(zip(axes, ("x (m)", "y (m)"), strict=True)):
         ax.set_ylabel(label)
-        _mark_faults(ax, faults)
+        mark_faults(ax, style, numbers=n == 0)
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=7, ncol=4)
-    axes[0].set_title("objects that moved: position over time")
-    axes[-1].set_xlabel("sim time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+    axes[0].set_xlim(0, style.end)
+    fig.legend(
+        *axes[0].get_legend_handles_labels(),
+        loc="outside right upper",
+        fontsize=7,
+        title="object",
+        title_fontsize=7,
+    )
+    fig.suptitle("objects that moved: position over time")
+    axes[-1].set_xlabel(TIME_LABEL)
+    fault_key(fig, style)
+    return fig
 
 
-def _labels(d: Path) -> Callable[[str], str]:
+# -- the page -------------------------------------------------------------------------------
+
+
+@dataclass
+class Drawn:
+    """What :func:`draw_report` made: the page, and each figure's colours by behavior set
+    (read back from the figure's artists; the animation's, as it drew them)."""
+
+    page: Path
+    colours: dict[str, dict[str, set[str]]] = field(default_factory=dict)
+    time_axes: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    """Each figure's sim-time axes (their limits, seconds)."""
+    style: Style | None = None
+
+
+def draw(directory: str | Path) -> Path:
+    """Draw every figure of the run in ``directory``; returns the HTML page's path."""
+    return draw_report(directory).page
+
+
+def draw_report(directory: str | Path) -> Drawn:
+    """Draw every figure of the run in ``directory`` and its HTML page."""
+    d = Path(directory)
+    rec = Record(d)
+    faults = faults_of(d)
+    traces: dict[str, list[MotivationTrace]] = defaultdict(list)
+    truths: list[WorldTruth] = []
+    stats: dict[tuple[str, str], BusStats] = {}  # each member's last counters
+    for _e, m in rec.messages(MotivationTrace, WorldTruth, BusStats):
+        if isinstance(m, MotivationTrace):
+            traces[m.robot].append(m)
+        elif isinstance(m, WorldTruth):
+            truths.append(m)
+        elif isinstance(m, BusStats):
+            stats[(m.role, m.id)] = m
+    scene = load_scene(d)
+    ends = [
+        scene.end,
+        *(ms[-1].trace.now for ms in traces.values() if ms),
+        *(t.sim_time for t in truths[-1:]),
+        *(float(f.get("sim_time", 0.0)) for f in faults),
+    ]
+    style = Style(scene.set_colours, _labels(d), max(ends) or 1.0, faults)
+    drawn = Drawn(d / "report.html", style=style)
+    figures: list[tuple[str, str]] = []
+
+    def save(fig: Figure | None, name: str, caption: str) -> None:
+        if fig is None:
+            return
+        drawn.colours[name] = colours_in(fig)
+        drawn.time_axes[name] = [
+            (float(a), float(b))
+            for ax in fig.axes
+            if ax.get_xlabel() == TIME_LABEL
+            for a, b in [ax.get_xlim()]
+        ]
+        fig.savefig(d / name, dpi=DPI)
+        plt.close(fig)
+        figures.append((name, caption))
+
+    key = " (the key names the sets the figures abbreviate)" if style.abbreviates else ""
+    save(
+        arena.snapshots(scene, style),
+        "arena.png",
+        "The arena from above at the start, at faults and takeovers, and at the end; each "
+        "robot's trail and body in the colour of the behavior set it had active there" + key,
+    )
+    used = arena.animation(scene, d / "arena.gif", style)
+    if used is not None:
+        drawn.colours["arena.gif"] = {s: {c} for s, c in used.items()}
+        figures.append(("arena.gif", "The whole run from above (animated)."))
+    robots = sorted(traces)
+    save(
+        activity_figure(traces, style),
+        "activity.png",
+        "Active behavior set per robot over time; numbered dotted lines: the faults" + key + ".",
+    )
+    for robot in robots if len(robots) <= LARGE_TEAM else _worth_showing(robots, traces, faults):
+        save(
+            motivation_figure(robot, traces[robot], style),
+            f"motivation-{robot}.png",
+            f"Motivation of each behavior set of {robot}; θ dashed.",
+        )
+    save(
+        progress_figure(truths, scene.world, style),
+        "progress.png",
+        "Ground truth of the mission's progress, with the objectives' targets.",
+    )
+    save(
+        objects_figure(scene, style),
+        "objects.png",
+        "Where the objects that moved were (x and y over time): what the robots carried or "
+        "shoved on their way.",
+    )
+    done = next((t.sim_time for t in truths if t.complete), None)
+    mission = _mission_sentence(truths, done, scene.world)
+    drawn.page.write_text(
+        _html(d, figures, faults, stats, foreign_control(rec), style, mission, scene.world)
+    )
+    return drawn
+
+
+def _mission_sentence(truths: list[WorldTruth], done: float | None, world: WorldSpec | None) -> str:
+    """Whether the mission was complete, and how far each objective got."""
+    if not truths:
+        return "The record holds no ground truth of the mission."
+    last = truths[-1]
+    unit = _unit_of(world)
+    parts = []
+    for key in sorted(k for k in last.progress if k.endswith(".progress")):
+        name = key.rpartition(".")[0]
+        said = f"{name} {number(last.progress[key], '%')}"
+        disp = last.progress.get(f"{name}.displacement")
+        ob = next((o for o in world.objectives if o.name == name), None) if world else None
+        if disp is not None and ob is not None and getattr(ob, "kind", "") == "displace":
+            said += f" ({number(disp, unit(name + '.displacement'))} of {ob.distance:g} m)"
+        delivered, total = (
+            last.progress.get(f"{name}.delivered"),
+            last.progress.get(f"{name}.total"),
+        )
+        if delivered is not None and total is not None:
+            said += f" ({delivered:.0f} of {total:.0f} delivered)"
+        parts.append(said)
+    where = f": {'; '.join(parts)}" if parts else ""
+    if done is not None:
+        return f"The mission was complete at {done:.1f} s{where}."
+    return f"The mission was not complete when the run ended at {last.sim_time:.1f} s{where}."
+
+
+def _labels(d: Path) -> dict[str, str]:
     """The names the figures give behavior sets: the mission package's ``labels`` (the
-    paper's abbreviations), else the sets' own names."""
+    paper's abbreviations); a set it does not name goes by its own name."""
     from alliance_net.missions import package_of
 
+    try:
+        pkg = package_of(_mission_of(d))
+    except (OSError, ValueError):
+        return {}
+    return dict(pkg.labels) if pkg is not None else {}
+
+
+def _mission_of(d: Path) -> str:
     meta = d / "fleet.json"
-    labels: Mapping[str, str] = {}
     try:
         data = json.loads(meta.read_text()) if meta.exists() else {}
-        pkg = package_of(str(data.get("mission", "")))
-        if pkg is not None:
-            labels = pkg.labels
     except (OSError, ValueError):
-        pass
-    return lambda name: labels.get(name, name)
+        return ""
+    return str(data.get("mission", ""))
 
 
 def _active_spans(ms: list[MotivationTrace]) -> dict[str, list[tuple[float, float]]]:
@@ -296,7 +604,7 @@ def _active_spans(ms: list[MotivationTrace]) -> dict[str, list[tuple[float, floa
 
 
 def _figure(v: Any) -> str:
-    """A value of the evidence, as a person reads it: floats rounded, long lists cut."""
+    """A value, as a person reads it: floats rounded, long lists cut."""
     if isinstance(v, bool) or v is None:
         return {True: "yes", False: "no", None: "none"}[v]
     if isinstance(v, float):
@@ -309,10 +617,49 @@ def _figure(v: Any) -> str:
     return str(v)
 
 
-def _sentence(e: dict[str, Any]) -> str:
-    ev = e.get("evidence") or {}
-    facts = "; ".join(f"{k.replace('_', ' ')} {_figure(v)}" for k, v in ev.items())
-    return f"{e['name']}" + (f" ({facts})" if facts else "")
+def _check_of(scenario: str, mission: str) -> dict[str, str]:
+    """Expectation title → its predicate's function, from the scenario (for a verdict
+    written before verdicts named it)."""
+    from alliance_net.mission import load_mission_file
+    from chaos.scenario import Predicate, load_scenario
+
+    try:
+        sc = load_scenario(scenario, load_mission_file(mission) if mission else None)
+    except Exception:  # a scenario no longer shipped: the evidence fact by fact
+        return {}
+    return {e.title: e.function for e in sc.expect if isinstance(e, Predicate)}
+
+
+def _expectation_html(e: dict[str, Any], mission: str, unit: Any, checks: Mapping[str, str]) -> str:
+    c = "pass" if e["passed"] else "fail"
+    word = "pass" if e["passed"] else "FAIL"
+    function = str(e.get("check") or checks.get(e["name"], ""))
+    said = sentence(e, mission, unit, function)
+    out = [
+        f"<li class='{c}'><b>{word}</b>: {html.escape(e['name'])}. "
+        f"<span class='said'>{html.escape(said)}</span>"
+    ]
+    rows = facts(e.get("evidence") or {})
+    if rows:
+        out.append("<details><summary>figures</summary><table>")
+        for what, value, records in rows:
+            out.append(f"<tr><th>{html.escape(what)}</th><td>{html.escape(value)}")
+            if records:
+                out.append(_records_html(records))
+            out.append("</td></tr>")
+        out.append("</table></details>")
+    out.append("</li>")
+    return "".join(out)
+
+
+def _records_html(records: list[dict[str, Any]]) -> str:
+    cols = list(dict.fromkeys(k for r in records for k in r))
+    head = "".join(f"<th>{html.escape(str(k))}</th>" for k in cols)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(_figure(r.get(k)))}</td>" for k in cols) + "</tr>"
+        for r in records
+    )
+    return f"<table class='rows'><tr>{head}</tr>{body}</table>"
 
 
 def _counters(stats: dict[tuple[str, str], BusStats]) -> list[tuple[str, int, int, int, int]]:
@@ -365,27 +712,49 @@ def _html(
     faults: list[dict[str, Any]],
     stats: dict[tuple[str, str], BusStats],
     foreign: list[tuple[float, str, str, str]] | None = None,
+    style: Style | None = None,
+    mission_said: str = "",
+    world: WorldSpec | None = None,
 ) -> str:
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>run report</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
         "img{max-width:100%}pre{background:#f4f4f4;padding:1em;overflow:auto}"
         "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;"
-        "text-align:left;font-size:90%}"
+        "text-align:left;font-size:90%;vertical-align:top}"
+        "li{margin:0.4em 0}.said{color:#222}details{margin:0.2em 0 0.2em 1em}"
+        "summary{color:#555;cursor:pointer;font-size:90%}table.rows{margin-top:4px}"
+        ".pass b{color:green}.fail b{color:crimson}"
         ".pass{color:green}.fail{color:crimson}</style></head><body>",
         f"<h1>Run {html.escape(d.name)}</h1>",
     ]
+    mission = _mission_of(d)
+    unit = _unit_of(world)
     verdict_path = d / "verdict.json"
     if verdict_path.exists():
         v = json.loads(verdict_path.read_text())
         cls = "pass" if v["passed"] else "fail"
         word = "PASSED" if v["passed"] else "FAILED"
         name = html.escape(v["scenario"])
-        parts.append(f"<h2>Verdict of {name}: <span class='{cls}'>{word}</span></h2><ul>")
-        for e in v["expectations"]:
-            c = "pass" if e["passed"] else "fail"
-            word = "pass" if e["passed"] else "FAIL"
-            parts.append(f"<li class='{c}'>{word}: {html.escape(_sentence(e))}</li>")
+        parts.append(f"<h2>Verdict of {name}: <span class='{cls}'>{word}</span></h2>")
+        expectations = v.get("expectations") or []
+        if mission_said:
+            expects_done = any(e.get("kind") == "mission_complete" for e in expectations)
+            aside = (
+                ""
+                if expects_done or "not complete" not in mission_said
+                else " This scenario does not expect the mission to be complete: its "
+                "verdict is about the expectations below."
+            )
+            parts.append(f"<p>{html.escape(mission_said + aside)}</p>")
+        checks = (
+            _check_of(str(v["scenario"]), mission)
+            if any(e.get("kind") == "predicate" and not e.get("check") for e in expectations)
+            else {}
+        )
+        parts.append("<ul>")
+        for e in expectations:
+            parts.append(_expectation_html(e, mission, unit, checks))
         parts.append("</ul>")
         run_facts = []
         if v.get("seed") is not None:
@@ -399,22 +768,28 @@ def _html(
             parts.append(f"<p>{'; '.join(run_facts)}</p>")
         if v.get("rerun"):
             parts.append(f"<p>Rerun: <code>{html.escape(str(v['rerun']))}</code></p>")
+    elif mission_said:
+        parts.append(f"<p>{html.escape(mission_said)}</p>")
     if faults:
         parts.append(
-            "<h2>Faults</h2><table><tr><th>sim time (s)</th><th>fault</th>"
-            "<th>robot</th><th>detail</th></tr>"
+            "<h2>Faults</h2><table><tr><th>no.</th><th>sim time (s)</th><th>fault</th>"
+            "<th>robot</th><th>what</th><th>detail</th></tr>"
         )
-        for f in faults:
+        for n, f in enumerate(faults, 1):
             at = float(f.get("sim_time", 0))
             rest = {
                 k: x
                 for k, x in f.items()
-                if k not in ("sim_time", "kind", "robot", "wall", "wall_time", "t")
+                if k
+                not in ("sim_time", "kind", "robot", "wall", "wall_time", "t", "directive", "world")
                 and x not in (None, "")
             }
+            words = style.fault_words(f) if style is not None else ""
             parts.append(
-                f"<tr><td>{at:.2f}</td><td>{html.escape(str(f.get('kind', '')))}</td>"
+                f"<tr><td>{n}</td><td>{at:.2f}</td>"
+                f"<td>{html.escape(str(f.get('kind', '')))}</td>"
                 f"<td>{html.escape(str(f.get('robot') or ''))}</td>"
+                f"<td>{html.escape(words)}</td>"
                 f"<td>{html.escape(_figure(rest))}</td></tr>"
             )
         parts.append("</table>")

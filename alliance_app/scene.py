@@ -14,6 +14,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,14 +87,21 @@ class Scene:
     def tasks(self) -> list[str]:
         return sorted({task for sets in self.sets.values() for _, task in sets})
 
+    @property
+    def robot_names(self) -> list[str]:
+        """Every robot the run knows of: those that decided, and the world's (spares too)."""
+        world = [r.id for r in self.world.robots] if self.world is not None else []
+        return sorted(set(self.sets) | set(world))
+
     def colour_of_task(self, task: str) -> str:
         """The task's base colour (:mod:`alliance_app.colours`)."""
-        return task_colours(self.tasks, self.sets).get(task, UNKNOWN_COLOUR)
+        return task_colours(self.tasks, self.robot_names).get(task, UNKNOWN_COLOUR)
 
     @property
     def set_colours(self) -> dict[str, str]:
-        """Every behavior set's colour, the same in every figure and in the view."""
-        return set_colours(self.sets)
+        """Every behavior set's colour, the same in every figure and in the view (no robot
+        of the world, spares included, is named after one of them)."""
+        return set_colours(self.sets, self.robot_names)
 
     def colour_of_set(self, behavior_set: str | None) -> str:
         """The colour of a behavior set, or the idle colour for none."""
@@ -139,15 +147,18 @@ class Scene:
     def end(self) -> float:
         return self.times[-1] if self.times else 0.0
 
-    def moments(self) -> list[tuple[float, str]]:
-        """The moments that matter: the start, each fault, each takeover (a robot activating
-        a set of a task a teammate had active before), the end."""
+    def moments(
+        self, describe: Callable[[dict[str, Any]], str] | None = None
+    ) -> list[tuple[float, str]]:
+        """The moments that matter: the start, each fault (in the words of ``describe``,
+        else its kind and robot), each takeover (a robot activating a set of a task a
+        teammate had active before), the end."""
         out: list[tuple[float, str]] = []
         if not self.times:
             return out
         out.append((self.times[0], "start"))
         for f in self.faults:
-            label = f"{f.get('kind')} {f.get('robot', '')}".strip()
+            label = describe(f) if describe else f"{f.get('kind')} {f.get('robot', '')}".strip()
             out.append((float(f.get("sim_time", 0.0)), label))
         holder: dict[str, tuple[str, float]] = {}  # task → (robot, since) that last had it
         for t, robot, new in sorted(

@@ -43,6 +43,9 @@ class Outcome:
     kind: str
     passed: bool
     evidence: dict[str, Any] = field(default_factory=dict)
+    check: str = ""
+    """A predicate's function (as the scenario names it): what says its evidence in words
+    (:mod:`chaos.say`)."""
 
 
 class RunData:
@@ -235,8 +238,9 @@ def check(e: Expect, d: RunData, mission: str = "") -> Outcome:
                 fn = find_check(e.function, mission)
                 passed, evidence = fn(d, **e.args)
             except Exception as exc:  # a broken predicate fails its expectation, not the run
-                return Outcome(name, kind, False, {"error": f"{type(exc).__name__}: {exc}"})
-            return Outcome(name, kind, bool(passed), dict(evidence))
+                error = {"error": f"{type(exc).__name__}: {exc}"}
+                return Outcome(name, kind, False, error, e.function)
+            return Outcome(name, kind, bool(passed), dict(evidence), e.function)
         case Progresses():
             return _progresses(e, d)
         case RateRatio():

@@ -59,6 +59,13 @@ class Displace(ObjectiveSpec, frozen=True, forbid_unknown_fields=True, kw_only=T
     max_heading_error: NonNegative = 180.0
     """Degrees the object may have turned when it gets there."""
     keys: ClassVar[tuple[str, ...]] = ("displacement", "heading_error", "x", "y", "progress")
+    units: ClassVar[dict[str, str]] = {
+        "displacement": "m",
+        "heading_error": "°",
+        "x": "m",
+        "y": "m",
+        "progress": "%",
+    }
 
     def check(self, world: WorldSpec, fail: Fail) -> None:
         names = sorted(o.name for o in world.objects)
@@ -142,6 +149,7 @@ class Coverage(ObjectiveSpec, frozen=True, forbid_unknown_fields=True, kw_only=T
     fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 1.0
     """The share of the zone's cells the robots must visit."""
     keys: ClassVar[tuple[str, ...]] = ("covered", "progress")
+    units: ClassVar[dict[str, str]] = {"covered": "%", "progress": "%"}
 
     def check(self, world: WorldSpec, fail: Fail) -> None:
         if self.zone and self.zone not in _zone_names(world):
@@ -185,6 +193,7 @@ class Travel(ObjectiveSpec, frozen=True, forbid_unknown_fields=True, kw_only=Tru
     zone: str = ""
     """Which zone (empty: the whole arena)."""
     keys: ClassVar[tuple[str, ...]] = ("distance", "progress")
+    units: ClassVar[dict[str, str]] = {"distance": "m", "progress": "%"}
 
     def check(self, world: WorldSpec, fail: Fail) -> None:
         if self.zone and self.zone not in _zone_names(world):

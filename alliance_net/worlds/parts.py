@@ -157,6 +157,9 @@ class ObjectiveSpec(PartSpec, frozen=True, forbid_unknown_fields=True, kw_only=T
     of progress only, drawn and recorded)."""
     keys: ClassVar[tuple[str, ...]] = ("progress",)
     """The ground-truth values it reports, each as ``<name>.<key>``."""
+    units: ClassVar[dict[str, str]] = {"progress": "%"}
+    """The unit of each of its values (``m``, ``°``; ``%``: a fraction from 0 to 1, shown as
+    a percentage; none: a count or a flag), for the report's axes and sentences."""
 
     def part(self) -> ObjectivePart:
         raise NotImplementedError

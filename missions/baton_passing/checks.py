@@ -219,3 +219,75 @@ def spare_takes_over(d: RunData, fault: str = "") -> tuple[bool, dict[str, Any]]
         "spare_took_it_at": round(since, 2),
         "hand_overs_through_it": [h.row() for h in resumed],
     }
+
+
+# -- the checks in words, for the report (chaos.say) -----------------------------------------
+
+
+def _hand_over_words(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return "none"
+    first = rows[0]
+    return (
+        f"{len(rows)} (the first at {first['G']:.1f} s: {first['giver']} gave {first['baton']} "
+        f"to {first['taker']} at dock {first['dock']})"
+    )
+
+
+def _times(n: int) -> str:
+    return {1: "once", 2: "twice"}.get(n, f"{n} times")
+
+
+def say_goes_round(ev: dict[str, Any]) -> str:
+    arounds = ev.get("arounds", [])
+    said = (
+        f"Batons were carried round a barrier {_times(len(arounds))}"
+        if arounds
+        else "No baton was carried round a barrier"
+    )
+    if arounds:
+        t, robot, barrier, baton = arounds[0]
+        said += f", the first at {t:.1f} s: {robot} took {baton} round barrier {barrier}"
+    if "removed" not in ev:
+        return said + "."
+    before = ev["round_the_barrier_before_it"]
+    if not before:
+        return (
+            f"{ev['removed']} (bay {ev['its_bay']}) was removed at {ev['removed_at']:.1f} s; "
+            f"nobody carried a baton round the barrier before its bay afterwards. {said}."
+        )
+    t, robot = before[0]
+    return (
+        f"{ev['removed']}, operating bay {ev['its_bay']}, was removed at "
+        f"{ev['removed_at']:.1f} s; {robot}, of the bay before, carried a baton round the "
+        f"barrier at {t:.1f} s ({_times(len(before))} in all)."
+    )
+
+
+def say_spare_takes_over(ev: dict[str, Any]) -> str:
+    rows = ev["hand_overs_through_it"]
+    return (
+        f"{ev['removed']}, operating bay {ev['its_bay']}, was removed at "
+        f"{ev['removed_at']:.1f} s; {ev['spare']} took bay {ev['its_bay']} up at "
+        f"{ev['spare_took_it_at']:.1f} s. Hand-overs through that bay afterwards: "
+        f"{_hand_over_words(rows)}."
+    )
+
+
+def say_every_barrier_by_hand_over(ev: dict[str, Any]) -> str:
+    missing = ev["missing"]
+    heights = ev["heights_not_alternating"]
+    gaps = (
+        "every binned baton was handed over at every barrier with a robot beyond it"
+        if not missing
+        else "missing hand-overs: " + ", ".join(f"{b} at dock {k}" for b, k in missing)
+    )
+    alt = (
+        "the grasp heights alternate along each baton's way"
+        if not heights
+        else "heights not alternating: " + ", ".join(f"{b} ({h})" for b, h in heights)
+    )
+    return (
+        f"{len(ev['binned'])} baton(s) in the bin, {len(ev['hand_overs'])} hand-over(s); "
+        f"{gaps}; {alt}."
+    )

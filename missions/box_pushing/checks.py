@@ -156,3 +156,33 @@ def partition_then_one_end(
         "tasks_while_split": during,
         "alternation_after": after,
     }
+
+
+# -- the checks in words, for the report (chaos.say) -----------------------------------------
+
+
+def _share(v: float | None) -> str:
+    return "no pushes" if v is None else f"{100 * v:.0f} %"
+
+
+def _alternations(after: dict[str, float | None]) -> str:
+    return ", ".join(f"{r} {_share(v)}" for r, v in sorted(after.items())) or "nobody pushed"
+
+
+def say_partition_then_one_end(ev: dict[str, Any]) -> str:
+    during = ev["tasks_while_split"]
+    split = "; ".join(f"{r} activated {', '.join(ts) or 'nothing'}" for r, ts in during.items())
+    return (
+        f"While partitioned, {split}. After the heal, the share of pushes that changed "
+        f"ends: {_alternations(ev['alternation_after'])} (100 % is one robot pushing both "
+        "ends in turn; at most 70 % on average expected)."
+    )
+
+
+def say_returns_to_one_end(ev: dict[str, Any]) -> str:
+    return (
+        f"{ev['lost']} was out from {ev['from']:.1f} s to {ev['back_at']:.1f} s; meanwhile the "
+        f"share of pushes that changed ends was {_alternations(ev['alternation_alone'])} (75 % "
+        f"or more expected of a survivor); from {ev['settle_from']:.1f} s on, "
+        f"{_alternations(ev['alternation_after'])} (at most 70 % on average expected)."
+    )

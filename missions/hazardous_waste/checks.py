@@ -490,3 +490,47 @@ def best_plan(
         "objects": objects,
         "task_times": {f"{r}/{t}": round(v, 2) for (r, t), v in sorted(times.items())},
     }
+
+
+# -- the checks in words, for the report (chaos.say) -----------------------------------------
+
+
+def _counts(by: dict[str, int]) -> str:
+    return ", ".join(f"{r} {n}" for r, n in sorted(by.items())) or "none"
+
+
+def say_reporter_takes_the_spill(ev: dict[str, Any]) -> str:
+    taken = (
+        f"{ev['taken_by']} took it over at {ev['taken_at']:.1f} s"
+        if ev.get("taken_by")
+        else "nobody took it over"
+    )
+    return (
+        f"{ev['removed']} was removed at {ev['at']:.1f} s while on {ev['its_spill']}; {taken} "
+        f"(the robot that had reported most before: {ev['reporter_before'] or 'none'}). "
+        f"Reports afterwards: {_counts(ev['reports_after_by'])}; of them between two moves: "
+        f"{_counts(ev['reports_between_moves'])}."
+    )
+
+
+def say_reports_on_time(ev: dict[str, Any]) -> str:
+    return (
+        f"{ev['reports']} report(s) from {ev['from']:.1f} s to {ev['until']:.1f} s "
+        f"({_counts(ev['by_robot'])}); the longest time without one was "
+        f"{ev['longest_gap']:.1f} s (at most {ev['allowed']:.1f} s allowed)."
+    )
+
+
+def say_one_robot_per_spill(ev: dict[str, Any]) -> str:
+    movers = "; ".join(f"{t}: {', '.join(rs) or 'nobody'}" for t, rs in ev["movers"].items())
+
+    def overlaps(found: dict[str, list[Any]]) -> str:
+        rows = [(t, a, b, at, both) for t, xs in found.items() for a, b, at, both in xs]
+        return ", ".join(
+            f"{a} and {b} on {t} from {at:.1f} s for {both:.1f} s" for t, a, b, at, both in rows
+        )
+
+    clashes = overlaps(ev["clashes"]) or "none"
+    takeovers = overlaps(ev["takeovers"])
+    more = f"; takeovers (allowed): {takeovers}" if takeovers else ""
+    return f"Who moved each spill: {movers}. Two robots on one spill at once: {clashes}{more}."
