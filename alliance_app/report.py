@@ -80,7 +80,9 @@ def mark_faults(ax: Any, style: Style, numbers: bool = True) -> None:
         if not numbers:
             continue
         x = t / span
-        level = level + 1 if x - last_x < 0.025 else 0
+        # raised a row when touching the one before, at most three rows (a storm of faults
+        # has its numbers in the fault table, not in the figure's key)
+        level = (level + 1) % 3 if x - last_x < 0.025 else 0
         last_x = x
         ax.annotate(
             str(n),
@@ -97,9 +99,30 @@ def mark_faults(ax: Any, style: Style, numbers: bool = True) -> None:
         )
 
 
+KEYED_FAULTS = 12
+"""At most this many faults are said in a figure's key; more are numbered as in the page's
+table of faults."""
+
+
+def key_height(style: Style) -> float:
+    """Inches a figure's fault key takes."""
+    n = len(style.faults)
+    if not n:
+        return 0.0
+    return 0.35 + (0.17 * -(-n // 3) if n <= KEYED_FAULTS else 0.2)
+
+
 def fault_key(fig: Figure, style: Style) -> None:
     """The faults in words, numbered as :func:`mark_faults` numbers them, under the figure."""
     if not style.faults:
+        return
+    if len(style.faults) > KEYED_FAULTS:
+        said = (
+            f"{len(style.faults)} faults (dotted lines), numbered as in the report's table of "
+            "faults"
+        )
+        blank = Line2D([], [], linestyle="")
+        fig.legend([blank], [said], loc="outside lower center", fontsize=7, frameon=False)
         return
     handles = [
         Line2D(
@@ -182,7 +205,7 @@ def activity_figure(traces: Mapping[str, list[MotivationTrace]], style: Style) -
     fig, axes = plt.subplots(
         len(robots),
         1,
-        figsize=(11, 1.6 + per_robot * len(robots) + 0.25 * len(style.faults)),
+        figsize=(11, 1.6 + per_robot * len(robots) + key_height(style)),
         sharex=True,
         squeeze=False,
         layout="constrained",
@@ -236,7 +259,7 @@ def motivation_figure(robot: str, ms: list[MotivationTrace], style: Style) -> Fi
     names = [s.name for s in ms[0].trace.sets]
     theta = ms[0].trace.theta
     top = theta * 1.15  # the papers plot up to the threshold
-    fig, ax = plt.subplots(figsize=(11, 3.6 + 0.2 * len(style.faults)), layout="constrained")
+    fig, ax = plt.subplots(figsize=(11, 3.8 + key_height(style)), layout="constrained")
     times = [m.trace.now for m in ms]
     spans = _active_spans(ms)
     gaps = absences(ms, style.end)
@@ -326,7 +349,7 @@ def progress_figure(
     fig, axes = plt.subplots(
         len(panels),
         1,
-        figsize=(11, 1.8 * len(panels) + 1.0 + 0.2 * len(style.faults)),
+        figsize=(11, 1.8 * len(panels) + 1.0 + key_height(style)),
         sharex=True,
         squeeze=False,
         layout="constrained",
@@ -411,7 +434,7 @@ def objects_figure(scene: Any, style: Style) -> Figure | None:
     if not moved:
         return None
     fig, axes = plt.subplots(
-        2, 1, figsize=(11, 5.4 + 0.2 * len(style.faults)), sharex=True, layout="constrained"
+        2, 1, figsize=(11, 5.4 + key_height(style)), sharex=True, layout="constrained"
     )
     for i, name in enumerate(moved):
         pts = tracks[name]
