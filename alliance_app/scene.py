@@ -55,6 +55,26 @@ def load_run_world(directory: Path) -> WorldSpec | None:
         return None
 
 
+def mission_sets(directory: Path) -> list[tuple[str, str]]:
+    """Every (behavior set, task) the mission of a run gives its robots, spares included
+    (``fleet.json`` names the mission); empty when that is not known."""
+    meta = directory / "fleet.json"
+    try:
+        name = json.loads(meta.read_text()).get("mission") if meta.exists() else None
+        if not isinstance(name, str) or not name:
+            return []
+        from alliance_net.mission import load_mission_file
+
+        mission = load_mission_file(name)
+        return [
+            (s.name, mission.task_of(s, robot))
+            for robot in mission.robots
+            for s in mission.sets_of(robot)
+        ]
+    except Exception:  # an uninstalled or changed mission: the run's own sets only
+        return []
+
+
 def faults_of(directory: Path) -> list[dict[str, Any]]:
     """The faults the controller recorded, in order (``fleet.json``)."""
     meta = directory / "fleet.json"
@@ -82,6 +102,17 @@ class Scene:
     faults: list[dict[str, Any]] = field(default_factory=list)
     membership: list[tuple[float, str, str, str]] = field(default_factory=list)
     """(sim time, "join"/"leave", role, id)."""
+    _mission_sets: list[tuple[str, str]] = field(default_factory=list, repr=False)
+
+    @property
+    def palette_sets(self) -> list[tuple[str, str]]:
+        """The (set, task) pairs the colours are chosen from: the mission's (so that a set
+        has the same colour in every run of the mission, and from a live run's start),
+        then any other set a robot of the run decided with."""
+        if not self._mission_sets:
+            self._mission_sets = mission_sets(self.directory)
+        seen = {p for ps in self.sets.values() for p in ps}
+        return [*self._mission_sets, *sorted(seen - set(self._mission_sets))]
 
     @property
     def tasks(self) -> list[str]:
@@ -95,13 +126,14 @@ class Scene:
 
     def colour_of_task(self, task: str) -> str:
         """The task's base colour (:mod:`alliance_app.colours`)."""
-        return task_colours(self.tasks, self.robot_names).get(task, UNKNOWN_COLOUR)
+        tasks = {t for _s, t in self.palette_sets}
+        return task_colours(tasks, self.robot_names).get(task, UNKNOWN_COLOUR)
 
     @property
     def set_colours(self) -> dict[str, str]:
         """Every behavior set's colour, the same in every figure and in the view (no robot
         of the world, spares included, is named after one of them)."""
-        return set_colours(self.sets, self.robot_names)
+        return set_colours(self.palette_sets, self.robot_names)
 
     def colour_of_set(self, behavior_set: str | None) -> str:
         """The colour of a behavior set, or the idle colour for none."""

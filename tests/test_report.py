@@ -32,8 +32,16 @@ def test_each_behavior_set_has_one_colour_in_every_figure_of_a_run(
     shutil.copytree(seize_run, run)
     drawn = draw_report(run)
     expected = load_scene(run).set_colours
-    assert set(expected) == {"push-left", "push-left-far", "push-right", "push-right-far"}
-    assert len(set(expected.values())) == 4  # each set its own colour
+    # the mission's every set, the spare Genghis-II's too (the same colours in every run)
+    assert set(expected) == {
+        "push-left",
+        "push-left-far",
+        "push-right",
+        "push-right-far",
+        "push",
+        "go-home",
+    }
+    assert len(set(expected.values())) == len(expected)  # each set its own colour
     seen: dict[str, dict[str, set[str]]] = {}
     for figure in FIGURES:
         colours = drawn.colours[figure]
@@ -126,3 +134,29 @@ def test_a_panel_of_a_robot_added_shows_it() -> None:
     assert frame_for(scene, 1.0) == 1  # any other moment: the snapshot at or before it
     assert frame_for(scene, 1.0, "r4") == 2
     assert frame_for(scene, 1.0, "nobody") == 1  # never arrives: as any other moment
+
+
+def test_a_set_has_its_colour_from_its_mission_whoever_ran_and_none_like_a_robots_name(
+    tmp_path: Path,
+) -> None:
+    """Colours come from the mission's every set: a run in which the spare never decided
+    colours the sets as one in which it did, and no set looks like the colour a robot of
+    the world (spares included) is named after."""
+    from alliance_app.colours import looks_like, named_colour
+    from alliance_net.mission import load_mission_file
+
+    (tmp_path / "fleet.json").write_text(json.dumps({"mission": "box_pushing"}))
+    two = Scene(tmp_path, None, sets={"r2-left": [("push-left", "push-left")]})
+    spare = Scene(tmp_path, None, sets={"genghis": [("push", "push-right")]})
+    assert two.set_colours == spare.set_colours
+    assert {"push-left", "push", "go-home"} <= set(two.set_colours)
+
+    waste = tmp_path / "waste"
+    waste.mkdir()
+    (waste / "fleet.json").write_text(json.dumps({"mission": "hazardous_waste"}))
+    world = load_mission_file("hazardous_waste").world
+    scene = Scene(waste, world, sets={"green": [("report-progress", "report-progress")]})
+    names = [named_colour(r) for r in ("green", "blue", "gold")]
+    assert len(scene.set_colours) == 5
+    for s, c in scene.set_colours.items():
+        assert not any(n is not None and looks_like(c, n) for n in names), (s, c)
