@@ -98,10 +98,14 @@ def looks_like(a: str, b: str) -> bool:
 
 def task_colours(tasks: Iterable[str], robots: Iterable[str] = ()) -> dict[str, str]:
     """A base colour for each task (sorted by name), skipping palette colours that look
-    like a robot's name; when every palette colour is skipped, the palette cycles."""
+    like a robot's name or like the idle grey; when every palette colour is skipped, the
+    palette cycles. More tasks than colours: the palette again, lighter each round."""
     names = [c for c in (named_colour(r) for r in robots) if c is not None]
-    free = [p for p in PALETTE if not any(looks_like(p, n) for n in names)] or list(PALETTE)
-    return {t: free[i % len(free)] for i, t in enumerate(sorted(set(tasks)))}
+    free = [p for p in PALETTE if not any(looks_like(p, n) for n in [*names, IDLE_COLOUR])] or list(
+        PALETTE
+    )
+    n = len(free)
+    return {t: shade(free[i % n], 2 * (i // n)) for i, t in enumerate(sorted(set(tasks)))}
 
 
 def shade(colour: str, k: int) -> str:

@@ -50,3 +50,11 @@ def test_no_robot_is_drawn_in_a_colour_another_robot_is_named_after() -> None:
 def test_a_colour_word_anywhere_in_a_robot_name_counts() -> None:
     assert named_colour("r2-Green") == named_colour("green")
     assert named_colour("scout") is None
+
+
+def test_no_task_is_drawn_in_the_idle_grey_and_many_tasks_do_not_repeat_a_colour() -> None:
+    tasks = [f"watch-a{k}" for k in range(1, 13)]
+    colours = task_colours(tasks)
+    assert len(set(colours.values())) == len(tasks)
+    for c in colours.values():
+        assert not looks_like(c, IDLE_COLOUR), c
