@@ -377,6 +377,7 @@ def animation(
         img = canvas.copy()
         draw = ImageDraw.Draw(img)
         t = scene.times[i]
+        names: list[tuple[tuple[float, float], str]] = []
         for b in scene.frames[i].values():
             length, width = scene.size_of(b)
             pts = [px(*p) for p in corners(b.x, b.y, b.heading, length, width)]
@@ -391,11 +392,12 @@ def animation(
                 b.y + math.sin(b.heading) * length * 0.7,
             )
             draw.line((*px(b.x, b.y), *nose), fill="black", width=2)
-            bx, by = px(b.x, b.y - max(length, width) * 0.6)
+            names.append((px(b.x, b.y - max(length, width) * 0.6), b.id))
+        for at, robot in names:  # over every body, so that no object hides a name
             draw.text(
-                (bx, by),
-                b.id,
-                fill=_rgb(label_colour(b.id)),
+                at,
+                robot,
+                fill=_rgb(label_colour(robot)),
                 font=small,
                 anchor="mt",
                 stroke_width=2,

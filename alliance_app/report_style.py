@@ -146,7 +146,11 @@ def describe_fault(f: Mapping[str, Any], faults: Sequence[Mapping[str, Any]] = (
         ids = list(f.get("heals") or [])
         healed = [g for g in faults if g.get("id") in ids and g.get("kind") != "heal"]
         what = [describe_fault(g, ()) for g in healed] or ids
-        said = f"heal: {'; '.join(what)} {'end' if len(what) > 1 else 'ends'}" if what else "heal"
+        said = (
+            f"heal: {'; '.join(what)} {'end' if len(what) > 1 else 'ends'}"
+            if what
+            else "heal: every fault ends"
+        )
     elif kind == "world":
         said = _world_words(f.get("world") or {}, robot)
     elif kind == "replace":
