@@ -200,18 +200,29 @@ def _longest_silence(rec: Record, robot: str, after: float = 1.0) -> tuple[float
     return b[0] - a[0], a[1]
 
 
+CUT = 12.0
+"""Wall seconds hostC's link is down."""
+TAKEOVER_BOUND = 8.0 + 3.0 + 1.0
+"""Sim seconds from the cut-off robot's last claim within which the model has its teammate
+take the silent end: φ (8 s: a claim that old no longer holds the teammate back), then the
+crossing set's fast impatience (θ/δ_fast = 3 s), and a second for the frames in flight."""
+
+
 @pytest.mark.exclusive
-def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: Path) -> None:
-    """Real time (time scale 2): hostC's link goes down for 10 s once both agents command.
+def test_a_link_cut_for_twelve_seconds_stalls_no_one_else_and_the_team_recovers(
+    hosts: Hosts, tmp_path: Path
+) -> None:
+    """Real time (time scale 2): hostC's link goes down for 12 s once both agents command.
     The agent on hostB goes on commanding (its worst gap is printed; the stall this guards
-    against was 8 s long), the recorder sees hostC's robot leave and come back, that robot
-    commands again once the link is up, and the mission completes."""
+    against was 8 s long) and takes the silent end within the model's bound; the recorder
+    sees hostC's robot leave and come back; that robot commands again once the link is up;
+    and the mission completes."""
     _start_fleet(hosts, tmp_path, "acrossB", time_scale=2.0, duration=300.0, until_complete=True)
     world = _world(hosts)
     log = tmp_path / "r2-right.log"
     _wait_for_frames(log)
-    hosts.outage(2, after=3.0, length=10.0)
-    world.wait(timeout=180)
+    hosts.outage(2, after=3.0, length=CUT)
+    world.wait(timeout=240)
     _end_recorder(hosts)
     rec = Record(tmp_path, "acrossB")
     left = _commands(rec, "r2-left")
@@ -230,8 +241,26 @@ def test_a_link_down_for_ten_seconds_stalls_no_one_else(hosts: Hosts, tmp_path: 
     outage = max(itertools.pairwise(right), key=lambda ab: ab[1] - ab[0])
     print(f"r2-right: no command from sim {outage[0]:.1f} s to {outage[1]:.1f} s")
     assert right[-1] > outage[1], "r2-right did not command again after the link came back"
+    # the takeover: r2-left claims r2-right's end within the model's bound of its silence
+    takeover = next(
+        (
+            m.sim_time
+            for _e, m in rec.messages(Activity)
+            if isinstance(m, Activity)
+            and m.robot == "r2-left"
+            and m.task == "push-right"
+            and m.sim_time > outage[0]
+        ),
+        None,
+    )
+    assert takeover is not None, "r2-left never took the right end"
+    print(f"r2-left takes the right end {takeover - outage[0]:.2f} sim s after the cut")
+    # (from r2-right's last command: its last claim was no later)
+    assert takeover - outage[0] <= TAKEOVER_BOUND, (takeover, outage)
     truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
-    assert truths and any(t.complete for t in truths), "the mission did not complete"
+    done = next((t.sim_time for t in truths if t.complete), None)
+    assert done is not None, "the mission did not complete"
+    print(f"the mission completed at sim {done:.1f} s")
 
 
 def _deployment(hosts: Hosts, tmp: Path, fleet: str) -> Path:
@@ -270,12 +299,14 @@ ROGUE = [sys.executable, str(Path(__file__).parent / "rogue_client.py")]
 def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     hosts: Hosts, tmp_path: Path
 ) -> None:
-    """``alliance host`` on each of hostA, hostB and hostC, ``alliance up DEPLOYMENT`` on
-    hostA, every link mutual TLS: box pushing completes in lockstep and the record holds
+    """``alliance host`` on each of hostA, hostB and hostC, each with its own bundle of
+    credentials (``alliance keys bundle``: no authority key, and the fleet's passwords only
+    on the router's host), ``alliance up DEPLOYMENT`` on hostA, every link mutual TLS: box
+    pushing completes in lockstep (the router refusing nothing in that run) and the record holds
     every agent's traffic. Then in real time, ``alliance chaos box_seize --attach`` passes
     with the seize carried out by hostC's daemon, while a rogue in a fourth namespace
     attacks (without a certificate; with r2-left's valid one, without and then with its
-    password) and gets nothing in;
+    password) and gets nothing in, every attempt counted in that run's refusals;
     ``alliance down`` leaves no process on any host."""
     deploy = _deployment(hosts, tmp_path, "acrossD")
     keys = tmp_path / "keys"
@@ -287,15 +318,41 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
         60,
     )
     assert code == 0, text
+    # each host gets its bundle; the folder with the authority's key and every password is
+    # then moved away, so the fleet runs from the bundles alone
+    bundles = {h: tmp_path / f"bundle-{h}" for h in ("hostA", "hostB", "hostC")}
+    for h, b in bundles.items():
+        args = ["keys", "bundle", str(keys), "--deployment", str(deploy), "--host", h]
+        code, text = _cli(hosts, "A", [*args, "--out", str(b)], 60)
+        assert code == 0, text
+        files = {p.name for p in b.iterdir()}
+        assert "ca.key" not in files, (h, files)
+        assert ("users.txt" in files) == (h == "hostA"), (h, files)
+    authority = tmp_path / "authority"
+    keys.rename(authority)
+    keys = authority  # what a thief could have (the rogue's stolen certificates)
     daemons = {
-        h: hosts.run(h[-1], ["host", str(deploy), "--name", h], tmp_path / f"{h}.log")
+        h: hosts.run(
+            h[-1],
+            ["host", str(deploy), "--name", h, "--keys", str(bundles[h])],
+            tmp_path / f"{h}.log",
+        )
         for h in ("hostA", "hostB", "hostC")
     }
+    with_a = ["--keys", str(bundles["hostA"])]
     code, text = _cli(
-        hosts, "A", ["up", str(deploy), "--time-scale", "0", "--duration", "300", "--run", "l"], 600
+        hosts,
+        "A",
+        ["up", str(deploy), "--time-scale", "0", "--duration", "300", "--run", "l", *with_a],
+        600,
     )
     assert code == 0, text
     assert "secured: mutual TLS on every link" in text
+    # no rogue in this run: the router counted nothing for it (the count is the run's)
+    assert (
+        "the router refused nothing during this run"
+        in (tmp_path / "runs" / "l" / "summary.txt").read_text()
+    )
     rec = Record(tmp_path / "runs" / "l", "acrossD")
     truths = [m for _e, m in rec.messages(WorldTruth) if isinstance(m, WorldTruth)]
     assert truths and truths[-1].complete
@@ -305,7 +362,9 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
         assert acts and traces and _commands(rec, robot), f"{robot}: no traffic in the record"
 
     live = tmp_path / "runs" / "live"
-    up = hosts.run("A", ["up", str(deploy), "--time-scale", "2", "--run", "live"], tmp_path / "up")
+    up = hosts.run(
+        "A", ["up", str(deploy), "--time-scale", "2", "--run", "live", *with_a], tmp_path / "up"
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and '"state": "running"' not in (
         (live / "fleet.json").read_text() if (live / "fleet.json").is_file() else ""
@@ -366,6 +425,8 @@ def test_a_secured_deployment_through_host_daemons_on_three_hosts(
     assert any(k.startswith("handshake: ") for k in refused), refused
     assert refused.get("denied agent-r2-left put robot/r2-right/activity", 0) > 0, refused
     assert refused.get("denied agent-r2-left put host/hostC/ctl", 0) > 0, refused
+    # the stolen certificate without its password: refused at the login, and counted
+    assert refused.get("login agent-r2-left: no password", 0) > 0, refused
 
 
 @pytest.mark.exclusive

@@ -21,6 +21,7 @@ SHIPPED = [
     "box_genghis",
     "box_readd",
     "box_partition",
+    "box_cut",
     "box_loss",
     "box_loss_events",
     "box_jitter",

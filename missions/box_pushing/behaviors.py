@@ -64,6 +64,8 @@ class Beliefs(Blackboard):
         self.start_pose: tuple[str, float, float] | None = None
         """(end, x, y) where the robot started: it faced into that end of the box."""
         self.pushes = 0
+        self.own_push: tuple[str, float] | None = None
+        """The end this robot itself pushed last, and when it finished (sim s)."""
         self.ends_at: dict[str, float] = {}
         """When each of ``ends`` was learnt (sim s)."""
         self.touch: tuple[float, float] | None = None
@@ -298,6 +300,7 @@ class _Push(BehaviorSet):
         b = ctx.board
         b.last_pushed = self.args.end
         b.last_pushed_at = ctx.now
+        b.own_push = (self.args.end, ctx.now)
         b.pushes += 1
         self.finished = True  # the push is done: step() says so, and the set ends
         data: dict[str, Any] = {"end": self.args.end}
@@ -352,6 +355,19 @@ class R2PushArgs(PushArgs, kw_only=True, frozen=True):
     """When the set applies: at this end's spot (``here``), away from it (``far``), or both."""
     stuck_after: float = 4.0
     """Seconds with no progress toward the route's next point before it goes round."""
+    give_way: float = 3.0
+    """Seconds after its own push at the other end during which a robot does not set off to
+    cross to this end if a teammate has lately claimed that other end too (within
+    ``teammate_within``): that teammate, stopped on its way there or standing there as well,
+    is at least as near to this end and takes it. Two robots left at one end (after a cut
+    link, a restart) otherwise tied for the crossing again and again, and the draw sent the
+    one that had just pushed an end away from it."""
+    teammate_within: float = 8.0
+    """How lately the teammate's claim must have been heard (s) for ``give_way``."""
+    end_tasks: dict[str, str] = msgspec.field(
+        default_factory=lambda: {LEFT: "push-left", RIGHT: "push-right"}
+    )
+    """The task of each end, as the mission names them (what teammates' claims say)."""
 
 
 @behavior("r2-push")
@@ -401,7 +417,21 @@ class R2Push(_Push):
             return False
         if self.args.where == "any" or self.active:
             return True
+        if self.args.where == "far" and self._gives_way(ctx):
+            return False
         return near == (self.args.where == "here")
+
+    def _gives_way(self, ctx: Context[Beliefs]) -> bool:
+        """Whether this robot has just pushed the other end, which a teammate lately
+        claimed too: it leaves the crossing to this end to that teammate for a while
+        (:attr:`R2PushArgs.give_way`)."""
+        own = ctx.board.own_push
+        if own is None or own[0] != other(self.args.end):
+            return False
+        if ctx.now - own[1] >= self.args.give_way:
+            return False
+        task = self.args.end_tasks.get(own[0])
+        return task is not None and bool(ctx.heard(task, self.args.teammate_within))
 
     def deactivate(self, ctx: Context[Beliefs], reason: str) -> None:
         self.active = False
@@ -675,7 +705,7 @@ class R2Push(_Push):
         right = ctx.ir.get("finger:right", math.inf)
         if not (math.isfinite(left) and math.isfinite(right)):
             return cmd
-        omega = max(-0.3, min(0.3, 3.0 * (left - right)))
+        omega = max(-0.3, min(0.3, 3.0 * (right - left)))
         pose = ctx.frame.pose
         if pose is not None:  # square up, but never more than ~17 degrees off the push line
             off = _wrap(pose.heading - ctx.board.push_heading)
