@@ -338,3 +338,57 @@ def test_a_wrong_argument_in_the_mission_file_is_refused_with_its_field(
     with pytest.raises(ConfigError) as err:
         load_mission(str(path))
     assert field in str(err.value)
+
+
+def test_a_pusher_squares_up_by_turning_toward_the_nearer_side_of_the_face() -> None:
+    """The finger IRs look straight ahead from the front corners. The face of a turned box
+    further off on the left than on the right is squared up to by turning clockwise (the
+    left finger then comes closer to it); turning the other way took the pusher off the
+    face's normal, to its 17-degree limit, and it slid along a turned box."""
+    board = Beliefs()
+    push = R2Push("push-left", "push-left", R2PushArgs(end="left"))
+    args, pose = BeliefsArgs(end="left"), Pose(1.6, 3.0, 0.0)
+    fingers = {"finger:left": 0.12, "finger:right": 0.04}
+    c = tick(board, 0.0, 1, args=args, pose=pose, ir=fingers)
+    turn = push._square(c, c.drive(0.1))
+    assert turn.right < turn.left  # clockwise: the right wheel slower
+    mirrored = {"finger:left": 0.04, "finger:right": 0.12}
+    c = tick(board, 0.1, 2, args=args, pose=pose, ir=mirrored)
+    turn = push._square(c, c.drive(0.1))
+    assert turn.left < turn.right  # counter-clockwise
+    # at the limit (already 0.35 rad clockwise of the push line) it turns no further
+    c = tick(board, 0.2, 3, args=args, pose=Pose(1.6, 3.0, -0.35), ir=fingers)
+    turn = push._square(c, c.drive(0.1))
+    assert turn.left == pytest.approx(turn.right)
+
+
+def test_a_robot_that_just_pushed_an_end_leaves_the_crossing_to_a_teammate_there_too() -> None:
+    """Both R-2s at the left end (r2-left stopped on its way there): r2-right pushes the
+    left end; for ``give_way`` seconds it does not set off for the right end, since
+    r2-left claimed the left end lately and is as near to the right one; alone (nobody
+    heard claiming the left end), it sets off at once."""
+    board = Beliefs()
+    far_right = R2Push("push-right-far", "push-right", R2PushArgs(end="right", where="far"))
+    args = BeliefsArgs(end="right")
+    claims = {"push-left": ["r2-left"]}
+
+    def heard(task: str, _within: float) -> list[str]:
+        return claims.get(task, [])
+
+    left_end = Pose(1.6, 3.0, 0.0)
+
+    def at(now: float, n: int, pose: Pose = left_end) -> Context[Beliefs]:
+        c = tick(board, now, n, args=args, pose=pose)  # (ticks apart: no settling)
+        c.heard = heard
+        return c
+
+    at(0.0, 1, Pose(1.6, 2.1, 0.0))  # it started at the right end; it is at the left now
+    board.last_pushed, board.last_pushed_at = "left", 10.0
+    board.own_push = ("left", 10.0)
+    board.learn("left", (1.6, 3.0), 10.0)
+    board.learn("right", (1.6, 2.1), 5.0)
+    assert not far_right.applicable(at(11.0, 5))  # gives way
+    assert far_right.applicable(at(13.5, 9))  # give_way (3 s) is over
+    claims.clear()
+    board.own_push = ("left", 20.0)
+    assert far_right.applicable(at(21.0, 20))  # nobody else claimed the left end
