@@ -60,7 +60,7 @@ def execute(
     if bad:
         echo(f"malformed messages dropped: {bad}")
     if show_verdict:
-        echo(format_verdict(scenario.name, verdict.outcomes, verdict))
+        echo(format_verdict(scenario.name, verdict.outcomes, verdict, scenario.mission))
         if verdict.interrupted:
             echo(f"interrupted ({verdict.stopped}): the verdict covers the run until then")
         if verdict.crashed and not verdict.crashes_expected:

@@ -514,7 +514,13 @@ def _truth_at(fr: Fleet, sim_time: float) -> bool:
     return truth is not None and truth.sim_time + 1e-9 >= sim_time
 
 
-def format_verdict(name: str, outcomes: list[Outcome], verdict: Verdict | None = None) -> str:
+def format_verdict(
+    name: str, outcomes: list[Outcome], verdict: Verdict | None = None, mission: str = ""
+) -> str:
+    """The verdict for the terminal: a line for the run, then each expectation as a
+    sentence with its figures (as the report says it; ``verdict.json`` has the evidence)."""
+    from chaos.say import sentence
+
     word = verdict.outcome if verdict is not None else None
     if word is None or word == "interrupted":
         word = "passed" if all(o.passed for o in outcomes) else "failed"
@@ -529,13 +535,13 @@ def format_verdict(name: str, outcomes: list[Outcome], verdict: Verdict | None =
             f"{c['cause']}: {c['last_line']}"
         )
     for o in outcomes:
-        ev = ", ".join(f"{k}={_fmt(v)}" for k, v in o.evidence.items())
-        lines.append(f"  {'pass' if o.passed else 'FAIL'}  {o.name}: {ev}")
+        said = sentence(
+            {"name": o.name, "kind": o.kind, "passed": o.passed, "evidence": o.evidence},
+            mission,
+            function=o.check,
+        )
+        lines.append(f"  {'pass' if o.passed else 'FAIL'}  {o.name}: {said}")
     return "\n".join(lines)
-
-
-def _fmt(v: Any) -> str:
-    return f"{v:.2f}" if isinstance(v, float) else str(v)
 
 
 def _on_activation(

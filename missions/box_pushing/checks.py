@@ -242,3 +242,22 @@ def say_returns_to_one_end(ev: dict[str, Any]) -> str:
         f"or more expected of a survivor); from {ev['settle_from']:.1f} s on, "
         f"{_alternations(ev['alternation_after'])} (at most 70 % on average expected)."
     )
+
+
+def say_one_pusher_per_end(ev: dict[str, Any]) -> str:
+    if "reason" in ev:
+        return f"The heal was at {ev['heal_at']:.1f} s; {ev['reason']}."
+    pushers = ev["pushers"]
+    ends = "; ".join(
+        f"the {end} end pushed by {', '.join(rs) or 'nobody'}" for end, rs in pushers.items()
+    )
+    overlaps = ev.get("overlaps") or []
+    both = (
+        f"two robots active on one end's task at once: {', '.join(overlaps)}"
+        if overlaps
+        else "never two robots on one end's task at once"
+    )
+    return (
+        f"The heal was at {ev['heal_at']:.1f} s; from {ev['from']:.1f} s to {ev['to']:.1f} s, "
+        f"{ends}, {both} (one R-2 per end expected)."
+    )
