@@ -755,7 +755,8 @@ def up(
     mission: str | None = typer.Argument(
         None,
         help="a mission file, an installed mission's name (default: the default one), or a"
-        " deployment file (a TOML file with hosts tables: a fleet across machines, through their alliance host)",
+        " deployment file (a TOML file with hosts tables: a fleet across machines, through"
+        " their alliance host)",
     ),
     fleet: str | None = typer.Option(None, help="fleet name (default: <mission>-<pid>)"),
     time_scale: float = typer.Option(1.0, help="sim seconds per wall second; 0: lockstep"),

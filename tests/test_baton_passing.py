@@ -1,4 +1,4 @@
-"""The baton passing mission (seed 002): the world's hand-over physics and dispenser, the
+"""The baton passing mission (the baton passing paper): the world's hand-over physics and dispenser, the
 map every robot is given, and the relay decided tick by tick in one process. The three
 scenarios run as fleets of real processes in test_chaos.py."""
 

@@ -1,4 +1,4 @@
-"""Box pushing decisions against the model's prediction (seed 001, experiment 1).
+"""Box pushing decisions against the model's prediction (Parker, ORNL, experiment 1).
 
 The real mission, agents and physics in one process: r2-right is seized, and r2-left's
 takeover of the right end must come when the impatience arithmetic of ALLIANCE says it

@@ -1,4 +1,4 @@
-"""The hazardous waste cleanup mission (seed 000, section IV) and L-ALLIANCE over trials.
+"""The hazardous waste cleanup mission (Parker 1998, section IV) and L-ALLIANCE over trials.
 
 Unit tests of the mission's beliefs and of its plan, a team in one process on the real
 physics, and ``alliance trials`` on real fleets (its learning under a sensor fault

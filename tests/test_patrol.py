@@ -1,4 +1,4 @@
-"""The patrol mission (seed 003, section V).
+"""The patrol mission (the ROS paper, section V).
 
 Unit tests of the robots' beliefs and of the behavior sets from hand-made contexts, then
 a team in one process on the real physics. The three experiments run as scenarios (real

@@ -1,4 +1,4 @@
-"""The mission-termination guarantee (appendix of seed 000; docs/model.md §6) as a property.
+"""The mission-termination guarantee (appendix of Parker 1998; docs/model.md §6) as a property.
 
 Random teams on random missions of abstract tasks: every task has a capable robot
 (task coverage), parameters satisfy δ_fast > δ_slow > 0 and finite θ (an active

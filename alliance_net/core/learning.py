@@ -169,7 +169,7 @@ class Learner:
 
         A trial is recorded only when exactly one robot worked on the task since it was
         last completed: the completion is then attributable to that robot alone (the
-        second assumption of L-ALLIANCE in seed 000). Shared or interrupted efforts say
+        second assumption of L-ALLIANCE in Parker 1998). Shared or interrupted efforts say
         nothing about any one robot's ability and are dropped.
         """
         workers = self._running.pop(task, {})

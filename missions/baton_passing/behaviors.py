@@ -1,4 +1,4 @@
-"""Behavior sets of the cooperative baton passing mission (seed 002).
+"""Behavior sets of the cooperative baton passing mission (the baton passing paper).
 
 Every robot knows the layout (its map: the barriers, their openings and docking stations,
 the start and the bin) and has one behavior set per bay, ``relay-bay`` with ``bay = k``:

@@ -1,4 +1,4 @@
-"""Cooperative box pushing (Parker, "Adaptive Heterogeneous Multi-Robot Teams", seed 001).
+"""Cooperative box pushing (Parker, "Adaptive Heterogeneous Multi-Robot Teams", ORNL).
 
 Two R-2s push a long box across the room, one at each end; a Genghis-II can take an R-2's
 place. The package ships the mission file, its world, the behavior sets
@@ -15,7 +15,7 @@ from alliance_net.missions import MissionPackage
 MISSION = MissionPackage(
     name="box_pushing",
     root=Path(__file__).parent,
-    description="two R-2s push a long box across the room, one at each end (seed 001)",
+    description="two R-2s push a long box across the room, one at each end (Parker, ORNL)",
     worlds={"box_pushing": "world.toml"},
     modules=("missions.box_pushing.behaviors",),
     checks="missions.box_pushing.checks",

@@ -1,4 +1,4 @@
-"""Behavior sets of the cooperative box pushing mission (seed 001).
+"""Behavior sets of the cooperative box pushing mission (Parker, ORNL).
 
 R-2: ``push-left`` and ``push-right``. Each is applicable when the opposite end of the box
 was pushed last, by the robot itself or, through the broadcast ``pushed`` event, by a

@@ -1,5 +1,5 @@
 """Hazardous waste cleanup (Parker, "ALLIANCE: An Architecture for Fault Tolerant
-Multi-Robot Cooperation", seed 000, section IV).
+Multi-Robot Cooperation", IEEE T-RA 1998, section IV).
 
 GREEN, BLUE and GOLD, three R-2s with grippers, start at a room's entrance. They must find
 where the two spills and the goal are, carry every spill object to the goal, and report
@@ -18,7 +18,9 @@ from alliance_net.missions import MissionPackage
 MISSION = MissionPackage(
     name="hazardous_waste",
     root=Path(__file__).parent,
-    description="GREEN, BLUE and GOLD find two spills, carry them to the goal, report (seed 000)",
+    description=(
+        "GREEN, BLUE and GOLD find two spills, carry them to the goal, report (Parker 1998)"
+    ),
     worlds={"hazardous_waste": "world.toml"},
     modules=("missions.hazardous_waste.behaviors",),
     checks="missions.hazardous_waste.checks",

@@ -1,4 +1,4 @@
-"""Behavior sets of the hazardous waste cleanup mission (seed 000, section IV).
+"""Behavior sets of the hazardous waste cleanup mission (Parker 1998, section IV).
 
 Every robot starts at the room's entrance knowing only, qualitatively, where things are:
 the spills lie in the left and right halves of the front third of the room, the goal site

@@ -1,4 +1,4 @@
-"""Patrol (the ROS implementation of ALLIANCE, seed 003, section V).
+"""Patrol (the ROS implementation of ALLIANCE: the ROS paper, section V).
 
 Three robots share a room's patrol: one follows its walls all the way round
 (``boundary-patrol``), one wanders its left half and one its right half, each for a set
@@ -18,7 +18,9 @@ from alliance_net.missions import MissionPackage
 MISSION = MissionPackage(
     name="patrol",
     root=Path(__file__).parent,
-    description="three robots patrol a room's boundary and both halves, then report (seed 003)",
+    description=(
+        "three robots patrol a room's boundary and both halves, then report (the ROS paper)"
+    ),
     worlds={"patrol": "world.toml"},
     modules=("missions.patrol.behaviors",),
     checks="missions.patrol.checks",

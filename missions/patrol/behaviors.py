@@ -1,4 +1,4 @@
-"""Behavior sets of the patrol mission (seed 003, section V).
+"""Behavior sets of the patrol mission (the ROS paper, section V).
 
 Every robot knows the room's extents (its map: the ``room_*`` arguments) and where the
 report area is. The three patrol tasks are each needed once:
