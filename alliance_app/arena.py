@@ -88,10 +88,10 @@ def _trail(scene: Scene, robot: str, upto: int) -> list[tuple[float, float, str 
 
 
 def _zones(ax: Any, lay: dict[str, Any]) -> None:
-    """Zones, the largest first (a dock over its bay), each labelled at its top left."""
+    """Zones, the largest first (a small one over a large one), each labelled at its top left."""
     for z in sorted(lay["zones"], key=lambda z: -z["size"][0] * z["size"][1]):
         (cx, cy), (w, h) = z["center"], z["size"]
-        fill, edge = zone_style(z["kind"])
+        fill, edge = zone_style(z, lay)
         ax.add_patch(
             Rectangle(
                 (cx - w / 2, cy - h / 2),
@@ -340,12 +340,12 @@ def animation(
     x1, y1 = px(arena["width"], arena["height"])
     for z in sorted(lay["zones"], key=lambda z: -z["size"][0] * z["size"][1]):
         (cx, cy), (w, h) = z["center"], z["size"]
-        fill, edge = zone_style(z["kind"])
-        box = (*px(cx - w / 2, cy + h / 2), *px(cx + w / 2, cy - h / 2))
-        d.rectangle(box, fill=_rgb(fill) if fill else None, outline=_rgb(edge), width=1)
+        fill, edge = zone_style(z, lay)
+        rect = (*px(cx - w / 2, cy + h / 2), *px(cx + w / 2, cy - h / 2))
+        d.rectangle(rect, fill=_rgb(fill) if fill else None, outline=_rgb(edge), width=1)
     for z in lay["zones"]:
         (cx, cy), (w, h) = z["center"], z["size"]
-        _fill, edge = zone_style(z["kind"])
+        _fill, edge = zone_style(z, lay)
         at = px(cx - w / 2, cy + h / 2)
         d.text((at[0] + 4, at[1] + 3), z["name"], fill=_rgb(edge), font=small)
     d.rectangle((x0, y1, x1, y0), outline="black", width=2)

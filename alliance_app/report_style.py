@@ -23,23 +23,41 @@ FAULT_COLOUR = "#222222"
 ABSENT_COLOUR = "#ececec"
 """Behind the time a robot's agent was not running (before it joined, after it died)."""
 OBJECT_FILL, OBJECT_EDGE = "#c8a165", "#6b4f23"
-"""Movable objects (boxes, batons, spill objects)."""
+"""Movable objects."""
 FIXED_FILL = "#777777"
 
 ZONES: dict[str, tuple[str | None, str]] = {
     "goal": ("#d8edd0", "#3f7f30"),
     "start": ("#e1e8f4", "#5b6f96"),
-    "dock": ("#f8ecc0", "#9c7a12"),
     "entrance": ("#ebebeb", "#707070"),
-    "bay": (None, "#8a8a8a"),
-    "area": (None, "#9a9a9a"),
 }
-"""A zone's (fill, edge) by its kind; no fill: an outline only (a bay that spans the
-room). Other kinds are drawn as ``area``."""
+"""The (fill, edge) of the zone kinds every kind of mission has."""
+OTHER_ZONES: tuple[tuple[str, str], ...] = (
+    ("#f8ecc0", "#9c7a12"),
+    ("#f4dde8", "#9a4f72"),
+    ("#dff0f0", "#3f8282"),
+    ("#ece3f6", "#6e5596"),
+)
+"""The (fill, edge) of a mission's own zone kinds, in the order of their names."""
+OUTLINE, LARGE = "#8a8a8a", 0.2
+"""A zone over more than ``LARGE`` of the room is drawn as an outline only (a part of the
+room that holds the other zones), in ``OUTLINE``."""
 
 
-def zone_style(kind: str) -> tuple[str | None, str]:
-    return ZONES.get(kind, ZONES["area"])
+def zone_style(zone: dict[str, Any], layout: dict[str, Any]) -> tuple[str | None, str]:
+    """A zone's (fill, edge): by its kind, or as an outline when it is large; a kind of a
+    mission's own gets a colour of :data:`OTHER_ZONES` (the same for each zone of it)."""
+    arena = layout.get("arena") or {}
+    room = float(arena.get("width", 0.0)) * float(arena.get("height", 0.0))
+    w, h = zone["size"]
+    if room > 0 and w * h > LARGE * room:
+        return None, OUTLINE
+    kind = str(zone["kind"])
+    if kind in ZONES:
+        return ZONES[kind]
+    others = sorted({str(z["kind"]) for z in layout.get("zones", [])} - set(ZONES))
+    i = others.index(kind) if kind in others else 0
+    return OTHER_ZONES[i % len(OTHER_ZONES)]
 
 
 def tag(artist: Any, behavior_set: str) -> Any:
@@ -135,8 +153,8 @@ def _percent(p: Any) -> str:
 
 
 def describe_fault(f: Mapping[str, Any], faults: Sequence[Mapping[str, Any]] = ()) -> str:
-    """A fault of the controller's log in a few words: ``seize r2-right``, ``partition
-    r2-left | r2-right``, ``heal: partition r2-left | r2-right``."""
+    """A fault of the controller's log in a few words: ``seize scout``, ``partition
+    a | b``, ``heal: partition a | b``."""
     kind = str(f.get("kind", ""))
     robot = str(f.get("robot") or "")
     said = f"{kind} {robot}".strip()

@@ -84,8 +84,9 @@ def execute(
 def terminal_colours(mission: Mission) -> dict[str, str]:
     """The colour of each behavior set (as the report and the view draw it) and of each
     robot named after a colour, for what the terminal prints."""
-    robots = mission.starting_robots
-    out = set_colours({r: [(s.name, s.task) for s in mission.sets_of(r)] for r in robots})
+    robots = mission.robots  # spares too, as the report's scene takes them
+    pairs = [(s.name, mission.task_of(s, r)) for r in robots for s in mission.sets_of(r)]
+    out = set_colours(pairs, robots)
     out.update({r: c for r in robots if (c := named_colour(r)) is not None})
     return out
 

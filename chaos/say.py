@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 Unit = Callable[[str], str]
-"""The unit of a ground-truth key (``box.displacement`` → ``m``), empty for none."""
+"""The unit of a ground-truth key (``crate.displacement`` → ``m``), empty for none."""
 
 
 def _no_unit(_key: str) -> str:
@@ -50,8 +50,8 @@ def seconds(v: Any) -> str:
 
 
 def words(key: str) -> str:
-    """A ground-truth key or an evidence key in words: ``box.heading_error`` → ``box
-    heading error``."""
+    """A ground-truth key or an evidence key in words: ``crate.heading_error`` →
+    ``crate heading error``."""
     return key.replace(".", " ").replace("_", " ")
 
 

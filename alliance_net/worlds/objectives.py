@@ -40,7 +40,7 @@ def _matches(kind_or_prefix: str, name: str, kind: str) -> bool:
 
 ALMOST = 0.99
 """The most progress an objective that is not met reports (one whose measure has reached
-its target while another condition fails: a box pushed far enough, but turned too far)."""
+its target while another condition fails: an object moved far enough, but turned too far)."""
 
 
 def progress(fraction: float, met: bool) -> float:
