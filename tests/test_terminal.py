@@ -176,10 +176,15 @@ def test_a_live_bar_and_the_status_lines_do_not_mix(tmp_path: Path) -> None:
     assert late and all("r2-right: gone" in ln for ln in late), text
     # the bar's total is the scenario's duration from the start
     assert "sim    0.0 / 120 s" in raw and "/ 1 s" not in raw
-    # sets in their colours (true colour: the report's hex values)
+    # sets in their colours (true colour: the report's hex values). Which sets a status
+    # line catches depends on when it is drawn (a lockstep run is over in seconds, and a
+    # line may find every robot between two sets): every set printed is checked here, and
+    # the colouring itself in test_the_terminal_has_the_reports_colours
     colours = terminal_colours(load_mission_file("box_pushing"))
-    r, g, b = (int(colours["push-left"][i : i + 2], 16) for i in (1, 3, 5))
-    assert f"\x1b[38;2;{r};{g};{b}mpush-left\x1b[0m" in raw
+    printed = re.findall(r"\x1b\[38;2;(\d+);(\d+);(\d+)m([a-z-]+)\x1b\[0m", raw)
+    sets = [(name, rgb) for *rgb, name in printed if name in colours]
+    for name, rgb in sets:
+        assert "#" + "".join(f"{int(v):02x}" for v in rgb) == colours[name], (name, rgb)
 
 
 def _read_until(proc: subprocess.Popen[str], lines: list[str], done: re.Pattern[str]) -> bool:
