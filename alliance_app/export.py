@@ -335,6 +335,19 @@ def _text(x: float, y: float, z: float, text: str, colour: str = "#000000") -> T
     )
 
 
+def _trail_entity(
+    robot_id: str, points: Any, stamp: Timestamp, meta: list[KeyValuePair]
+) -> SceneEntity:
+    """A robot's trail (or its newest part) as the scene entity ``<robot>/trail``."""
+    return SceneEntity(
+        timestamp=stamp,
+        frame_id="arena",
+        id=f"{robot_id}/trail",
+        metadata=meta,
+        lines=_Trail.line(points),
+    )
+
+
 @dataclass
 class _Trail:
     points: list[tuple[float, float, str]] = field(default_factory=list)
@@ -519,15 +532,7 @@ class _Foxglove:
             self._trails(sim, wall, stamp, meta, [f"{g}/trail" for g in sent])
         for robot_id, trail in self.trails.items():
             recent = trail.points[max(0, trail.closed - 1) :]
-            entities.append(
-                SceneEntity(
-                    timestamp=stamp,
-                    frame_id="arena",
-                    id=f"{robot_id}/trail",
-                    metadata=meta,
-                    lines=_Trail.line(recent),
-                )
-            )
+            entities.append(_trail_entity(robot_id, recent, stamp, meta))
         self._send(
             "/foxglove/scene",
             sim,
@@ -558,15 +563,7 @@ class _Foxglove:
         entities = []
         for robot_id, trail in self.trails.items():
             trail.closed = len(trail.points)
-            entities.append(
-                SceneEntity(
-                    timestamp=stamp,
-                    frame_id="arena",
-                    id=f"{robot_id}/trail",
-                    metadata=meta,
-                    lines=_Trail.line(trail.points),
-                )
-            )
+            entities.append(_trail_entity(robot_id, trail.points, stamp, meta))
         self._send(
             "/foxglove/trails",
             sim,

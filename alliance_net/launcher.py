@@ -23,6 +23,8 @@ from typing import IO, Any, Protocol, TypeVar
 
 import msgspec
 
+from alliance_net.waiting import wait_until
+
 PR_SET_PDEATHSIG = 1
 
 
@@ -149,22 +151,18 @@ class Processes:
             except OSError:
                 return ""
 
-        deadline = time.monotonic() + timeout
-        while marker not in said():
-            if not child.alive() or time.monotonic() > deadline:
-                text = said()
-                if marker in text:
-                    return
-                lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-                errors = [ln for ln in lines if "error" in ln.lower()]
-                why = errors[-1] if errors else (lines[-1] if lines else "its log is empty")
-                state = (
-                    f"ended with status {child.returncode}"
-                    if not child.alive()
-                    else f"did not start within {timeout:.0f} s"
-                )
-                raise RuntimeError(f"the {child.role} {state}: {why} (log: {path})")
-            time.sleep(0.05)
+        wait_until(lambda: marker in said() or not child.alive(), timeout, interval=0.05)
+        text = said()
+        if marker not in text:
+            lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+            errors = [ln for ln in lines if "error" in ln.lower()]
+            why = errors[-1] if errors else (lines[-1] if lines else "its log is empty")
+            state = (
+                f"ended with status {child.returncode}"
+                if not child.alive()
+                else f"did not start within {timeout:.0f} s"
+            )
+            raise RuntimeError(f"the {child.role} {state}: {why} (log: {path})")
 
     def signal(self, role: str, member: str, sig: int) -> bool:
         c = self.child(role, member)
